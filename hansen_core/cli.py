@@ -1,0 +1,203 @@
+"""The command line: ``python -m hansen_core {simulate,identify} ...``.
+
+Bad input exits with code 2 and one line on stderr beginning ``error:``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import HansenError
+from .experiment import ExperimentSettings, simulate
+from .factors import coprime_factors
+from .identify import PAPER_THETA0, HansenProblem, gauss_newton
+from .io import read_data_csv, write_data_csv, write_history_csv
+from .lti import TransferFunction
+from .model import ModelStructure, Plant
+
+__all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line, ``error: ...``, and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(2)
+
+
+def _number(option: str):
+    def convert(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} expects a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{option} expects a finite number, got {text!r}")
+        return value
+    convert.__name__ = "number"
+    return convert
+
+
+def _count(option: str):
+    def convert(text: str) -> int:
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} expects an integer, got {text!r}") from None
+    convert.__name__ = "integer"
+    return convert
+
+
+def _experiment_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("experiment (Figure 1.1, (6.1)-(6.4); defaults: the paper's section 6)")
+    g.add_argument("--a", type=_number("--a"), default=0.2, help="plant pole parameter a of b/(z+a) (6.1); default 0.2")
+    g.add_argument("--b", type=_number("--b"), default=0.5, help="plant gain b of b/(z+a) (6.1); default 0.5")
+    g.add_argument("--w", type=_number("--w"), default=0.1, help="backlash width w >= 0 (6.2)-(6.3); default 0.1")
+    g.add_argument("--sigma2", type=_number("--sigma2"), default=0.0,
+                   help="variance σ² >= 0 of the white noise e, v = H e; default 0 (noise free)")
+    g.add_argument("--n", type=_count("--n"), default=2000, help="number of samples N; default 2000")
+    g.add_argument("--seed", type=_count("--seed"), default=0, help="random seed (>= 0); default 0")
+    g.add_argument("--r-std", type=_number("--r-std"), default=0.1,
+                   help="standard deviation of the white reference r, r1 = r2 = r/2 (6.4); default 0.1")
+    g.add_argument("--r-pole", type=_number("--r-pole"), default=0.0,
+                   help="pole in [0, 1) of an optional first-order low-pass on r (variance kept); default 0")
+    g.add_argument("--controller-num", type=_number("--controller-num"), nargs="+", default=[1.0],
+                   metavar="C", help="controller C numerator, descending powers of z; default 1 (6.4)")
+    g.add_argument("--controller-den", type=_number("--controller-den"), nargs="+", default=[1.0],
+                   metavar="C", help="controller C denominator; default 1")
+    g.add_argument("--noise-num", type=_number("--noise-num"), nargs="+", default=[1.0], metavar="H",
+                   help="noise filter H numerator (v = H e); default 1")
+    g.add_argument("--noise-den", type=_number("--noise-den"), nargs="+", default=[1.0], metavar="H",
+                   help="noise filter H denominator (stable); default 1")
+
+
+def _settings(args: argparse.Namespace) -> ExperimentSettings:
+    return ExperimentSettings(
+        plant=Plant.first_order(args.a, args.b, args.w), sigma2=args.sigma2, n=args.n,
+        seed=args.seed, r_std=args.r_std, r_pole=args.r_pole,
+        controller=TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"),
+        noise=TransferFunction(tuple(args.noise_num), tuple(args.noise_den), "H"))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m hansen_core",
+                     description="Nonlinear closed-loop identification with the Hansen scheme.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="simulate the closed loop and write a data CSV",
+                         description="Simulate u = r2 + C(r1 − y), y = b/(z+a) backlash(u) + H e "
+                                     "and write columns t, r1, r2, u, y.")
+    _experiment_options(sim)
+    sim.add_argument("--out", metavar="FILE", help="data CSV to write (default: standard output)")
+
+    ide = sub.add_parser("identify", help="identify θ = [a, b, w] by the Hansen scheme",
+                         description="Simulate (or read --data) and identify θ = [â, b̂, ŵ] of "
+                                     "P(θ) = b̂/(z+â) ∘ backlash(ŵ) (6.10) by Gauss–Newton (5.7)-(5.10).")
+    _experiment_options(ide)
+    g = ide.add_argument_group("factors (6.5)-(6.7) and data")
+    g.add_argument("--nominal-num", type=_number("--nominal-num"), nargs="+", default=[0.6], metavar="P0",
+                   help="nominal model P0 numerator; default 0.6 (P0 = 0.6/(z+0.1), (6.6)-(6.7))")
+    g.add_argument("--nominal-den", type=_number("--nominal-den"), nargs="+", default=[1.0, 0.1],
+                   metavar="P0", help="nominal model P0 denominator; default 1 0.1")
+    g.add_argument("--data", metavar="FILE.csv",
+                   help="read r1, r2, u, y from this CSV instead of simulating")
+    g.add_argument("--reference", choices=("r1r2", "r"), default="r1r2",
+                   help="columns of --data: r1 and r2, or one r split as r1 = r2 = r/2; default r1r2")
+    g = ide.add_argument_group("identification (5.7)-(5.10)")
+    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=list(PAPER_THETA0),
+                   metavar=("A", "B", "W"), help="initial θ[0] = [â, b̂, ŵ] (6.12); default 0.1 0.4 0")
+    g.add_argument("--iterations", type=_count("--iterations"), default=50,
+                   help="most Gauss–Newton steps (5.9); default 50")
+    g.add_argument("--step", type=_number("--step"), default=1.0, help="step size γ in (0, 1] of (5.9); default 1")
+    g.add_argument("--tol", type=_number("--tol"), default=1e-9,
+                   help="stop when the relative change of θ is below this; default 1e-9")
+    g.add_argument("--gradient", choices=("exact", "paper"), default="exact",
+                   help="ψ by exact sensitivities (5.5)-(5.6), or the paper's memoryless (6.11); default exact")
+    g.add_argument("--fix", nargs="+", choices=("a", "b", "w"), default=[], metavar="NAME",
+                   help="hold these parameters at their initial value (e.g. --fix w)")
+    g.add_argument("--json", action="store_true", help="print one JSON object with theta, history, status")
+    g.add_argument("--out", metavar="FILE", help="write the iteration history CSV (iteration, a, b, w, cost)")
+    return parser
+
+
+def _write(text: str, path: str | None) -> None:
+    if path is None:
+        sys.stdout.write(text)
+        return
+    try:
+        with open(path, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+    except OSError as exc:
+        raise HansenError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    data = simulate(_settings(args))
+    _write(write_data_csv(data), args.out)
+    return 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    factors = coprime_factors(
+        TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"),
+        TransferFunction(tuple(args.nominal_num), tuple(args.nominal_den), "P0"))
+    if args.data:
+        data = read_data_csv(args.data, reference=args.reference)
+        truth = None
+    else:
+        settings = _settings(args)
+        data = simulate(settings)
+        truth = settings.plant.as_dict()
+    problem = HansenProblem(data, factors, ModelStructure(), args.gradient)
+    result = gauss_newton(problem, args.theta0, iterations=args.iterations, step=args.step,
+                          tol=args.tol, fixed=args.fix)
+    if args.out:
+        _write(write_history_csv(result), args.out)
+    if args.json:
+        out: dict[str, Any] = result.to_json_dict()
+        out["bezout_residual"] = factors.bezout_residual
+        out["n_samples"] = data.n
+        if truth is not None:
+            out["truth"] = truth
+        sys.stdout.write(json.dumps(out, allow_nan=False, default=_json_default) + "\n")
+    else:
+        sys.stdout.write(_report(result, truth, factors.bezout_residual))
+    return 0
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot encode {type(value).__name__}")
+
+
+def _report(result, truth: dict[str, float] | None, residual: float) -> str:
+    lines = [f"{result.message} after {result.n_iter} iteration(s), {result.nfev} predictor runs",
+             f"V_N = {result.cost:.6g}   (Bezout residual of the factors {residual:.2g})", "",
+             f"{'param':>6} {'estimate':>14} {'std.err':>10}" + (f" {'true':>10} {'error':>11}" if truth else "")]
+    for k, v, s in zip(result.param_names, result.theta, result.std_errors):
+        row = f"{k:>6} {v:>14.8f} {s:>10.2g}"
+        if truth:
+            row += f" {truth[k]:>10.6g} {v - truth[k]:>11.3e}"
+        lines.append(row)
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {"simulate": _cmd_simulate, "identify": _cmd_identify}[args.command](args)
+    except HansenError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted\n")
+        return 130

@@ -1,0 +1,217 @@
+"""Closed-loop data generation (Figure 1.1, (6.1)-(6.4)).
+
+``u = r2 + C (r1 − y)``, ``y = P u + v``, ``v = H e``, with ``P = B/A ∘ φ`` a plant
+of the model family (the paper's ``b/(z+a) ∘ backlash(w)`` by default), a
+proper linear controller C (default 1), a stable noise filter H (default 1) and
+``e`` white Gaussian of variance σ².
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import _validate
+from .errors import DataError, HansenError, StabilityError
+from .factors import PAPER_CONTROLLER, characteristic_polynomial, _require_stabilizing
+from .lti import ONE, TransferFunction, as_tf
+from .loop import LureLoop
+from .model import PAPER_PLANT, Plant
+
+__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES"]
+
+#: Fewest samples accepted for identification data.
+MIN_SAMPLES = 10
+
+
+@dataclass(frozen=True, eq=False)
+class DataSet:
+    """Measured closed-loop signals, one value per sample.
+
+    Attributes
+    ----------
+    r1, r2 : references entering before and after the controller (Figure 1.1).
+    u : plant input.  y : measured plant output.
+    """
+
+    r1: np.ndarray
+    r2: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+
+    def __post_init__(self) -> None:
+        r1 = _validate.signal("r1", self.r1, min_length=MIN_SAMPLES)
+        for name in ("r1", "r2", "u", "y"):
+            arr = _validate.signal(name, getattr(self, name), length=r1.size)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        return self.r1.size
+
+    def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
+        """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
+        cols = {"t": np.arange(self.n), "r1": self.r1, "r2": self.r2, "u": self.u, "y": self.y}
+        if alpha is not None:
+            cols["alpha"] = alpha
+        if beta is not None:
+            cols["beta"] = beta
+        return pd.DataFrame(cols)
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """Everything that defines a simulated closed-loop experiment (defaults: section 6).
+
+    Parameters
+    ----------
+    plant : Plant
+        True plant, default ``0.5/(z+0.2) ∘ backlash(0.1)`` (6.1).
+    sigma2 : float
+        Variance σ² of the white noise e, ``>= 0``.
+    n : int
+        Number of samples N (paper: 2000).
+    seed : int
+        Seed of :func:`numpy.random.default_rng`; the reference and the noise use two
+        independent streams spawned from it, so σ² changes only the noise amplitude.
+    r_std : float
+        Standard deviation of the reference r (0.1 gives rms(y) ≈ 0.04, the paper's level).
+    r_pole : float
+        Pole ρ in [0, 1) of an optional low-pass ``sqrt(1−ρ²)/(1 − ρ z⁻¹)`` on r,
+        scaled so that r keeps its standard deviation; 0 is white.
+    r1_share : float
+        ``r1 = r1_share · r``, ``r2 = (1 − r1_share) · r``; 0.5 is the paper's r/2 each.
+    controller : TransferFunction
+        C, proper; default 1 (6.4).
+    noise : TransferFunction
+        H, stable and proper; default 1 (white measurement noise).
+    """
+
+    plant: Plant = field(default_factory=lambda: PAPER_PLANT)
+    sigma2: float = 0.0
+    n: int = 2000
+    seed: int = 0
+    r_std: float = 0.1
+    r_pole: float = 0.0
+    r1_share: float = 0.5
+    controller: TransferFunction = PAPER_CONTROLLER
+    noise: TransferFunction = ONE
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.plant, Plant):
+            raise HansenError(f"`plant` must be a Plant, got {type(self.plant).__name__}")
+        object.__setattr__(self, "sigma2", _validate.real("sigma2", self.sigma2, lo=0.0))
+        object.__setattr__(self, "n", _validate.integer("n", self.n, lo=MIN_SAMPLES, hi=50_000_000))
+        object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
+        object.__setattr__(self, "r_std", _validate.real("r_std", self.r_std, lo=0.0, lo_open=True))
+        object.__setattr__(self, "r_pole", _validate.real("r_pole", self.r_pole, lo=0.0, hi=1.0,
+                                                          hi_open=True))
+        object.__setattr__(self, "r1_share", _validate.real("r1_share", self.r1_share, lo=0.0, hi=1.0))
+        object.__setattr__(self, "controller", as_tf(self.controller, "C").renamed("C"))
+        noise = as_tf(self.noise, "H").renamed("H").require_stable("(it filters the noise)")
+        object.__setattr__(self, "noise", noise)
+        lin = self.plant.structure.linear_part(self.plant.theta).renamed("P")
+        _require_stabilizing(characteristic_polynomial(self.controller, lin), self.controller,
+                             lin, "the plant's linear part")
+
+    @property
+    def snr_db(self) -> float:
+        """Predicted SNR in dB, ``10 log10(rms(y)² / var(v))``, from a noise-free run."""
+        if self.sigma2 == 0.0:
+            return float("inf")
+        clean = simulate(_replace(self, sigma2=0.0))
+        var_v = self.sigma2 * float(np.sum(self.noise.impulse(4096) ** 2))
+        return float(10 * np.log10(np.mean(clean.y ** 2) / var_v))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"plant": {"structure": self.plant.structure.to_dict(), "theta": self.plant.as_dict()},
+                "sigma2": self.sigma2, "n": self.n, "seed": self.seed, "r_std": self.r_std,
+                "r_pole": self.r_pole, "r1_share": self.r1_share,
+                "controller": self.controller.to_dict(), "noise": self.noise.to_dict()}
+
+
+def _replace(settings: ExperimentSettings, **changes: Any) -> ExperimentSettings:
+    from dataclasses import replace
+    return replace(settings, **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentData(DataSet):
+    """A simulated data set with the signals that are not measurable in practice.
+
+    Attributes
+    ----------
+    settings : the :class:`ExperimentSettings` that produced it.
+    r : reference before splitting.  e : white noise.  v : output noise ``H e``.
+    p : backlash output (the plant's internal signal).  mode : backlash mode per sample.
+    """
+
+    settings: ExperimentSettings = field(default_factory=ExperimentSettings)
+    r: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    e: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    v: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    p: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+
+    def truth_frame(self) -> pd.DataFrame:
+        """All signals, measurable and not: ``t, r, r1, r2, u, y, v, p``."""
+        df = self.to_frame()
+        df.insert(1, "r", self.r)
+        df["v"] = self.v
+        df["p"] = self.p
+        return df
+
+
+def simulate(settings: ExperimentSettings | None = None) -> ExperimentData:
+    """Run the closed-loop experiment of Figure 1.1 (paper defaults: section 6).
+
+    The loop is solved sample by sample: with ``C = nc/dc`` aligned,
+    ``dc u = dc r2 + nc (r1 − v) − nc ŷ`` and ``ŷ = B/A φ(u)`` (strictly proper), then
+    ``y = ŷ + v``. All filters start at rest; the backlash starts centred.
+
+    Raises
+    ------
+    StabilityError
+        If C does not stabilize the plant's linear part (checked in the settings) or the
+        loop diverges during the run.
+
+    Examples
+    --------
+    >>> d = simulate(ExperimentSettings(n=2000, seed=1))
+    >>> round(float(np.sqrt(np.mean(d.y ** 2))), 2)
+    0.04
+    """
+    s = settings if settings is not None else ExperimentSettings()
+    ref_seq, noise_seq = np.random.SeedSequence(s.seed).spawn(2)
+    r = np.random.default_rng(ref_seq).standard_normal(s.n) * s.r_std
+    if s.r_pole > 0.0:
+        rho = s.r_pole
+        r = TransferFunction((np.sqrt(1 - rho ** 2), 0.0), (1.0, -rho)).filter(r)
+    e = np.random.default_rng(noise_seq).standard_normal(s.n) * np.sqrt(s.sigma2)
+    v = s.noise.filter(e)
+    r1 = s.r1_share * r
+    r2 = (1.0 - s.r1_share) * r
+    nc, dc = s.controller.aligned()
+    x = np.convolve(dc, r2)[: s.n] + np.convolve(nc, r1 - v)[: s.n]
+    structure, theta = s.plant.structure, np.asarray(s.plant.theta)
+    out = LureLoop(x, nc, dc, structure)(theta)
+    if out.diverged_at is not None:
+        raise StabilityError(f"the closed loop diverged at sample {out.diverged_at}: "
+                             "C does not stabilize this plant")
+    y = out.y + v
+    return ExperimentData(r1=r1, r2=r2, u=out.z.copy(), y=y, settings=s, r=r, e=e, v=v,
+                          p=out.p.copy(), mode=out.mode.copy())
+
+
+def as_dataset(data: Any) -> DataSet:
+    """Accept a :class:`DataSet` or a mapping/DataFrame with columns r1, r2, u, y."""
+    if isinstance(data, DataSet):
+        return data
+    try:
+        return DataSet(*(np.asarray(data[k]) for k in ("r1", "r2", "u", "y")))
+    except KeyError as exc:
+        raise DataError(f"data must have columns r1, r2, u, y; missing {exc}") from None

@@ -1,0 +1,381 @@
+"""Prediction-error identification by Gauss–Newton (5.7)-(5.10).
+
+The criterion is ``V_N(θ) = (1/2N) Σ ε_t²`` (5.7) with ``ε = L[β − β(θ)]`` and a
+stable data filter L (default 1). Each iteration takes the step (5.9)
+
+    θ[i+1] = θ[i] − γ H_i⁻¹ V_N'(θ[i]),   V_N' = −(1/N) Σ ε ψ  (5.8),
+    H_i = (1/N) Σ ψ ψᵀ                                        (5.10),
+
+with ψ = L ∂β(θ)/∂θ. Safeguards: the nonlinearity parameter is projected onto
+its bound (ŵ ≥ 0); a step that leaves the model set (unstable linear part, a
+model loop with C that is unstable or diverges) or raises V_N is halved until
+it does not; a singular H is pseudo-inverted. Not converging is a status of the
+result, never an exception or a NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import _validate
+from .errors import HansenError
+from .experiment import DataSet, MIN_SAMPLES, as_dataset
+from .factors import CoprimeFactors, characteristic_polynomial, coprime_factors
+from .lti import STABILITY_RADIUS, TransferFunction, as_tf
+from .loop import GRADIENTS, LureLoop
+from .model import ModelStructure
+from .youla import HansenPredictor, alpha_beta
+
+__all__ = ["Residual", "HansenProblem", "DirectProblem", "IterationRecord",
+           "IdentificationResult", "gauss_newton", "identify", "STATUS_MESSAGES",
+           "PAPER_THETA0"]
+
+PAPER_THETA0 = (0.1, 0.4, 0.0)
+
+STATUS_MESSAGES = {
+    "converged": "converged: the relative change of θ fell below the tolerance",
+    "zero_cost": "converged: the prediction error is zero",
+    "max_iterations": "stopped: the iteration limit was reached before convergence",
+    "stalled": "stalled: no step along the Gauss–Newton direction lowers V_N",
+    "stopped": "stopped by the user",
+}
+
+
+@dataclass(frozen=True)
+class Residual:
+    """``eps = target − prediction`` (filtered by L) and ``jac = ∂prediction/∂θ``."""
+
+    eps: np.ndarray
+    jac: np.ndarray | None
+    diverged_at: int | None = None
+
+
+class Problem(Protocol):
+    structure: ModelStructure
+
+    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual: ...
+
+    def infeasibility(self, theta: np.ndarray) -> str | None: ...
+
+
+def _check_filter(data_filter: Any) -> TransferFunction | None:
+    if data_filter is None:
+        return None
+    L = as_tf(data_filter, "L").renamed("L").require_stable("(the data filter of (5.7))")
+    return None if (L.order == 0 and L.num[0] / L.den[0] == 1.0) else L
+
+
+class HansenProblem:
+    """The Hansen scheme's open-loop problem: fit β(θ) to β (5.2)-(5.7).
+
+    Parameters
+    ----------
+    data : DataSet
+    factors : CoprimeFactors
+    structure : ModelStructure
+    gradient : {"exact", "paper"}
+    data_filter : TransferFunction, optional
+        The stable data filter L of (5.7).
+    """
+
+    def __init__(self, data: DataSet, factors: CoprimeFactors,
+                 structure: ModelStructure | None = None, gradient: str = "exact",
+                 data_filter: Any = None) -> None:
+        self.data = as_dataset(data)
+        self.factors = factors
+        self.structure = structure or ModelStructure()
+        self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
+        self.data_filter = _check_filter(data_filter)
+        self.alpha, self.beta = alpha_beta(self.data, factors)
+        self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
+        self._controller = factors.controller
+
+    def _filtered(self, x: np.ndarray) -> np.ndarray:
+        return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
+
+    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
+        pred = self.predictor(theta, jacobian)
+        if pred.diverged_at is not None:
+            return Residual(pred.beta, None, pred.diverged_at)
+        jac = self._filtered(pred.psi) if jacobian else None
+        return Residual(self._filtered(self.beta - pred.beta), jac)
+
+    def infeasibility(self, theta: np.ndarray) -> str | None:
+        reason = self.structure.infeasibility(theta)
+        if reason:
+            return reason
+        chi = characteristic_polynomial(self._controller, self.structure.linear_part(theta))
+        radius = float(np.max(np.abs(np.roots(chi)))) if chi.size > 1 else 0.0
+        if not radius < STABILITY_RADIUS:
+            return f"C does not stabilize the model's linear part (pole radius {radius:.4g})"
+        return None
+
+
+class DirectProblem:
+    """The direct method: fit ``P(θ) u`` to ``y`` by output error, ignoring the feedback.
+
+    The baseline a user tries first; under feedback with coloured noise it is biased,
+    because u is correlated with the noise.
+    """
+
+    def __init__(self, data: DataSet, structure: ModelStructure | None = None,
+                 gradient: str = "exact", data_filter: Any = None) -> None:
+        self.data = as_dataset(data)
+        self.structure = structure or ModelStructure()
+        self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
+        self.data_filter = _check_filter(data_filter)
+        self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
+
+    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
+        out = self._loop(theta, jacobian)
+        filt = (lambda x: x) if self.data_filter is None else (
+            lambda x: self.data_filter.filter(x, axis=0))
+        if out.diverged_at is not None:
+            return Residual(np.full(self.data.n, np.nan), None, out.diverged_at)
+        return Residual(filt(self.data.y - out.y), filt(out.dy) if jacobian else None)
+
+    def infeasibility(self, theta: np.ndarray) -> str | None:
+        return self.structure.infeasibility(theta)
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One Gauss–Newton iterate: θ[i], V_N(θ[i]), the step size used and how often it was halved."""
+
+    iteration: int
+    theta: tuple[float, ...]
+    cost: float
+    step: float
+    halvings: int
+    singular: bool = False
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """The outcome of :func:`gauss_newton`.
+
+    Attributes
+    ----------
+    theta : final estimate (the best θ found).  param_names : names in θ order.
+    cost : V_N(theta) (5.7).  history : one :class:`IterationRecord` per iteration (0 = θ0).
+    status : one of :data:`STATUS_MESSAGES`.  message : a sentence for people.
+    success : converged (``status`` is "converged" or "zero_cost").
+    n_iter : Gauss–Newton steps taken.  nfev : predictor runs.
+    fixed : names held at their initial value.
+    std_errors : approximate standard errors ``sqrt(diag(λ̂ (ΣψψᵀT)⁻¹))`` of the free
+        parameters (NaN for fixed ones), with ``λ̂ = Σε²/(N − n_free)``. They assume white
+        ε, which β's filtered noise is not exactly: read them as an order of magnitude.
+    """
+
+    theta: np.ndarray
+    param_names: tuple[str, ...]
+    cost: float
+    history: tuple[IterationRecord, ...]
+    status: str
+    message: str
+    success: bool
+    n_iter: int
+    nfev: int
+    fixed: tuple[str, ...] = ()
+    std_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def converged(self) -> bool:
+        return self.success
+
+    def theta_dict(self) -> dict[str, float]:
+        return {k: float(v) for k, v in zip(self.param_names, self.theta)}
+
+    def to_frame(self) -> pd.DataFrame:
+        """The iteration history: columns ``iteration, <parameters>, cost``."""
+        rows = [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)), "cost": r.cost}
+                for r in self.history]
+        return pd.DataFrame(rows, columns=["iteration", *self.param_names, "cost"])
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The CLI's JSON object: theta, history, status, converged, and more."""
+        return {
+            "theta": self.theta_dict(),
+            "history": [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)),
+                         "cost": r.cost} for r in self.history],
+            "status": self.status,
+            "converged": bool(self.success),
+            "message": self.message,
+            "cost": self.cost,
+            "n_iter": self.n_iter,
+            "nfev": self.nfev,
+            "fixed": list(self.fixed),
+            "std_errors": {k: (None if not np.isfinite(s) else float(s))
+                           for k, s in zip(self.param_names, self.std_errors)},
+        }
+
+
+def _cost(eps: np.ndarray) -> float:
+    return 0.5 * float(np.dot(eps, eps)) / eps.size
+
+
+def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``H⁻¹ (−V_N')`` with H (5.10) from one matrix product; pseudo-inverse if singular."""
+    n = eps.size
+    H = jac.T @ jac / n
+    g = jac.T @ eps / n
+    lam, vecs = np.linalg.eigh(H)
+    top = float(lam[-1]) if lam.size else 0.0
+    keep = lam > 1e-12 * top if top > 0 else np.zeros_like(lam, bool)
+    inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
+    d = vecs @ (inv * (vecs.T @ g))
+    return d, H, bool(not np.all(keep))
+
+
+def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: float = 1.0,
+                 tol: float = 1e-9, fixed: Sequence[str] = (), max_halvings: int = 30,
+                 callback: Callable[[IterationRecord], bool | None] | None = None,
+                 ) -> IdentificationResult:
+    """Minimize V_N (5.7) by damped Gauss–Newton steps (5.9)-(5.10).
+
+    Parameters
+    ----------
+    problem : HansenProblem or DirectProblem
+    theta0 : sequence or mapping
+        Initial θ (paper: [0.1, 0.4, 0] (6.12)); must be inside the model set.
+    iterations : int
+        Most Gauss–Newton steps, ``>= 1``.
+    step : float
+        Step size γ in (0, 1] of (5.9).
+    tol : float
+        Stop when ``‖Δθ‖∞ <= tol (‖θ‖∞ + tol)``.
+    fixed : names of parameters held at their value in ``theta0``.
+    max_halvings : how often a step may be halved before the run is declared stalled.
+    callback : called with each :class:`IterationRecord` (iteration 0 included);
+        returning True stops the run (status "stopped") and keeps what was done.
+
+    Returns
+    -------
+    IdentificationResult
+    """
+    st = problem.structure
+    theta = st.theta(theta0, "theta0")
+    iterations = _validate.integer("iterations", iterations, lo=1, hi=100_000)
+    step = _validate.real("step", step, lo=0.0, hi=1.0, lo_open=True)
+    tol = _validate.real("tol", tol, lo=0.0)
+    max_halvings = _validate.integer("max_halvings", max_halvings, lo=0, hi=200)
+    if isinstance(fixed, str):
+        fixed = (fixed,)
+    unknown = [name for name in fixed if name not in st.param_names]
+    if unknown:
+        raise HansenError(f"`fixed` names unknown parameter(s) {', '.join(map(str, unknown))}; "
+                          f"the parameters are {', '.join(st.param_names)}")
+    free = np.array([name not in fixed for name in st.param_names])
+    if not free.any():
+        raise HansenError("`fixed` holds every parameter: nothing left to identify")
+    reason = problem.infeasibility(theta)
+    if reason:
+        raise HansenError(f"`theta0` is outside the model set: {reason}")
+    res = problem.residual(theta, jacobian=True)
+    nfev = 1
+    if res.diverged_at is not None:
+        raise HansenError(f"`theta0`: the model loop diverges at sample {res.diverged_at}")
+    n = res.eps.size
+    if n < free.sum() + 1:
+        raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
+    lower = st.lower_bounds()
+    cost = _cost(res.eps)
+    history = [IterationRecord(0, tuple(theta), cost, 0.0, 0)]
+    status = "max_iterations"
+    any_singular = False
+    if callback is not None and callback(history[0]):
+        status = "stopped"
+    elif cost == 0.0:
+        status = "zero_cost"
+    else:
+        for it in range(1, iterations + 1):
+            d, H, singular = _gn_direction(res.jac[:, free], res.eps)
+            any_singular |= singular
+            gamma = step
+            accepted = None
+            for h in range(max_halvings + 1):
+                cand = theta.copy()
+                cand[free] += gamma * d
+                cand = np.maximum(cand, lower)
+                if problem.infeasibility(cand) is None:
+                    trial = problem.residual(cand, jacobian=True)
+                    nfev += 1
+                    if trial.diverged_at is None:
+                        c = _cost(trial.eps)
+                        if c <= cost:
+                            accepted = (cand, trial, c, h)
+                            break
+                gamma *= 0.5
+            scale = tol * (np.max(np.abs(theta)) + tol)
+            if accepted is None:
+                status = "converged" if np.max(np.abs(step * d)) <= scale else "stalled"
+                break
+            cand, res, new_cost, h = accepted
+            delta = np.max(np.abs(cand - theta))
+            theta, cost = cand, new_cost
+            record = IterationRecord(it, tuple(theta), cost, gamma, h, singular)
+            history.append(record)
+            if cost == 0.0:
+                status = "zero_cost"
+                break
+            if delta <= scale:
+                status = "converged"
+                break
+            if callback is not None and callback(record):
+                status = "stopped"
+                break
+    message = STATUS_MESSAGES[status]
+    if status == "stalled" and getattr(problem, "gradient", "exact") == "paper":
+        message += (" — with the paper's memoryless gradient (6.11) the step is not always a "
+                    "descent direction near the minimum; the exact gradient does not have this issue")
+    if any_singular:
+        message += " (H was singular at some iteration: a minimum-norm step was used)"
+    return IdentificationResult(
+        theta=theta, param_names=st.param_names, cost=cost, history=tuple(history),
+        status=status, message=message, success=status in ("converged", "zero_cost"),
+        n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
+        std_errors=_std_errors(res, free, cost))
+
+
+def _std_errors(res: Residual, free: np.ndarray, cost: float) -> np.ndarray:
+    out = np.full(free.size, np.nan)
+    if res.jac is None:
+        return out
+    J = res.jac[:, free]
+    n = res.eps.size
+    dof = n - int(free.sum())
+    try:
+        cov = np.linalg.inv(J.T @ J) * (2.0 * cost * n / max(dof, 1))
+    except np.linalg.LinAlgError:
+        return out
+    diag = np.diag(cov)
+    out[free] = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
+    return out
+
+
+def identify(data: Any, factors: CoprimeFactors | None = None, *,
+             structure: ModelStructure | None = None, theta0: Any = PAPER_THETA0,
+             method: str = "hansen", gradient: str = "exact", data_filter: Any = None,
+             **options: Any) -> IdentificationResult:
+    """Identify P(θ) from closed-loop data: the Hansen scheme (default) or the direct method.
+
+    ``factors`` defaults to the paper's (6.5)-(6.7); ``options`` go to :func:`gauss_newton`.
+
+    Examples
+    --------
+    >>> from hansen_core import simulate
+    >>> result = identify(simulate())
+    >>> result.status, [round(v, 6) for v in result.theta.tolist()]
+    ('converged', [0.2, 0.5, 0.1])
+    """
+    _validate.choice("method", method, ("hansen", "direct"))
+    if method == "hansen":
+        problem: Problem = HansenProblem(data, factors if factors is not None else coprime_factors(),
+                                         structure, gradient, data_filter)
+    else:
+        problem = DirectProblem(data, structure, gradient, data_filter)
+    return gauss_newton(problem, theta0, **options)

@@ -1,0 +1,153 @@
+"""CSV in and out: one tidy format, documented columns.
+
+Data file
+    A header row and one row per sample with columns ``r1, r2, u, y`` (any order).
+    A column ``t`` may be present and is ignored, as are other extra columns.
+    With ``reference="r"`` a single column ``r`` replaces ``r1, r2`` and the
+    references are split as ``r1 = r2 = r/2`` (the paper's (6.4)).
+Data export
+    ``t, r1, r2, u, y, alpha, beta`` (α (6.8), β (6.9)).
+Iteration history
+    ``iteration, <parameters>, cost`` — for the paper's model ``iteration, a, b, w, cost``.
+
+Everything read is checked: missing columns, non-numeric cells, empty cells,
+NaN/inf, too few rows and undecodable bytes are refused with a
+:class:`~hansen_core.errors.DataError` that names the row and column.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import os
+import warnings
+from typing import IO, Any
+
+import numpy as np
+import pandas as pd
+
+from .errors import DataError
+from .experiment import MIN_SAMPLES, DataSet
+from .identify import IdentificationResult
+
+__all__ = ["read_data_csv", "write_data_csv", "data_frame", "history_frame", "write_history_csv",
+           "DATA_COLUMNS", "MAX_BYTES"]
+
+DATA_COLUMNS = ("r1", "r2", "u", "y")
+#: Largest data file read (bytes); bigger uploads are refused before parsing.
+MAX_BYTES = 50 * 1024 * 1024
+
+
+def _read_bytes(source: Any) -> tuple[bytes, str]:
+    if isinstance(source, (bytes, bytearray)):
+        return bytes(source), "data"
+    if isinstance(source, (str, os.PathLike)):
+        path = os.fspath(source)
+        try:
+            size = os.path.getsize(path)
+            if size > MAX_BYTES:
+                raise DataError(f"{path}: file is {size / 1e6:.1f} MB, more than the "
+                                f"{MAX_BYTES / 1e6:.0f} MB limit")
+            with open(path, "rb") as fh:
+                return fh.read(), path
+        except OSError as exc:
+            raise DataError(f"cannot read data file {path}: {exc.strerror or exc}") from None
+    if hasattr(source, "read"):
+        raw = source.read(MAX_BYTES + 1)
+        if isinstance(raw, str):
+            raw = raw.encode("utf-8")
+        if len(raw) > MAX_BYTES:
+            raise DataError(f"data file is more than the {MAX_BYTES / 1e6:.0f} MB limit")
+        return raw, getattr(source, "name", "data")
+    raise DataError(f"cannot read CSV data from {type(source).__name__}")
+
+
+def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r1r2") -> DataSet:
+    """Read a data CSV (see the module docstring) into a :class:`DataSet`.
+
+    Parameters
+    ----------
+    source : path, file object or bytes
+    reference : {"r1r2", "r"}
+        ``"r1r2"``: columns r1 and r2 are required. ``"r"``: a column r is required and
+        ``r1 = r2 = r/2`` (the user declares this split).
+    """
+    if reference not in ("r1r2", "r"):
+        raise DataError(f"`reference` must be 'r1r2' or 'r', got {reference!r}")
+    raw, name = _read_bytes(source)
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{name}: not UTF-8 text (undecodable byte at offset {exc.start}); "
+                        "save the file as UTF-8 CSV") from None
+    if "\x00" in text:
+        raise DataError(f"{name}: contains NUL bytes; this is not a CSV text file")
+    if not text.strip():
+        raise DataError(f"{name}: the file is empty")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            df = pd.read_csv(_io.StringIO(text), dtype=str, keep_default_na=False,
+                             skipinitialspace=True, index_col=False)
+    except pd.errors.ParserWarning:
+        raise DataError(f"{name}: some rows have more fields than the header") from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DataError(f"{name}: not a valid CSV file ({first})") from None
+    df.columns = [str(c).strip() for c in df.columns]
+    needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        found = ", ".join(df.columns[:8]) + (", ..." if len(df.columns) > 8 else "")
+        hint = ""
+        if len(df.columns) == 1 and any(sep in df.columns[0] for sep in ";\t|"):
+            hint = " (the file seems to use another delimiter; use commas)"
+        raise DataError(f"{name}: missing column(s) {', '.join(missing)}; "
+                        f"found {found or 'no columns'}{hint}")
+    dupes = sorted({c for c in needed if list(df.columns).count(c) > 1})
+    if dupes:
+        raise DataError(f"{name}: column(s) {', '.join(dupes)} appear more than once")
+    cols = {c: _numeric_column(df[c], c, name) for c in needed}
+    if len(df) < MIN_SAMPLES:
+        raise DataError(f"{name}: has {len(df)} data rows; at least {MIN_SAMPLES} are needed")
+    if reference == "r":
+        r1 = r2 = 0.5 * cols["r"]
+    else:
+        r1, r2 = cols["r1"], cols["r2"]
+    return DataSet(r1=r1, r2=r2, u=cols["u"], y=cols["y"])
+
+
+def _numeric_column(col: pd.Series, label: str, name: str) -> np.ndarray:
+    values = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=float)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        i = int(bad[0])
+        cell = col.iloc[i]
+        what = "an empty cell" if cell.strip() == "" else f"{cell.strip()[:30]!r}"
+        more = f" (and {bad.size - 1} more)" if bad.size > 1 else ""
+        raise DataError(f"{name}: line {i + 2} (data row {i + 1}), column {label}: {what} is "
+                        f"not a finite number{more}")
+    return values
+
+
+def data_frame(data: DataSet, alpha: np.ndarray | None = None,
+               beta: np.ndarray | None = None) -> pd.DataFrame:
+    """The export table ``t, r1, r2, u, y[, alpha, beta]``."""
+    return data.to_frame(alpha, beta)
+
+
+def write_data_csv(data: DataSet, path_or_buf: Any = None, alpha: np.ndarray | None = None,
+                   beta: np.ndarray | None = None) -> str | None:
+    """Write a data CSV (returns the text when ``path_or_buf`` is None)."""
+    return data_frame(data, alpha, beta).to_csv(path_or_buf, index=False, float_format="%.17g")
+
+
+def history_frame(result: IdentificationResult) -> pd.DataFrame:
+    """The iteration history table ``iteration, <parameters>, cost``."""
+    return result.to_frame()
+
+
+def write_history_csv(result: IdentificationResult, path_or_buf: Any = None) -> str | None:
+    """Write the iteration history CSV (returns the text when ``path_or_buf`` is None)."""
+    return history_frame(result).to_csv(path_or_buf, index=False, float_format="%.17g")

@@ -1,0 +1,200 @@
+"""Model structures P(θ) = B(z)/A(z) ∘ φ and true plants of the same family.
+
+The paper's model (6.10) is ``P(θ) = b̂/(z + â) ∘ backlash(ŵ)`` with
+θ = [â, b̂, ŵ]. The family here has a strictly proper linear part with ``na``
+poles and ``nb`` numerator coefficients,
+
+    B(z)/A(z) = (b1 z^(na-1) + ... + b_nb z^(na-nb)) / (z^na + a1 z^(na-1) + ... + a_na),
+
+after a nonlinearity φ that is a backlash (width ``w``), a dead-zone (width
+``w``), a saturation (level ``c``) or none. θ is ordered ``[a1..a_na, b1..b_nb,
+nonlinearity parameter]``; the first-order model keeps the paper's names
+``a, b, w``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import _validate, kernels
+from .errors import HansenError
+from .lti import STABILITY_RADIUS, TransferFunction
+
+__all__ = ["NONLINEARITIES", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT"]
+
+NONLINEARITIES = ("backlash", "deadzone", "saturation", "none")
+_NL_CODE = {"none": kernels.NL_NONE, "backlash": kernels.NL_BACKLASH,
+            "deadzone": kernels.NL_DEADZONE, "saturation": kernels.NL_SATURATION}
+_NL_PARAM = {"backlash": "w", "deadzone": "w", "saturation": "c", "none": None}
+
+
+@dataclass(frozen=True)
+class ModelStructure:
+    """The shape of P(θ): orders of the linear part and the kind of nonlinearity.
+
+    Parameters
+    ----------
+    na : int
+        Number of poles (``>= 1``).
+    nb : int
+        Number of numerator coefficients, ``1 <= nb <= na`` (strictly proper).
+    nonlinearity : {"backlash", "deadzone", "saturation", "none"}
+        Backlash (6.2)-(6.3) and dead-zone have a width ``w >= 0``, saturation a
+        level ``c > 0``.
+    """
+
+    na: int = 1
+    nb: int = 1
+    nonlinearity: str = "backlash"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "na", _validate.integer("na", self.na, lo=1, hi=10))
+        object.__setattr__(self, "nb", _validate.integer("nb", self.nb, lo=1, hi=self.na))
+        _validate.choice("nonlinearity", self.nonlinearity, NONLINEARITIES)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        if self.na == 1 and self.nb == 1:
+            lin = ("a", "b")
+        else:
+            lin = tuple(f"a{k}" for k in range(1, self.na + 1)) + tuple(
+                f"b{k}" for k in range(1, self.nb + 1))
+        nl = _NL_PARAM[self.nonlinearity]
+        return lin + ((nl,) if nl else ())
+
+    @property
+    def n_params(self) -> int:
+        return len(self.param_names)
+
+    @property
+    def nl_code(self) -> int:
+        return _NL_CODE[self.nonlinearity]
+
+    @property
+    def nl_index(self) -> int | None:
+        """Index of the nonlinearity parameter in θ (None for a linear model)."""
+        return self.na + self.nb if _NL_PARAM[self.nonlinearity] else None
+
+    def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(a, b, nonlinearity parameter)`` from θ (the parameter is 0 for "none")."""
+        theta = np.asarray(theta, dtype=float)
+        a = np.ascontiguousarray(theta[: self.na])
+        b = np.ascontiguousarray(theta[self.na: self.na + self.nb])
+        par = float(theta[self.na + self.nb]) if self.nl_index is not None else 0.0
+        return a, b, par
+
+    def linear_part(self, theta: Any) -> TransferFunction:
+        """B(z)/A(z) as a :class:`TransferFunction`."""
+        a, b, _ = self.split(theta)
+        num = np.concatenate([b, np.zeros(self.na - self.nb)])
+        return TransferFunction(tuple(num), (1.0, *a), "P(θ) linear part")
+
+    def initial_edge(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """Centred initial backlash edge ``s_0 = w/2`` (so ``p_0 = 0``) and its derivative."""
+        ds0 = np.zeros(self.n_params)
+        if self.nonlinearity != "backlash":
+            return 0.0, ds0
+        ds0[self.nl_index] = 0.5
+        return 0.5 * float(theta[self.nl_index]), ds0
+
+    def theta(self, values: Any, name: str = "theta") -> np.ndarray:
+        """Validate a parameter vector (length, finite, nonlinearity parameter in range).
+
+        A mapping ``{name: value}`` is accepted as well as a sequence in θ order.
+        """
+        if isinstance(values, dict):
+            missing = [k for k in self.param_names if k not in values]
+            if missing:
+                raise HansenError(f"`{name}` lacks parameter(s) {', '.join(missing)} "
+                                  f"(expected {', '.join(self.param_names)})")
+            values = [values[k] for k in self.param_names]
+        if isinstance(values, (str, bytes)):
+            raise HansenError(f"`{name}` must be a list of {self.n_params} numbers")
+        try:
+            seq = list(values)
+        except TypeError:
+            raise HansenError(f"`{name}` must be a list of {self.n_params} numbers "
+                              f"({', '.join(self.param_names)}), got {values!r}") from None
+        if len(seq) != self.n_params:
+            raise HansenError(f"`{name}` must have {self.n_params} values "
+                              f"({', '.join(self.param_names)}), got {len(seq)}")
+        out = np.array([_validate.real(f"{name}.{k}", v) for k, v in zip(self.param_names, seq)])
+        i = self.nl_index
+        if i is not None:
+            label = f"{name}.{self.param_names[i]}"
+            if self.nonlinearity == "saturation":
+                _validate.real(label, out[i], lo=0.0, lo_open=True)
+            else:
+                _validate.real(label, out[i], lo=0.0)
+        return out
+
+    def infeasibility(self, theta: np.ndarray) -> str | None:
+        """Why θ is outside the model set (None if inside): parameter bound or unstable A."""
+        i = self.nl_index
+        if i is not None:
+            if self.nonlinearity == "saturation" and not theta[i] > 0:
+                return f"saturation level {self.param_names[i]} must be > 0"
+            if theta[i] < 0:
+                return f"{self.param_names[i]} must be >= 0"
+        radius = _poly_radius(np.concatenate([[1.0], theta[: self.na]]))
+        if not radius < STABILITY_RADIUS:
+            return f"the model's linear part is unstable (pole radius {radius:.4g})"
+        return None
+
+    def lower_bounds(self) -> np.ndarray:
+        """Box bounds of θ used to project a step (−inf except the nonlinearity parameter)."""
+        lo = np.full(self.n_params, -np.inf)
+        if self.nl_index is not None:
+            lo[self.nl_index] = 0.0 if self.nonlinearity != "saturation" else 1e-12
+        return lo
+
+    def describe(self, theta: Any) -> str:
+        lin = self.linear_part(theta)
+        if self.nl_index is None:
+            return str(lin)
+        return f"{lin} ∘ {self.nonlinearity}({self.param_names[-1]}={theta[self.nl_index]:g})"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"na": self.na, "nb": self.nb, "nonlinearity": self.nonlinearity}
+
+
+def _poly_radius(den: np.ndarray) -> float:
+    if den.size <= 1:
+        return 0.0
+    return float(np.max(np.abs(np.roots(den))))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A true plant of the model family, for simulation: structure and parameters.
+
+    ``Plant()`` is the paper's plant (6.1): a = 0.2, b = 0.5, w = 0.1.
+    """
+
+    structure: ModelStructure = field(default_factory=ModelStructure)
+    theta: tuple[float, ...] = (0.2, 0.5, 0.1)
+
+    def __post_init__(self) -> None:
+        th = self.structure.theta(self.theta, "plant")
+        reason = self.structure.infeasibility(th)
+        if reason:
+            raise HansenError(f"`plant`: {reason}")
+        object.__setattr__(self, "theta", tuple(float(v) for v in th))
+
+    @classmethod
+    def first_order(cls, a: float, b: float, w: float,
+                    nonlinearity: str = "backlash") -> "Plant":
+        """``b/(z+a) ∘ φ(w)``, the family of the paper's example."""
+        s = ModelStructure(1, 1, nonlinearity)
+        theta = (a, b) if s.nl_index is None else (a, b, w)
+        return cls(s, theta)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(zip(self.structure.param_names, self.theta))
+
+
+PAPER_MODEL = ModelStructure()
+PAPER_PLANT = Plant()

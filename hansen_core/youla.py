@@ -1,0 +1,102 @@
+"""α and β from data, and the model-based predictor β(θ) with its gradient ψ.
+
+With ``C = V_l^{-1} U_l`` and ``P0 = D_l^{-1} N_l``, the measured signals give
+``α = U_l r1 + V_l r2`` (6.8) and ``β = −N_l u + D_l y`` (4.2), (6.9); in the
+noise-free case ``β = R α`` with R the Youla–Kučera parameter (4.1). R is
+parametrized by a plant model P(θ) (5.2):
+
+    β(θ) = D_l P(θ) z − N_l z,          (5.3)
+    V_l z = α − U_l P(θ) z,             (5.4)
+
+all at rest at t = 0; ψ = ∂β(θ)/∂θ follows from the sensitivity equations
+(5.5)-(5.6), computed in the same sample loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate
+from .experiment import DataSet
+from .factors import CoprimeFactors
+from .loop import GRADIENTS, LureLoop
+from .model import ModelStructure
+
+__all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
+
+
+def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.ndarray]:
+    """``α = U_l r1 + V_l r2`` (6.8) and ``β = D_l y − N_l u`` (4.2), (6.9).
+
+    Both filters start at rest. Since ``C`` is linear, ``α = V_l u + U_l y`` too,
+    with or without noise.
+    """
+    alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
+    beta = factors.D_l.filter(data.y) - factors.N_l.filter(data.u)
+    return alpha, beta
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """β(θ) and what produced it.
+
+    Attributes
+    ----------
+    beta : β(θ) (5.3).  z : model input (5.4).  y : model output P(θ) z.
+    psi : (N, n_theta) gradient ∂β(θ)/∂θ (5.5), or None.
+    mode : backlash mode of the model per sample (0 = stuck).
+    diverged_at : sample where the model loop blew up, or None.
+    """
+
+    beta: np.ndarray
+    z: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray | None
+    mode: np.ndarray
+    diverged_at: int | None
+
+
+class HansenPredictor:
+    """The predictor (5.2)-(5.4) and its gradient (5.5)-(5.6) for one data set.
+
+    Parameters
+    ----------
+    alpha : (N,) array
+        α from :func:`alpha_beta`.
+    factors : CoprimeFactors
+    structure : ModelStructure
+        The model family of P(θ); default the paper's (6.10).
+    gradient : {"exact", "paper"}
+        ``exact`` carries the backlash edge derivative through stuck samples (the true
+        derivative almost everywhere); ``paper`` is the memoryless (6.11).
+
+    Notes
+    -----
+    The loop ``V_l z = α − U_l y`` is run as ``d z = X α − c y`` with ``c/d = C``
+    (:meth:`CoprimeFactors.loop_polynomials`), so ``X α`` is filtered once outside
+    the sample loop and the controller's poles stay inside the stable model loop.
+    Then ``β(θ) = D_l y − N_l z`` and ``ψ = D_l ∂y − N_l ∂z`` are filtered over whole
+    arrays.
+    """
+
+    def __init__(self, alpha: np.ndarray, factors: CoprimeFactors,
+                 structure: ModelStructure | None = None, gradient: str = "exact") -> None:
+        _validate.choice("gradient", gradient, GRADIENTS)
+        self.structure = structure or ModelStructure()
+        self.factors = factors
+        c, d, X = factors.loop_polynomials()
+        self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient)
+
+    def __call__(self, theta: np.ndarray, jacobian: bool = True) -> Prediction:
+        out = self._loop(theta, jacobian=jacobian)
+        if out.diverged_at is not None:
+            return Prediction(np.full_like(out.y, np.nan), out.z, out.y, None, out.mode,
+                              out.diverged_at)
+        f = self.factors
+        beta = f.D_l.filter(out.y) - f.N_l.filter(out.z)
+        psi = None
+        if jacobian:
+            psi = f.D_l.filter(out.dy, axis=0) - f.N_l.filter(out.dz, axis=0)
+        return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
