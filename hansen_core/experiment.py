@@ -118,25 +118,11 @@ class ExperimentSettings:
         _require_stabilizing(characteristic_polynomial(self.controller, lin), self.controller,
                              lin, "the plant's linear part")
 
-    @property
-    def snr_db(self) -> float:
-        """Predicted SNR in dB, ``10 log10(rms(y)² / var(v))``, from a noise-free run."""
-        if self.sigma2 == 0.0:
-            return float("inf")
-        clean = simulate(_replace(self, sigma2=0.0))
-        var_v = self.sigma2 * float(np.sum(self.noise.impulse(4096) ** 2))
-        return float(10 * np.log10(np.mean(clean.y ** 2) / var_v))
-
     def to_dict(self) -> dict[str, Any]:
         return {"plant": {"structure": self.plant.structure.to_dict(), "theta": self.plant.as_dict()},
                 "sigma2": self.sigma2, "n": self.n, "seed": self.seed, "r_std": self.r_std,
                 "r_pole": self.r_pole, "r1_share": self.r1_share,
                 "controller": self.controller.to_dict(), "noise": self.noise.to_dict()}
-
-
-def _replace(settings: ExperimentSettings, **changes: Any) -> ExperimentSettings:
-    from dataclasses import replace
-    return replace(settings, **changes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,6 +142,16 @@ class ExperimentData(DataSet):
     v: np.ndarray = field(default_factory=lambda: np.zeros(0))
     p: np.ndarray = field(default_factory=lambda: np.zeros(0))
     mode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+
+    @property
+    def snr_db(self) -> float:
+        """SNR in dB: ``10 log10(mean((y − v)²) / var(v))`` with the stationary variance
+        ``var(v) = σ² Σ h_k²`` of ``v = H e``; inf without noise."""
+        s = self.settings
+        if s.sigma2 == 0.0:
+            return float("inf")
+        var_v = s.sigma2 * float(np.sum(s.noise.impulse(4096) ** 2))
+        return float(10 * np.log10(np.mean((self.y - self.v) ** 2) / var_v))
 
     def truth_frame(self) -> pd.DataFrame:
         """All signals, measurable and not: ``t, r, r1, r2, u, y, v, p``."""

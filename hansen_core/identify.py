@@ -31,7 +31,7 @@ from .model import ModelStructure
 from .youla import HansenPredictor, alpha_beta
 
 __all__ = ["Residual", "HansenProblem", "DirectProblem", "IterationRecord",
-           "IdentificationResult", "gauss_newton", "identify", "STATUS_MESSAGES",
+           "IdentificationResult", "gauss_newton", "identify", "result_from_history", "STATUS_MESSAGES",
            "PAPER_THETA0"]
 
 PAPER_THETA0 = (0.1, 0.4, 0.0)
@@ -319,13 +319,14 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
             theta, cost = cand, new_cost
             record = IterationRecord(it, tuple(theta), cost, gamma, h, singular)
             history.append(record)
+            stop_requested = callback is not None and bool(callback(record))
             if cost == 0.0:
                 status = "zero_cost"
                 break
             if delta <= scale:
                 status = "converged"
                 break
-            if callback is not None and callback(record):
+            if stop_requested:
                 status = "stopped"
                 break
     message = STATUS_MESSAGES[status]
@@ -339,6 +340,26 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         status=status, message=message, success=status in ("converged", "zero_cost"),
         n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
         std_errors=_std_errors(res, free, cost))
+
+
+def result_from_history(param_names: Sequence[str], history: Sequence[IterationRecord], *,
+                        status: str = "stopped", fixed: Sequence[str] = (),
+                        nfev: int = 0) -> IdentificationResult:
+    """The result of a run that was interrupted (e.g. a dashboard run stopped mid-way).
+
+    The estimate is the last iterate, which has the lowest cost (costs never increase).
+    """
+    if not history:
+        raise HansenError("`history` must contain at least the initial iterate")
+    last = history[-1]
+    msg = STATUS_MESSAGES[status]
+    if status == "stopped":
+        msg += f" after {len(history) - 1} iteration(s)"
+    return IdentificationResult(
+        theta=np.array(last.theta), param_names=tuple(param_names), cost=last.cost,
+        history=tuple(history), status=status, message=msg, success=False,
+        n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
+        std_errors=np.full(len(param_names), np.nan))
 
 
 def _std_errors(res: Residual, free: np.ndarray, cost: float) -> np.ndarray:

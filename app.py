@@ -1,0 +1,33 @@
+"""Hansen scheme dashboard: the router and the common frame.
+
+Run with ``streamlit run app.py --server.address 127.0.0.1``.
+"""
+
+import streamlit as st
+
+from hansen_app import state
+from hansen_app.compute import warm_up
+from hansen_app.sidebar import summary
+
+st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
+                   layout="wide")
+state.init()
+
+PAGES = {
+    "Learn": [st.Page("pages/overview.py", title="Overview", icon=":material/school:", default=True)],
+    "Identify": [
+        st.Page("pages/experiment.py", title="Experiment", icon=":material/tune:"),
+        st.Page("pages/identification.py", title="Identification", icon=":material/query_stats:"),
+    ],
+}
+page = st.navigation(PAGES)
+
+with st.sidebar:
+    st.markdown(f"**You are on:** {page.title}")
+    summary()
+    for problem in st.session_state.get(state.URL_PROBLEMS, []):
+        st.warning(problem)
+
+warm_up()
+page.run()
+state.sync_url()

@@ -1,0 +1,78 @@
+"""Core calls of the dashboard, cached with ``st.cache_data`` where they are pure."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import streamlit as st
+
+from hansen_core import CoprimeFactors, ExperimentData, alpha_beta, simulate
+from hansen_core.identify import HansenProblem, IdentificationResult, gauss_newton
+from hansen_core.model import ModelStructure
+
+from . import spec as S
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """An experiment ready for identification: data, factors, α, β and the SNR."""
+
+    data: ExperimentData
+    factors: CoprimeFactors
+    alpha: np.ndarray
+    beta: np.ndarray
+    snr_db: float
+    key: str
+
+    @property
+    def truth(self) -> dict[str, float]:
+        return self.data.settings.plant.as_dict()
+
+
+def experiment_key(spec: Mapping[str, Any]) -> str:
+    return S.spec_json(spec, S.EXPERIMENT_KEYS)
+
+
+def prepare(spec: Mapping[str, Any]) -> Prepared:
+    """Validate the experiment part of a spec, simulate, factor and compute α, β (cached)."""
+    return _prepare(experiment_key(spec))
+
+
+@st.cache_data(max_entries=32, show_spinner="Simulating the closed loop …")
+def _prepare(key: str) -> Prepared:
+    spec = json.loads(key)
+    settings = S.experiment_settings(spec)
+    factors = S.factors(spec)
+    data = simulate(settings)
+    alpha, beta = alpha_beta(data, factors)
+    return Prepared(data, factors, alpha, beta, data.snr_db, key)
+
+
+def problem(prepared: Prepared, gradient: str) -> HansenProblem:
+    return HansenProblem(prepared.data, prepared.factors, ModelStructure(), gradient)
+
+
+@st.cache_data(max_entries=16, show_spinner=False)
+def identify_cached(exp_key: str, ident_key: str) -> IdentificationResult:
+    """A whole identification without live display (the overview's one-click example)."""
+    spec = {**json.loads(exp_key), **json.loads(ident_key)}
+    prep = _prepare(exp_key)
+    return gauss_newton(problem(prep, spec["gradient"]), S.theta0(spec), **S.ident_options(spec))
+
+
+def final_prediction(prepared: Prepared, result: IdentificationResult, gradient: str):
+    """β(θ̂) and ε at the estimate, for the result plots."""
+    prob = problem(prepared, gradient)
+    res = prob.residual(result.theta, jacobian=False)
+    return prepared.beta - res.eps, res.eps
+
+
+@st.cache_resource(show_spinner="Compiling the sample loop (first start only, a few seconds) …")
+def warm_up() -> bool:
+    """Compile the numba kernel, or load it from the on-disk cache, once per process."""
+    from hansen_core.kernels import warm_up as _warm
+    _warm()
+    return True

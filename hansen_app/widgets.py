@@ -1,0 +1,29 @@
+"""Small page helpers shared by the dashboard's pages."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import streamlit as st
+
+
+def explain(markdown: str) -> None:
+    """The collapsed "What am I looking at?" box every page has."""
+    with st.expander("What am I looking at?", expanded=False, icon=":material/help:"):
+        st.markdown(markdown)
+
+
+def keep_last_good(name: str, value: Any, error: Exception | None) -> tuple[Any, bool]:
+    """Show ``error`` and fall back to the last good ``value`` stored under ``name``.
+
+    Returns the value to show and whether it is stale (from earlier settings).
+    """
+    key = f"_last_good_{name}"
+    if error is None:
+        st.session_state[key] = value
+        return value, False
+    st.error(f"{error}", icon=":material/error:")
+    old = st.session_state.get(key)
+    if old is not None:
+        st.info("Showing the last valid settings' results until the input above is fixed.")
+    return old, old is not None

@@ -1,0 +1,127 @@
+"""Experiment: the closed loop of Figure 1.1, its factors, and the signals α and β."""
+
+import json
+
+import numpy as np
+import streamlit as st
+
+from hansen_app import figures, state
+from hansen_app import spec as S
+from hansen_app.compute import prepare
+from hansen_app.widgets import explain, keep_last_good
+from hansen_core.errors import HansenError
+from hansen_core.io import write_data_csv
+
+st.title("Experiment")
+st.caption("Set up the closed loop u = r2 + C(r1 − y), y = P u + v (Figure 1.1) and look at "
+           "what it produces. Every value starts at the paper's example (section 6).")
+
+explain("""
+**The loop (Figure 1.1).** The plant is P = b/(z+a) ∘ backlash(w) (6.1)–(6.3): the input u
+first passes a backlash of width w — a gear with play: the output p only moves once u has
+pushed through the dead band — and then first-order dynamics. A controller C (here C = 1,
+(6.4)) closes the loop; the measurement noise v = H e is white Gaussian of variance σ².
+
+**Why α and β.** Under feedback u is correlated with the noise, so fitting P to (u, y)
+directly is biased. With left coprime factors C = V_l⁻¹U_l and P0 = D_l⁻¹N_l that satisfy
+the Bezout identity N_l U_l + D_l V_l = 1, the signals α = U_l r1 + V_l r2 (6.8) and
+β = −N_l u + D_l y (6.9) are related by β = R α (4.2) — an *open-loop* problem for the
+Youla–Kučera parameter R, whose input α depends on the references only.
+
+**The backlash plot** shows p against u: moving up, p = u − w/2; moving down, p = u + w/2;
+between the two lines the backlash is stuck and p stays constant — the hysteresis loop.
+""")
+
+spec = state.spec()
+left, mid, right, far = st.columns(4, gap="medium")
+with left:
+    st.subheader("Plant P (6.1)")
+    state.number(st, "a  (pole at z = −a)", "a", min_value=-0.999, max_value=0.999, step=0.05,
+                 format="%.4f", help="y_t = −a y_{t−1} + b p_{t−1}; |a| < 1 for a stable plant")
+    state.number(st, "b  (gain)", "b", min_value=-10.0, max_value=10.0, step=0.05, format="%.4f")
+    state.number(st, "w  (backlash width)", "w", min_value=0.0, max_value=5.0, step=0.01,
+                 format="%.4f", help="width of the dead band of the backlash (6.2)–(6.3); 0 = linear")
+with mid:
+    st.subheader("Noise v = H e")
+    state.number(st, "σ²  (variance of e)", "sigma2", min_value=0.0, max_value=1.0, step=1e-6,
+                 format="%.2e", help="paper: 0 and 5·10⁻⁶ (about 24 dB SNR)")
+    c1, c2 = st.columns(2)
+    state.text(c1, "H numerator", "h_num", help="coefficients in descending powers of z")
+    state.text(c2, "H denominator", "h_den", help="e.g. 1, -0.9 for H = z/(z − 0.9)")
+    snr_slot = st.empty()
+with right:
+    st.subheader("Reference and run")
+    state.number(st, "std of r", "r_std", min_value=1e-6, max_value=100.0, step=0.01, format="%.4f",
+                 help="r white Gaussian, r1 = r2 = r/2 (6.4); 0.1 gives rms(y) ≈ 0.04 as in the paper")
+    state.number(st, "low-pass pole of r (0 = white)", "r_pole", min_value=0.0, max_value=0.99,
+                 step=0.05, format="%.2f", help="r filtered by √(1−ρ²)/(1 − ρ z⁻¹), variance kept")
+    c1, c2 = st.columns(2)
+    state.number(c1, "N (samples)", "n", min_value=10, max_value=2_000_000, step=500)
+    state.number(c2, "seed", "seed", min_value=0, max_value=2**31 - 1, step=1)
+with far:
+    st.subheader("Controller and factors")
+    c1, c2 = st.columns(2)
+    state.text(c1, "C numerator", "c_num")
+    state.text(c2, "C denominator", "c_den")
+    mode = state.choice(st, "Coprime factors", "factors", ("computed", "explicit"), horizontal=True,
+                        format_func={"computed": "from C and P0", "explicit": "enter N_l, D_l, U_l, V_l"}.get)
+    if mode == "computed":
+        c1, c2 = st.columns(2)
+        state.text(c1, "P0 numerator", "p0_num")
+        state.text(c2, "P0 denominator", "p0_den")
+    else:
+        for pre, name in (("nl", "N_l"), ("dl", "D_l"), ("ul", "U_l"), ("vl", "V_l")):
+            c1, c2 = st.columns(2)
+            state.text(c1, f"{name} numerator", f"{pre}_num")
+            state.text(c2, f"{name} denominator", f"{pre}_den")
+    st.button("Reset to the paper's example", on_click=state.reset, args=(S.EXPERIMENT_KEYS,),
+              key="reset_experiment")
+
+try:
+    prepared = prepare(spec)
+    error = None
+except HansenError as exc:
+    prepared, error = None, exc
+prepared, stale = keep_last_good("experiment", prepared, error)
+if prepared is None:
+    st.stop()
+
+data, f = prepared.data, prepared.factors
+snr_slot.metric("SNR", "∞ (noise free)" if not np.isfinite(prepared.snr_db) else f"{prepared.snr_db:.1f} dB",
+                help="10 log10(mean(y − v)² / var v)")
+
+st.divider()
+checks = st.columns(3)
+bez_ok = f.bezout_residual < 1e-8
+checks[0].metric("Bezout residual  max|N_l U_l + D_l V_l − 1|", f"{f.bezout_residual:.1e}",
+                 delta="pass" if bez_ok else "fail", delta_color="normal" if bez_ok else "inverse",
+                 delta_arrow="off")
+checks[1].metric("C stabilizes P0 and the plant", "yes", delta="pass", delta_arrow="off")
+checks[2].metric("backlash stuck", f"{np.mean(data.mode == 0):.0%} of samples",
+                 help="fraction of samples where the backlash output does not move")
+with st.expander("The factors (6.5)–(6.7)", expanded=False):
+    st.code(f.describe() + f"\n\nC  = V_l⁻¹ U_l = {f.controller}\nP0 = D_l⁻¹ N_l = {f.nominal}",
+            language=None)
+
+t = np.arange(data.n)
+tabs = st.tabs(["Signals r, u, y, v", "α and β", "Backlash p against u"])
+with tabs[0]:
+    st.plotly_chart(figures.signals(t, data.r, data.u, data.y, data.v if data.settings.sigma2 else None),
+                    key="fig_signals")
+with tabs[1]:
+    st.plotly_chart(figures.alpha_beta(t, prepared.alpha, prepared.beta), key="fig_alpha_beta")
+with tabs[2]:
+    st.plotly_chart(figures.backlash_loop(data.u, data.p, data.settings.plant.theta[2]),
+                    key="fig_backlash")
+
+st.subheader("Export")
+d1, d2 = st.columns(2)
+d1.download_button("Data CSV (t, r1, r2, u, y, alpha, beta)",
+                   write_data_csv(data, alpha=prepared.alpha, beta=prepared.beta),
+                   file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
+                   key="dl_data", icon=":material/download:")
+d2.download_button("Settings JSON", json.dumps(
+    {"experiment": {k: spec[k] for k in S.EXPERIMENT_KEYS}, "core": data.settings.to_dict(),
+     "factors": f.to_dict()}, indent=2),
+    file_name="hansen_experiment.json", mime="application/json", on_click="ignore",
+    key="dl_settings", icon=":material/download:")

@@ -1,0 +1,74 @@
+"""Overview: what the Hansen scheme does, and the paper's example in one click."""
+
+import numpy as np
+import streamlit as st
+
+from hansen_app import diagrams, figures
+from hansen_app import spec as S
+from hansen_app.compute import identify_cached, prepare
+
+st.title("Closed-loop identification with the Hansen scheme")
+st.markdown("""
+A nonlinear plant — a **backlash followed by first-order dynamics** — runs under feedback.
+Identifying it from (u, y) directly is biased, because feedback makes u depend on the noise.
+The **Hansen scheme** turns the closed-loop problem into an open-loop one: with coprime factors
+of the controller and of a nominal model it computes two signals α and β from the data, which
+are related by the **Youla–Kučera parameter** R, β = R α. R is parametrized through a model
+P(θ) of the plant, and θ = [â, b̂, ŵ] is fitted by Gauss–Newton.
+""")
+
+c1, c2 = st.columns(2)
+with c1:
+    st.markdown("**The closed loop (Figure 1.1)**")
+    st.graphviz_chart(diagrams.CLOSED_LOOP, width="stretch")
+with c2:
+    st.markdown("**Plant described through its Youla–Kučera parameter R (Figure 4.1)**")
+    st.graphviz_chart(diagrams.YOULA, width="stretch")
+
+st.markdown("**The key equations**")
+e1, e2, e3 = st.columns(3)
+with e1:
+    st.caption("Signals of R from the data (4.2), (6.8)")
+    st.latex(r"\alpha = U_l r_1 + V_l r_2,\qquad \beta = -N_l u + D_l y")
+with e2:
+    st.caption("The model-based predictor (5.2)")
+    st.latex(r"\beta(\theta) = \bigl(D_l P(\theta) - N_l\bigr)\bigl(V_l + U_l P(\theta)\bigr)^{-1}\alpha")
+with e3:
+    st.caption("Gauss–Newton step (5.9), (5.10)")
+    st.latex(r"\theta_{i+1} = \theta_i - \gamma\, H_i^{-1} V_N'(\theta_i),\quad "
+             r"H_i = \tfrac{1}{N}\textstyle\sum_t \psi_t\psi_t^{\mathsf T}")
+
+st.divider()
+st.subheader("The paper's example (section 6, Figure 6.1)")
+st.caption("a = 0.2, b = 0.5, w = 0.1, C = 1, P0 = 0.6/(z + 0.1), N = 2000, θ0 = [0.1, 0.4, 0]; "
+           "σ² = 0 and σ² = 5·10⁻⁶.")
+
+if st.button("Reproduce the paper's example", type="primary", key="reproduce",
+             icon=":material/play_arrow:"):
+    st.session_state["_overview_example"] = True
+
+if st.session_state.get("_overview_example"):
+    cols = st.columns(2)
+    rows = []
+    ident_key = S.spec_json(S.DEFAULTS, S.IDENT_KEYS)
+    for col, sigma2 in zip(cols, (0.0, 5e-6)):
+        spec = {**S.DEFAULTS, "sigma2": sigma2}
+        prep = prepare(spec)
+        from hansen_app.compute import experiment_key
+        result = identify_cached(experiment_key(spec), ident_key)
+        truth = prep.truth
+        col.plotly_chart(figures.convergence(result.to_frame(), result.param_names, truth,
+                                             title=f"σ² = {sigma2:g}" + (
+                                                 f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")),
+                         key=f"fig_example_{sigma2}")
+        for name, value in result.theta_dict().items():
+            rows.append({"σ²": sigma2, "parameter": name, "true": truth[name], "estimate": value,
+                         "error": value - truth[name]})
+        col.caption(f"{result.message}; {result.n_iter} iterations.")
+    st.dataframe(rows, hide_index=True, key="example_table",
+                 column_config={"estimate": st.column_config.NumberColumn(format="%.6f"),
+                                "error": st.column_config.NumberColumn(format="%.2e")})
+    st.markdown("Without noise the estimates converge to the true values; at σ² = 5·10⁻⁶ they are "
+                "close but not exact: *the accuracy of the final parameter estimates decreases with σ² "
+                "increasing*. Change the experiment on the **Experiment** page and run it on the "
+                "**Identification** page.")
