@@ -24,10 +24,10 @@ import pandas as pd
 from . import _validate
 from .errors import HansenError
 from .experiment import DataSet, MIN_SAMPLES, as_dataset
-from .factors import CoprimeFactors, characteristic_polynomial, coprime_factors
+from .factors import CoprimeFactors, coprime_factors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf
 from .loop import GRADIENTS, LureLoop
-from .model import ModelStructure
+from .model import ModelStructure, poly_radius
 from .youla import HansenPredictor, alpha_beta
 
 __all__ = ["Residual", "HansenProblem", "DirectProblem", "IterationRecord",
@@ -38,11 +38,15 @@ PAPER_THETA0 = (0.1, 0.4, 0.0)
 
 STATUS_MESSAGES = {
     "converged": "converged: the relative change of θ fell below the tolerance",
+    "ftol": "converged: the decrease of V_N fell below ftol · V_N (the noise floor is reached)",
     "zero_cost": "converged: the prediction error is zero",
     "max_iterations": "stopped: the iteration limit was reached before convergence",
     "stalled": "stalled: no step along the Gauss–Newton direction lowers V_N",
     "stopped": "stopped by the user",
 }
+
+
+_SUCCESS = ("converged", "ftol", "zero_cost")
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,14 @@ class Problem(Protocol):
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual: ...
 
     def infeasibility(self, theta: np.ndarray) -> str | None: ...
+
+
+def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    if p.size < q.size:
+        p, q = q, p
+    out = p.copy()
+    out[p.size - q.size:] += q
+    return out
 
 
 def _check_filter(data_filter: Any) -> TransferFunction | None:
@@ -108,8 +120,10 @@ class HansenProblem:
         reason = self.structure.infeasibility(theta)
         if reason:
             return reason
-        chi = characteristic_polynomial(self._controller, self.structure.linear_part(theta))
-        radius = float(np.max(np.abs(np.roots(chi)))) if chi.size > 1 else 0.0
+        num, den = self.structure.linear_polynomials(theta)
+        nc, dc = self._controller.num, self._controller.den
+        chi = _poly_add(np.convolve(num, nc), np.convolve(den, dc))
+        radius = poly_radius(chi)
         if not radius < STABILITY_RADIUS:
             return f"C does not stabilize the model's linear part (pole radius {radius:.4g})"
         return None
@@ -132,11 +146,14 @@ class DirectProblem:
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
         out = self._loop(theta, jacobian)
-        filt = (lambda x: x) if self.data_filter is None else (
-            lambda x: self.data_filter.filter(x, axis=0))
         if out.diverged_at is not None:
             return Residual(np.full(self.data.n, np.nan), None, out.diverged_at)
-        return Residual(filt(self.data.y - out.y), filt(out.dy) if jacobian else None)
+        L = self.data_filter
+        eps = self.data.y - out.y
+        jac = None
+        if jacobian:  # the loop's work arrays are reused: the Jacobian must be a copy
+            jac = (out.dy.copy() if L is None else L.filter(out.dy, axis=-1)).T
+        return Residual(eps if L is None else L.filter(eps), jac)
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
         return self.structure.infeasibility(theta)
@@ -163,7 +180,7 @@ class IdentificationResult:
     theta : final estimate (the best θ found).  param_names : names in θ order.
     cost : V_N(theta) (5.7).  history : one :class:`IterationRecord` per iteration (0 = θ0).
     status : one of :data:`STATUS_MESSAGES`.  message : a sentence for people.
-    success : converged (``status`` is "converged" or "zero_cost").
+    success : converged (``status`` is "converged", "ftol" or "zero_cost").
     n_iter : Gauss–Newton steps taken.  nfev : predictor runs.
     fixed : names held at their initial value.
     std_errors : approximate standard errors ``sqrt(diag(λ̂ (ΣψψᵀT)⁻¹))`` of the free
@@ -232,7 +249,8 @@ def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: float = 1.0,
-                 tol: float = 1e-9, fixed: Sequence[str] = (), max_halvings: int = 30,
+                 tol: float = 1e-9, ftol: float = 1e-8, fixed: Sequence[str] = (),
+                 max_halvings: int = 30,
                  callback: Callable[[IterationRecord], bool | None] | None = None,
                  ) -> IdentificationResult:
     """Minimize V_N (5.7) by damped Gauss–Newton steps (5.9)-(5.10).
@@ -248,6 +266,11 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         Step size γ in (0, 1] of (5.9).
     tol : float
         Stop when ``‖Δθ‖∞ <= tol (‖θ‖∞ + tol)``.
+    ftol : float
+        Stop when the decrease of V_N that the full Gauss–Newton step predicts,
+        ``½ dᵀ H d``, or the decrease an accepted step achieved, is at most
+        ``ftol · V_N``: with noise V_N has reached its floor, and smaller steps only
+        chase rounding and the kinks that backlash mode switches put into V_N.
     fixed : names of parameters held at their value in ``theta0``.
     max_halvings : how often a step may be halved before the run is declared stalled.
     callback : called with each :class:`IterationRecord` (iteration 0 included);
@@ -262,6 +285,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     iterations = _validate.integer("iterations", iterations, lo=1, hi=100_000)
     step = _validate.real("step", step, lo=0.0, hi=1.0, lo_open=True)
     tol = _validate.real("tol", tol, lo=0.0)
+    ftol = _validate.real("ftol", ftol, lo=0.0)
     max_halvings = _validate.integer("max_halvings", max_halvings, lo=0, hi=200)
     if isinstance(fixed, str):
         fixed = (fixed,)
@@ -295,6 +319,9 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         for it in range(1, iterations + 1):
             d, H, singular = _gn_direction(res.jac[:, free], res.eps)
             any_singular |= singular
+            if 0.5 * float(d @ (H @ d)) <= ftol * cost:
+                status = "ftol"
+                break
             gamma = step
             accepted = None
             for h in range(max_halvings + 1):
@@ -316,6 +343,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
                 break
             cand, res, new_cost, h = accepted
             delta = np.max(np.abs(cand - theta))
+            flat = cost - new_cost <= ftol * cost
             theta, cost = cand, new_cost
             record = IterationRecord(it, tuple(theta), cost, gamma, h, singular)
             history.append(record)
@@ -325,6 +353,9 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
                 break
             if delta <= scale:
                 status = "converged"
+                break
+            if flat:
+                status = "ftol"
                 break
             if stop_requested:
                 status = "stopped"
@@ -337,7 +368,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         message += " (H was singular at some iteration: a minimum-norm step was used)"
     return IdentificationResult(
         theta=theta, param_names=st.param_names, cost=cost, history=tuple(history),
-        status=status, message=message, success=status in ("converged", "zero_cost"),
+        status=status, message=message, success=status in _SUCCESS,
         n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
         std_errors=_std_errors(res, free, cost))
 

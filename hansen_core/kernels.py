@@ -41,7 +41,7 @@ OK = -1
 @njit(cache=True, nogil=True)
 def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,
               z, p, y, dz, dp, dy, mode):  # pragma: no cover - compiled; py_func is tested
-    """Run the Lur'e loop and, when ``dz.shape[1] > 0``, its sensitivities.
+    """Run the Lur'e loop and, when ``dz.shape[0] > 0``, its sensitivities.
 
     Parameters
     ----------
@@ -67,8 +67,10 @@ def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,
         ``|z_t|`` above this (or a non-finite value) stops the loop as diverged.
     z, p, y : (N,) float arrays, written
         Loop signal (the plant or model input), nonlinearity output, linear output.
-    dz, dp, dy : (N, n_theta) float arrays, written
-        Their derivatives with respect to θ; ``n_theta = 0`` skips the sensitivities.
+    dz, dp, dy : (n_theta, N) float arrays, written
+        Their derivatives with respect to θ, one row per parameter (so that the
+        filters applied afterwards run over contiguous rows); ``n_theta = 0`` skips
+        the sensitivities.
     mode : (N,) int8 array, written
         +1 moving up / upper region, -1 moving down / lower region, 0 stuck / inside.
 
@@ -95,7 +97,7 @@ def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,
     na = a.shape[0]
     nb = b.shape[0]
     m = d.shape[0] - 1
-    nth = dz.shape[1]
+    nth = dz.shape[0]
     jn = na + nb  # index of the nonlinearity parameter in theta
     half = 0.5 * nl_par
     s = s0
@@ -130,81 +132,81 @@ def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,
             acc = 0.0
             for k in range(1, na + 1):
                 if t - k >= 0:
-                    acc -= a[k - 1] * dy[t - k, j]
+                    acc -= a[k - 1] * dy[j, t - k]
                     if j == k - 1:
                         acc -= y[t - k]
             for k in range(1, nb + 1):
                 if t - k >= 0:
-                    acc += b[k - 1] * dp[t - k, j]
+                    acc += b[k - 1] * dp[j, t - k]
                     if j == na + k - 1:
                         acc += p[t - k]
-            dy[t, j] = acc
+            dy[j, t] = acc
             acc = 0.0
             for k in range(m + 1):
                 if t - k >= 0:
-                    acc -= c[k] * dy[t - k, j]
+                    acc -= c[k] * dy[j, t - k]
             for k in range(1, m + 1):
                 if t - k >= 0:
-                    acc -= d[k] * dz[t - k, j]
-            dz[t, j] = acc / d0
+                    acc -= d[k] * dz[j, t - k]
+            dz[j, t] = acc / d0
         # the nonlinearity and its sensitivities
         if nl_kind == NL_BACKLASH:
             if zt > s:
                 s = zt
                 mode[t] = 1
                 for j in range(nth):
-                    ds[j] = dz[t, j]
+                    ds[j] = dz[j, t]
             elif zt < s - nl_par:
                 s = zt + nl_par
                 mode[t] = -1
                 for j in range(nth):
-                    ds[j] = dz[t, j] + (1.0 if j == jn else 0.0)
+                    ds[j] = dz[j, t] + (1.0 if j == jn else 0.0)
             else:
                 mode[t] = 0
             p[t] = s - half
             for j in range(nth):
                 ew = 0.5 if j == jn else 0.0
                 if mode[t] == 0 and grad_mode == GRAD_PAPER:
-                    dp[t, j] = 0.0
+                    dp[j, t] = 0.0
                 else:
-                    dp[t, j] = ds[j] - ew
+                    dp[j, t] = ds[j] - ew
         elif nl_kind == NL_DEADZONE:
             if zt > half:
                 p[t] = zt - half
                 mode[t] = 1
                 for j in range(nth):
-                    dp[t, j] = dz[t, j] - (0.5 if j == jn else 0.0)
+                    dp[j, t] = dz[j, t] - (0.5 if j == jn else 0.0)
             elif zt < -half:
                 p[t] = zt + half
                 mode[t] = -1
                 for j in range(nth):
-                    dp[t, j] = dz[t, j] + (0.5 if j == jn else 0.0)
+                    dp[j, t] = dz[j, t] + (0.5 if j == jn else 0.0)
             else:
                 p[t] = 0.0
                 mode[t] = 0
                 for j in range(nth):
-                    dp[t, j] = 0.0
+                    dp[j, t] = 0.0
         elif nl_kind == NL_SATURATION:
             if zt > nl_par:
                 p[t] = nl_par
                 mode[t] = 1
                 for j in range(nth):
-                    dp[t, j] = 1.0 if j == jn else 0.0
+                    dp[j, t] = 1.0 if j == jn else 0.0
             elif zt < -nl_par:
                 p[t] = -nl_par
                 mode[t] = -1
                 for j in range(nth):
-                    dp[t, j] = -1.0 if j == jn else 0.0
+                    dp[j, t] = -1.0 if j == jn else 0.0
             else:
                 p[t] = zt
                 mode[t] = 0
                 for j in range(nth):
-                    dp[t, j] = dz[t, j]
+                    dp[j, t] = dz[j, t]
         else:
             p[t] = zt
             mode[t] = 1
             for j in range(nth):
-                dp[t, j] = dz[t, j]
+                dp[j, t] = dz[j, t]
     return OK, s
 
 
@@ -214,5 +216,5 @@ def warm_up() -> None:
     x = np.zeros(n)
     one = np.ones(1)
     lure_loop(x, one * 0.1, one, one, one, NL_BACKLASH, 0.1, 0.05, np.zeros(3), GRAD_EXACT, 1e12,
-              np.empty(n), np.empty(n), np.empty(n), np.empty((n, 3)), np.empty((n, 3)),
-              np.empty((n, 3)), np.empty(n, np.int8))
+              np.empty(n), np.empty(n), np.empty(n), np.empty((3, n)), np.empty((3, n)),
+              np.empty((3, n)), np.empty(n, np.int8))

@@ -27,7 +27,7 @@ class LoopOutput:
     Attributes
     ----------
     z : loop signal (plant/model input), ``p`` : nonlinearity output, ``y`` : linear output.
-    dz, dy : (N, n_theta) sensitivities, or None when not requested.
+    dz, dy : (n_theta, N) sensitivities (one row per parameter), or None when not requested.
     mode : int8 array, +1/-1 moving up/down (or outside a dead band), 0 stuck/inside.
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
@@ -70,11 +70,11 @@ class LureLoop:
         self._y = np.empty(n)
         self._mode = np.empty(n, np.int8)
         self._sens: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._nosens = np.empty((n, 0))
+        self._nosens = np.empty((0, n))
 
     def _sensitivity_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._sens is None:
-            shape = (self.x.size, self.structure.n_params)
+            shape = (self.structure.n_params, self.x.size)
             self._sens = (np.empty(shape), np.empty(shape), np.empty(shape))
         return self._sens
 

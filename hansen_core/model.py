@@ -86,11 +86,15 @@ class ModelStructure:
         par = float(theta[self.na + self.nb]) if self.nl_index is not None else 0.0
         return a, b, par
 
+    def linear_polynomials(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator of B/A in descending powers of z (unvalidated, fast)."""
+        a, b, _ = self.split(theta)
+        return np.concatenate([b, np.zeros(self.na - self.nb)]), np.concatenate([[1.0], a])
+
     def linear_part(self, theta: Any) -> TransferFunction:
         """B(z)/A(z) as a :class:`TransferFunction`."""
-        a, b, _ = self.split(theta)
-        num = np.concatenate([b, np.zeros(self.na - self.nb)])
-        return TransferFunction(tuple(num), (1.0, *a), "P(θ) linear part")
+        num, den = self.linear_polynomials(np.asarray(theta, dtype=float))
+        return TransferFunction(tuple(num), tuple(den), "P(θ) linear part")
 
     def initial_edge(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """Centred initial backlash edge ``s_0 = w/2`` (so ``p_0 = 0``) and its derivative."""
@@ -139,7 +143,7 @@ class ModelStructure:
                 return f"saturation level {self.param_names[i]} must be > 0"
             if theta[i] < 0:
                 return f"{self.param_names[i]} must be >= 0"
-        radius = _poly_radius(np.concatenate([[1.0], theta[: self.na]]))
+        radius = poly_radius(np.concatenate([[1.0], theta[: self.na]]))
         if not radius < STABILITY_RADIUS:
             return f"the model's linear part is unstable (pole radius {radius:.4g})"
         return None
@@ -161,10 +165,13 @@ class ModelStructure:
         return {"na": self.na, "nb": self.nb, "nonlinearity": self.nonlinearity}
 
 
-def _poly_radius(den: np.ndarray) -> float:
-    if den.size <= 1:
+def poly_radius(poly: np.ndarray) -> float:
+    """Largest root magnitude of a polynomial (descending powers; leading coefficient != 0)."""
+    if poly.size <= 1:
         return 0.0
-    return float(np.max(np.abs(np.roots(den))))
+    if poly.size == 2:  # the paper's first-order case, on the hot path of the line search
+        return abs(float(poly[1]) / float(poly[0]))
+    return float(np.max(np.abs(np.roots(poly))))
 
 
 @dataclass(frozen=True)

@@ -98,5 +98,5 @@ class HansenPredictor:
         beta = f.D_l.filter(out.y) - f.N_l.filter(out.z)
         psi = None
         if jacobian:
-            psi = f.D_l.filter(out.dy, axis=0) - f.N_l.filter(out.dz, axis=0)
+            psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(out.dz, axis=-1)).T
         return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)

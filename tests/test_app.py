@@ -1,0 +1,185 @@
+"""The dashboard under streamlit.testing.v1.AppTest, started from the router app.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import streamlit as st
+from streamlit.testing.v1 import AppTest
+
+from hansen_core.identify import IterationRecord
+
+APP = str(Path(__file__).resolve().parent.parent / "app.py")
+PAGES = ("pages/overview.py", "pages/experiment.py", "pages/identification.py")
+TRUTH = np.array([0.2, 0.5, 0.1])
+
+
+@pytest.fixture(autouse=True)
+def _clear_caches():
+    st.cache_data.clear()
+    yield
+    st.cache_data.clear()
+
+
+@pytest.fixture
+def app() -> AppTest:
+    at = AppTest.from_file(APP, default_timeout=60).run()
+    assert not at.exception
+    return at
+
+
+def _errors(at: AppTest) -> list[str]:
+    return [e.value for e in at.error]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: Path(p).stem)
+def test_every_page_runs_with_defaults(app, page):
+    app.switch_page(page).run()
+    assert not app.exception
+    assert not _errors(app)
+
+
+def _run_identification(at: AppTest) -> AppTest:
+    at.switch_page("pages/identification.py").run()
+    at.slider(key="pause").set_value(0.0).run()
+    at.button(key="run").click().run()
+    assert not at.exception
+    return at
+
+
+def test_identification_with_defaults_converges_to_the_truth(app):
+    at = _run_identification(app)
+    result = at.session_state["_ident_result"]["result"]
+    assert result.status == "converged"
+    np.testing.assert_allclose(result.theta, TRUTH, atol=1e-8)
+    table = at.dataframe[0].value
+    np.testing.assert_allclose(table["estimate"].to_numpy(), TRUTH, atol=1e-8)
+    assert any("converged" in s.value for s in at.success)
+    assert at.get("plotly_chart"), "the convergence chart is drawn"
+
+
+def test_results_survive_a_page_change(app):
+    at = _run_identification(app)
+    at.switch_page("pages/overview.py").run()
+    at.switch_page("pages/identification.py").run()
+    assert not at.exception
+    np.testing.assert_allclose(at.dataframe[0].value["estimate"], TRUTH, atol=1e-8)
+
+
+def test_settings_survive_a_page_change(app):
+    app.switch_page("pages/experiment.py").run()
+    app.number_input(key="w_a").set_value(0.35).run()
+    app.switch_page("pages/identification.py").run()
+    app.switch_page("pages/experiment.py").run()
+    assert app.number_input(key="w_a").value == pytest.approx(0.35)
+    assert app.session_state["_spec"]["a"] == pytest.approx(0.35)
+
+
+def test_unstabilized_nominal_model_shows_an_error_and_keeps_the_last_results(app):
+    app.switch_page("pages/experiment.py").run()
+    assert app.get("plotly_chart")
+    app.text_input(key="w_p0_den").input("1, -3").run()
+    assert not app.exception
+    errors = _errors(app)
+    assert errors and "does not stabilize P0" in errors[0]
+    assert app.get("plotly_chart"), "the last good plots stay on screen"
+    assert any("last valid" in i.value for i in app.info)
+
+
+@pytest.mark.parametrize(("key", "text", "message"), [
+    ("w_c_num", "abc", "controller C numerator"),
+    ("w_h_den", "1, -1.5", "`H` must be stable"),
+    ("w_p0_num", "", "nominal model P0 numerator"),
+], ids=["non-numeric", "unstable-noise-filter", "empty"])
+def test_invalid_coefficients_name_the_problem(app, key, text, message):
+    app.switch_page("pages/experiment.py").run()
+    app.text_input(key=key).input(text).run()
+    assert not app.exception
+    assert any(message in e for e in _errors(app)), _errors(app)
+
+
+def test_identification_page_reports_an_invalid_experiment_without_exception(app):
+    app.switch_page("pages/experiment.py").run()
+    app.text_input(key="w_p0_den").input("1, -3").run()
+    app.switch_page("pages/identification.py").run()
+    assert not app.exception
+    assert any("does not stabilize" in e for e in _errors(app))
+
+
+def test_url_parameters_open_the_same_experiment():
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params["a"] = "0.3"
+    at.query_params["sigma2"] = "5e-06"
+    at.run()
+    at.switch_page("pages/experiment.py").run()
+    assert at.number_input(key="w_a").value == pytest.approx(0.3)
+    assert at.number_input(key="w_sigma2").value == pytest.approx(5e-6)
+
+
+def test_a_shared_link_reopens_the_same_settings(app):
+    """The URL a page writes (state.sync_url → spec.to_query) opens the same spec elsewhere.
+
+    AppTest does not expose what a script writes into st.query_params, so the link is
+    rebuilt with the same function the app uses; the browser tests check the real URL.
+    """
+    from hansen_app.spec import to_query
+    app.switch_page("pages/experiment.py").run()
+    app.number_input(key="w_w").set_value(0.2).run()
+    app.text_input(key="w_c_num").input("0.8").run()
+    link = to_query(app.session_state["_spec"])
+    assert link == {"w": "0.2", "c_num": "0.8"}
+    other = AppTest.from_file(APP, default_timeout=60)
+    other.query_params.update(link)
+    other.run()
+    other.switch_page("pages/experiment.py").run()
+    assert other.number_input(key="w_w").value == pytest.approx(0.2)
+    assert other.text_input(key="w_c_num").value == "0.8"
+
+
+def test_bad_url_parameter_is_reported_not_raised():
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params["a"] = "not-a-number"
+    at.run()
+    assert not at.exception
+    assert any("`a`" in w.value for w in at.warning)
+
+
+def test_an_interrupted_run_keeps_its_iterations(app):
+    """A run stopped by the Stop button or a page change leaves its records in session state."""
+    app.switch_page("pages/identification.py").run()
+    records = [IterationRecord(0, (0.1, 0.4, 0.0), 1e-4, 0.0, 0),
+               IterationRecord(1, (0.15, 0.45, 0.05), 1e-5, 1.0, 0)]
+    app.session_state["_ident_live"] = {"records": records, "exp_key": "x", "ident_key": "y",
+                                        "gradient": "exact", "fixed": (), "truth": dict(a=0.2, b=0.5, w=0.1)}
+    app.run()
+    assert not app.exception
+    result = app.session_state["_ident_result"]["result"]
+    assert result.status == "stopped" and result.n_iter == 1
+    assert any("stopped by the user after 1 iteration" in w.value for w in app.warning)
+
+
+def test_overview_reproduces_the_paper_example(app):
+    app.button(key="reproduce").click().run()
+    assert not app.exception
+    assert len(app.get("plotly_chart")) == 2
+    table = app.dataframe[0].value
+    clean = table[table["σ²"] == 0.0]
+    np.testing.assert_allclose(clean["estimate"], TRUTH, atol=1e-8)
+    noisy = table[table["σ²"] > 0]
+    assert np.all(np.abs(noisy["error"]) < 0.02) and np.any(np.abs(noisy["error"]) > 1e-6)
+
+
+def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatch):
+    import hansen_app.compute as compute
+    calls = []
+    real = compute.simulate
+    monkeypatch.setattr(compute, "simulate", lambda s: calls.append(s) or real(s))
+    app.switch_page("pages/identification.py").run()
+    n = len(calls)
+    app.slider(key="pause").set_value(0.5).run()
+    app.switch_page("pages/experiment.py").run()
+    assert len(calls) == n, "same experiment: served from st.cache_data"
+    app.number_input(key="w_seed").set_value(7).run()
+    assert len(calls) == n + 1
