@@ -19,6 +19,10 @@ PAGES = {
         st.Page("pages/experiment.py", title="Experiment", icon=":material/tune:"),
         st.Page("pages/identification.py", title="Identification", icon=":material/query_stats:"),
     ],
+    "Study": [
+        st.Page("pages/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),
+        st.Page("pages/compare.py", title="Compare methods", icon=":material/compare:"),
+    ],
 }
 page = st.navigation(PAGES)
 

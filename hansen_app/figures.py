@@ -121,3 +121,32 @@ def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.nd
     fig.add_trace(go.Scatter(x=t[sl], y=eps[sl], name="ε", line=dict(width=1, color="#7f7f7f")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
     return _layout(fig, 440)
+
+
+_METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#ff7f0e", "direct": "#d62728"}
+_METHOD_LABEL = {"hansen-exact": "Hansen, exact ψ", "hansen-paper": "Hansen, paper's ψ (6.11)",
+                 "direct": "direct method"}
+
+
+def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Sequence[str],
+                group: str = "level", title: str | None = None) -> go.Figure:
+    """Box plots with all points: each parameter's estimates per noise level and method.
+
+    ``group`` is the column on the x axis (a label per noise level); the truth is a dashed line.
+    """
+    fig = make_subplots(rows=1, cols=len(param_names), horizontal_spacing=0.07,
+                        subplot_titles=[f"{_HAT.get(p, p)}  (true {truth[p]:g})" for p in param_names])
+    seen = set()
+    for col, p in enumerate(param_names, start=1):
+        for method, g in runs.groupby("method", sort=False):
+            fig.add_trace(go.Box(x=g[group], y=g[p], name=_METHOD_LABEL.get(method, method),
+                                 legendgroup=method, showlegend=method not in seen, boxpoints="all",
+                                 jitter=0.4, pointpos=0, marker=dict(size=4, opacity=0.6),
+                                 line=dict(width=1.2), fillcolor="rgba(0,0,0,0)",
+                                 marker_color=_METHOD_COLOR.get(method)), 1, col)
+            seen.add(method)
+        fig.add_hline(y=truth[p], line=dict(dash="dash", color="#2ca02c", width=1.5), row=1, col=col)
+        fig.update_xaxes(title_text="noise level", row=1, col=col)
+    _layout(fig, 430, title)
+    fig.update_layout(boxmode="group", hovermode="closest")
+    return fig

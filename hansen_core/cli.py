@@ -1,4 +1,4 @@
-"""The command line: ``python -m hansen_core {simulate,identify} ...``.
+"""The command line: ``python -m hansen_core {simulate,identify,study} ...``.
 
 Bad input exits with code 2 and one line on stderr beginning ``error:``.
 """
@@ -9,6 +9,7 @@ import argparse
 import json
 import math
 import sys
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
@@ -20,6 +21,7 @@ from .identify import PAPER_THETA0, HansenProblem, gauss_newton
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import ModelStructure, Plant
+from .study import METHODS, StudySettings, run_study, sigma2_for_snr
 
 __all__ = ["main", "build_parser"]
 
@@ -78,6 +80,17 @@ def _experiment_options(p: argparse.ArgumentParser) -> None:
                    help="noise filter H denominator (stable); default 1")
 
 
+def _nominal_options(g) -> None:
+    g.add_argument("--nominal-num", type=_number("--nominal-num"), nargs="+", default=[0.6], metavar="P0",
+                   help="nominal model P0 numerator; default 0.6 (P0 = 0.6/(z+0.1), (6.6)-(6.7))")
+    g.add_argument("--nominal-den", type=_number("--nominal-den"), nargs="+", default=[1.0, 0.1],
+                   metavar="P0", help="nominal model P0 denominator; default 1 0.1")
+
+
+def _nominal(args: argparse.Namespace) -> TransferFunction:
+    return TransferFunction(tuple(args.nominal_num), tuple(args.nominal_den), "P0")
+
+
 def _settings(args: argparse.Namespace) -> ExperimentSettings:
     return ExperimentSettings(
         plant=Plant.first_order(args.a, args.b, args.w), sigma2=args.sigma2, n=args.n,
@@ -102,10 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "P(θ) = b̂/(z+â) ∘ backlash(ŵ) (6.10) by Gauss–Newton (5.7)-(5.10).")
     _experiment_options(ide)
     g = ide.add_argument_group("factors (6.5)-(6.7) and data")
-    g.add_argument("--nominal-num", type=_number("--nominal-num"), nargs="+", default=[0.6], metavar="P0",
-                   help="nominal model P0 numerator; default 0.6 (P0 = 0.6/(z+0.1), (6.6)-(6.7))")
-    g.add_argument("--nominal-den", type=_number("--nominal-den"), nargs="+", default=[1.0, 0.1],
-                   metavar="P0", help="nominal model P0 denominator; default 1 0.1")
+    _nominal_options(g)
     g.add_argument("--data", metavar="FILE.csv",
                    help="read r1, r2, u, y from this CSV instead of simulating")
     g.add_argument("--reference", choices=("r1r2", "r"), default="r1r2",
@@ -124,7 +134,61 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hold these parameters at their initial value (e.g. --fix w)")
     g.add_argument("--json", action="store_true", help="print one JSON object with theta, history, status")
     g.add_argument("--out", metavar="FILE", help="write the iteration history CSV (iteration, a, b, w, cost)")
+
+    stu = sub.add_parser("study", help="Monte Carlo: accuracy against σ², gradient variants, direct method",
+                         description="Run K realizations per noise level and identify each with the "
+                                     "chosen methods; print bias, std and RMSE per parameter.")
+    _experiment_options(stu)
+    g = stu.add_argument_group("study")
+    _nominal_options(g)
+    g.add_argument("--snr-db", type=_number("--snr-db"), nargs="+", metavar="DB",
+                   help="noise levels as SNRs in dB (of the noise-free output); replaces --sigma2")
+    g.add_argument("--runs", type=_count("--runs"), default=20, help="realizations K per level; default 20")
+    g.add_argument("--methods", nargs="+", choices=METHODS, default=["hansen-exact"], metavar="METHOD",
+                   help="any of hansen-exact, hansen-paper, direct; default hansen-exact")
+    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=list(PAPER_THETA0),
+                   metavar=("A", "B", "W"), help="initial θ[0] of every run (6.12); default 0.1 0.4 0")
+    g.add_argument("--iterations", type=_count("--iterations"), default=50, help="most Gauss–Newton steps")
+    g.add_argument("--jobs", type=_count("--jobs"), default=0,
+                   help="worker processes; 0 = all cores (default), 1 = serial in this process")
+    g.add_argument("--json", action="store_true",
+                   help='print {"summary": [{"method", "sigma2", "param", "mean", "std", "bias", "rmse"}, ...]}')
+    g.add_argument("--out", metavar="FILE.csv", help="write one row per run (settings, seed, estimates, status)")
+    # In a study --sigma2 takes a list, and --seed is the root of the realizations' SeedSequence.
+    for action in stu._actions:
+        if action.dest == "seed":
+            action.help = "root seed of the SeedSequence the K realizations are spawned from; default 0"
+        if action.dest == "sigma2":
+            action.nargs = "+"
+            action.default = [5e-6]
+            action.help = "noise variances σ² to sweep, e.g. 5e-6 5e-5 5e-4; default 5e-6"
     return parser
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    args_one = argparse.Namespace(**{**vars(args), "sigma2": 0.0})
+    base = _settings(args_one)
+    levels = sigma2_for_snr(base, args.snr_db) if args.snr_db else tuple(args.sigma2)
+    settings = StudySettings(base=base, sigma2=levels, runs=args.runs, methods=tuple(args.methods),
+                             nominal=_nominal(args), theta0=tuple(args.theta0), seed=args.seed,
+                             iterations=args.iterations)
+    jobs = args.jobs
+    if jobs < 0:
+        raise HansenError(f"`--jobs` must be >= 0, got {jobs}")
+    executor = ThreadPoolExecutor(1) if jobs == 1 else ProcessPoolExecutor(jobs or None)
+    with executor:
+        result = run_study(settings, executor)
+    if args.out:
+        _write(result.runs.to_csv(index=False, float_format="%.17g"), args.out)
+    if args.json:
+        cols = ["method", "sigma2", "snr_db", "param", "true", "mean", "std", "bias", "rmse", "n",
+                "n_converged"]
+        records = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                    for k, v in row.items()} for row in result.summary[cols].to_dict("records")]
+        sys.stdout.write(json.dumps({"summary": records}, default=_json_default) + "\n")
+    elif not args.out:
+        sys.stdout.write(result.summary.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
+    return 0
 
 
 def _write(text: str, path: str | None) -> None:
@@ -146,8 +210,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     factors = coprime_factors(
-        TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"),
-        TransferFunction(tuple(args.nominal_num), tuple(args.nominal_den), "P0"))
+        TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"), _nominal(args))
     if args.data:
         data = read_data_csv(args.data, reference=args.reference)
         truth = None
@@ -194,7 +257,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"simulate": _cmd_simulate, "identify": _cmd_identify}[args.command](args)
+        commands = {"simulate": _cmd_simulate, "identify": _cmd_identify, "study": _cmd_study}
+        return commands[args.command](args)
     except HansenError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

@@ -1,0 +1,237 @@
+"""Monte Carlo studies: accuracy against noise level, gradient variants, and the direct method.
+
+A study runs K realizations (independent seeds spawned from one
+:class:`numpy.random.SeedSequence`) for each noise level σ² and identifies every
+data set with each estimator:
+
+``hansen-exact``   the Hansen scheme with exact sensitivities (5.5)-(5.6);
+``hansen-paper``   the Hansen scheme with the paper's memoryless gradient (6.11);
+``direct``         the direct method: P(θ) fitted to (u, y) by output error, ignoring
+                   the feedback (biased when the noise is coloured under feedback).
+
+Realization k uses the same reference and the same standard-normal noise sequence at
+every σ² (common random numbers), so differences between levels and methods are not
+blurred by different draws. Work is spread over any :class:`concurrent.futures.Executor`
+(default: a process pool on the local cores); a Dask cluster's
+``Client(...).get_executor()`` works the same way.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from . import _validate
+from .errors import HansenError
+from .experiment import ExperimentSettings, simulate
+from .factors import PAPER_NOMINAL, CoprimeFactors, coprime_factors
+from .identify import PAPER_THETA0, DirectProblem, HansenProblem, gauss_newton
+from .lti import TransferFunction, as_tf
+from .model import ModelStructure
+
+__all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize"]
+
+METHODS = ("hansen-exact", "hansen-paper", "direct")
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """What a Monte Carlo study runs.
+
+    Parameters
+    ----------
+    base : ExperimentSettings
+        The experiment; its ``sigma2`` and ``seed`` are replaced per run.
+    sigma2 : sequence of float
+        Noise variances σ² to sweep (use :func:`sigma2_for_snr` for SNR levels in dB).
+    runs : int
+        Realizations K per level.
+    methods : sequence of str
+        Any of :data:`METHODS`.
+    nominal : TransferFunction
+        P0 for the coprime factors (with the experiment's controller).
+    structure : ModelStructure
+        The model P(θ); default the paper's (6.10).
+    theta0 : sequence of float
+        Initial θ of every run (paper (6.12)).
+    seed : int
+        Entropy of the root SeedSequence.
+    iterations, tol : Gauss–Newton options.
+    factors : CoprimeFactors, optional
+        Explicit factors for every run (their controller must be the experiment's);
+        default: computed from the experiment's controller and ``nominal``.
+    """
+
+    base: ExperimentSettings = field(default_factory=ExperimentSettings)
+    sigma2: tuple[float, ...] = (5e-6,)
+    runs: int = 20
+    methods: tuple[str, ...] = ("hansen-exact",)
+    nominal: TransferFunction = PAPER_NOMINAL
+    structure: ModelStructure = field(default_factory=ModelStructure)
+    theta0: tuple[float, ...] = PAPER_THETA0
+    seed: int = 0
+    iterations: int = 50
+    tol: float = 1e-9
+    factors: CoprimeFactors | None = None
+
+    def __post_init__(self) -> None:
+        levels = tuple(_validate.real("sigma2", s, lo=0.0) for s in np.atleast_1d(self.sigma2))
+        if not levels:
+            raise HansenError("`sigma2` needs at least one noise level")
+        object.__setattr__(self, "sigma2", levels)
+        object.__setattr__(self, "runs", _validate.integer("runs", self.runs, lo=1, hi=1_000_000))
+        methods = tuple(self.methods) if not isinstance(self.methods, str) else (self.methods,)
+        if not methods:
+            raise HansenError("`methods` needs at least one of " + ", ".join(METHODS))
+        for m in methods:
+            _validate.choice("methods", m, METHODS)
+        object.__setattr__(self, "methods", tuple(dict.fromkeys(methods)))
+        object.__setattr__(self, "nominal", as_tf(self.nominal, "P0").renamed("P0"))
+        object.__setattr__(self, "theta0", tuple(self.structure.theta(self.theta0, "theta0")))
+        object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
+        if self.factors is None:
+            coprime_factors(self.base.controller, self.nominal)  # refuse an unstabilizing pair now
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """One row per run (``runs``) and bias/std/RMSE per method, level and parameter (``summary``)."""
+
+    settings: StudySettings
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+
+
+def sigma2_for_snr(base: ExperimentSettings, snr_db: Sequence[float] | float) -> tuple[float, ...]:
+    """Noise variances that give the requested SNRs (dB) for the experiment ``base``.
+
+    The signal power is that of the noise-free output; ``var v = σ² Σ h_k²``.
+    """
+    clean = simulate(replace(base, sigma2=0.0))
+    power = float(np.mean(clean.y ** 2))
+    gain = float(np.sum(base.noise.impulse(4096) ** 2))
+    return tuple(power / (gain * 10 ** (_validate.real("snr_db", s) / 10))
+                 for s in np.atleast_1d(snr_db))
+
+
+def _run_seeds(settings: StudySettings) -> list[int]:
+    children = np.random.SeedSequence(settings.seed).spawn(settings.runs)
+    return [int(c.generate_state(1, np.uint32)[0]) for c in children]
+
+
+def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[str, Any]]:
+    """Simulate one realization at one noise level and identify it with every method."""
+    sigma2 = settings.sigma2[level]
+    exp = replace(settings.base, sigma2=sigma2, seed=seed)
+    data = simulate(exp)
+    factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
+    rows = []
+    for method in settings.methods:
+        if method == "direct":
+            problem = DirectProblem(data, settings.structure)
+        else:
+            problem = HansenProblem(data, factors, settings.structure, method.split("-")[1])
+        try:
+            res = gauss_newton(problem, settings.theta0, iterations=settings.iterations,
+                               tol=settings.tol)
+            est, cost, n_iter, status, ok = res.theta, res.cost, res.n_iter, res.status, res.success
+        except HansenError as exc:  # e.g. θ0 gives an unstable model loop for this method
+            est = np.full(settings.structure.n_params, np.nan)
+            cost, n_iter, status, ok = np.nan, 0, f"error: {exc}", False
+        row = {"method": method, "sigma2": sigma2, "snr_db": data.snr_db, "run": run, "seed": seed}
+        row.update(zip(settings.structure.param_names, map(float, est)))
+        row.update(cost=cost, n_iter=n_iter, status=status, success=ok)
+        rows.append(row)
+    return rows
+
+
+def _chunk(settings: StudySettings, tasks: list[tuple[int, int, int]]) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for level, run, seed in tasks:
+        out.extend(_one(settings, level, run, seed))
+    return out
+
+
+def summarize(runs: pd.DataFrame, truth: dict[str, float]) -> pd.DataFrame:
+    """Bias, standard deviation and RMSE of each parameter per method and noise level.
+
+    Runs that ended in an error (no estimate) are left out and counted in ``n_failed``.
+    """
+    rows = []
+    for (method, sigma2), g in runs.groupby(["method", "sigma2"], sort=False):
+        for param, true in truth.items():
+            est = g[param].to_numpy(dtype=float)
+            est = est[np.isfinite(est)]
+            err = est - true
+            rows.append({
+                "method": method, "sigma2": sigma2, "snr_db": float(g["snr_db"].mean()),
+                "param": param, "true": true,
+                "mean": float(np.mean(est)) if est.size else np.nan,
+                "std": float(np.std(est, ddof=1)) if est.size > 1 else np.nan,
+                "bias": float(np.mean(err)) if est.size else np.nan,
+                "rmse": float(np.sqrt(np.mean(err ** 2))) if est.size else np.nan,
+                "n": int(est.size), "n_converged": int(g["success"].sum()),
+                "n_failed": int(len(g) - est.size),
+            })
+    return pd.DataFrame(rows)
+
+
+def run_study(settings: StudySettings, executor: Executor | None = None, *,
+              progress: Callable[[int, int], Any] | None = None, chunksize: int | None = None,
+              ) -> StudyResult:
+    """Run a Monte Carlo study (see the module docstring).
+
+    Parameters
+    ----------
+    settings : StudySettings
+    executor : concurrent.futures.Executor, optional
+        Where the runs go. ``None``: a process pool on the local cores, created and shut
+        down here. Pass e.g. ``ThreadPoolExecutor(1)`` for serial runs in-process, or a
+        Dask ``Client(...).get_executor()`` for a cluster.
+    progress : callable(done, total), optional
+        Called after each finished chunk of realizations.
+    chunksize : int, optional
+        Realizations per task (default: about 4 tasks per worker).
+
+    Returns
+    -------
+    StudyResult
+        Rows are ordered by noise level, run and method whatever order the executor
+        finishes in, so serial and parallel studies give identical tables.
+    """
+    seeds = _run_seeds(settings)
+    tasks = [(lv, k, seeds[k]) for lv in range(len(settings.sigma2)) for k in range(settings.runs)]
+    own = executor is None
+    workers = os.cpu_count() or 1
+    if own:
+        executor = ProcessPoolExecutor(max_workers=workers)
+    size = chunksize or max(1, min(64, len(tasks) // (4 * workers) or 1))
+    chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
+    results: list[list[dict[str, Any]] | None] = [None] * len(chunks)
+    try:
+        futures = {executor.submit(_chunk, settings, chunk): i for i, chunk in enumerate(chunks)}
+        done = 0
+        from concurrent.futures import as_completed
+        for fut in as_completed(futures):
+            results[futures[fut]] = fut.result()
+            done += len(chunks[futures[fut]])
+            if progress is not None:
+                progress(done, len(tasks))
+    finally:
+        if own:
+            executor.shutdown(wait=True, cancel_futures=True)
+    rows = [row for chunk in results for row in chunk]  # type: ignore[union-attr]
+    order = {m: i for i, m in enumerate(settings.methods)}
+    runs = pd.DataFrame(rows)
+    runs["_level"] = runs["sigma2"].map({s: i for i, s in enumerate(settings.sigma2)})
+    runs["_m"] = runs["method"].map(order)
+    runs = runs.sort_values(["_level", "run", "_m"], kind="stable").drop(columns=["_level", "_m"])
+    runs = runs.reset_index(drop=True)
+    truth = dict(zip(settings.base.plant.structure.param_names, settings.base.plant.theta))
+    truth = {k: v for k, v in truth.items() if k in settings.structure.param_names}
+    return StudyResult(settings, runs, summarize(runs, truth))

@@ -1,0 +1,79 @@
+"""Compare methods: the Hansen scheme against the direct method, under white and coloured noise."""
+
+from dataclasses import replace
+
+import streamlit as st
+
+from hansen_app import figures, state
+from hansen_app import spec as S
+from hansen_app.studies import level_labels, run_with_progress
+from hansen_app.widgets import explain
+from hansen_core import TransferFunction
+from hansen_core.errors import HansenError
+from hansen_core.study import StudySettings
+
+RESULT = "_compare_result"
+
+st.title("Compare methods")
+st.caption("Why closed-loop identification needs the Hansen scheme: the direct method against it, "
+           "side by side, with white and with coloured noise.")
+explain("""
+Under feedback the plant input u depends on past noise through the controller. The **direct
+method** fits P(θ) to (u, y) as if the loop were open. With **white** measurement noise the
+model's output error is still uncorrelated with u's past, and the direct estimate is fine. With
+**coloured** noise v = H e, H = 1/(1 − ρ z⁻¹), the noise at time t is correlated with its own
+past, which fed back into u: the direct estimate is **biased**, however many data you take.
+
+The **Hansen scheme** uses α = U_l r1 + V_l r2, which depends on the references only (6.8), as
+the input of its open-loop problem β = R α: the noise does not enter the regressor, and the
+estimate stays (nearly) unbiased at high SNR.
+""")
+
+spec = state.spec()
+c1, c2, c3, c4 = st.columns(4, gap="medium")
+sigma2 = c1.number_input("σ² (variance of e)", 0.0, 1.0, 5e-5, 1e-6, format="%.1e", key="cmp_sigma2")
+rho = c2.slider("pole ρ of the coloured noise H = 1/(1 − ρ z⁻¹)", 0.0, 0.98, 0.9, 0.02, key="cmp_rho")
+runs = c3.number_input("realizations K", 2, 1000, 20, 10, key="cmp_runs")
+with c4:
+    st.markdown("&nbsp;")
+    go = st.button("Compare", type="primary", key="cmp_run", icon=":material/play_arrow:")
+
+if go:
+    try:
+        base = S.experiment_settings(spec)
+        common = dict(sigma2=(float(sigma2),), runs=int(runs), methods=("hansen-exact", "direct"),
+                      factors=S.factors(spec), theta0=S.theta0(spec), iterations=spec["iterations"],
+                      tol=spec["tol"])
+        white = StudySettings(base=replace(base, noise=TransferFunction((1.0,), (1.0,), "H")), **common)
+        coloured = StudySettings(base=replace(base, noise=TransferFunction((1.0, 0.0), (1.0, -rho), "H")),
+                                 **common)
+        st.session_state[RESULT] = {"white": run_with_progress(white, "white noise"),
+                                    "coloured": run_with_progress(coloured, "coloured noise"),
+                                    "rho": rho}
+    except HansenError as exc:
+        st.error(str(exc), icon=":material/error:")
+
+saved = st.session_state.get(RESULT)
+if saved is None:
+    st.info("Press **Compare**: K realizations with white noise and K with coloured noise, each "
+            "identified by the Hansen scheme and by the direct method.")
+    st.stop()
+
+cols = st.columns(2, gap="large")
+for col, key, title in ((cols[0], "white", "white noise, H = 1"),
+                        (cols[1], "coloured", f"coloured noise, H = 1/(1 − {saved['rho']:g} z⁻¹)")):
+    res = saved[key]
+    names = res.settings.structure.param_names
+    truth = dict(zip(names, res.settings.base.plant.theta))
+    with col:
+        st.subheader(title)
+        runs_df = res.runs.assign(level=level_labels(res.runs))
+        st.plotly_chart(figures.study_boxes(runs_df, truth, names), key=f"fig_cmp_{key}")
+        table = res.summary.pivot(index="param", columns="method", values="bias")
+        st.markdown("**bias** (mean estimate − truth)")
+        st.dataframe(table, key=f"cmp_table_{key}",
+                     column_config={c: st.column_config.NumberColumn(format="%.2e") for c in table.columns})
+        worst = res.summary.assign(ratio=lambda d: d["bias"].abs())
+        hb = worst[worst.method == "hansen-exact"]["ratio"].max()
+        db = worst[worst.method == "direct"]["ratio"].max()
+        st.caption(f"largest |bias|: Hansen {hb:.1e}, direct {db:.1e}")

@@ -1,0 +1,90 @@
+"""Monte Carlo: how accuracy depends on the noise level, per estimator."""
+
+import re
+
+import numpy as np
+import streamlit as st
+
+from hansen_app import figures, state
+from hansen_app import spec as S
+from hansen_app.studies import level_labels, run_with_progress
+from hansen_app.widgets import explain
+from hansen_core.errors import HansenError
+from hansen_core.study import METHODS, StudySettings, sigma2_for_snr
+
+RESULT = "_mc_result"
+LABEL = {"hansen-exact": "Hansen, exact gradient", "hansen-paper": "Hansen, paper's gradient (6.11)",
+         "direct": "direct method (ignores the feedback)"}
+
+st.title("Monte Carlo")
+st.caption("Repeat the experiment K times per noise level with independent noise and see the spread "
+           "of the estimates: bias, standard deviation and RMSE per parameter.")
+explain("""
+The paper only says that *the accuracy of the final parameter estimates decreases with σ²
+increasing*. Here that is measured: for each noise level, K realizations of the experiment of
+the **Experiment** page (same settings, new seeds from one `SeedSequence`) are identified from
+θ[0]. Each box shows the K estimates of one parameter; the dashed green line is the truth.
+
+* **bias** = mean(θ̂) − θ, **std** = spread of θ̂, **RMSE** = √(bias² + std²).
+* The Hansen scheme relies on a small-noise linearization of R (section 4.2 b): at low SNR its
+  estimates become biased, too.
+* The **direct method** fits P(θ) to (u, y) and ignores the feedback. With white noise it is
+  fine; with coloured noise under feedback it is biased — see **Compare methods**.
+""")
+
+spec = state.spec()
+c1, c2, c3 = st.columns([0.4, 0.3, 0.3], gap="medium")
+with c1:
+    kind = st.radio("noise levels given as", ["σ²", "SNR (dB)"], horizontal=True, key="mc_kind")
+    default = "5e-6, 5e-5, 5e-4" if kind == "σ²" else "30, 20, 10"
+    levels_text = st.text_input("levels (comma separated)", default, key=f"mc_levels_{kind}")
+with c2:
+    runs = st.number_input("realizations K per level", 2, 2000, 20, 10, key="mc_runs")
+    methods = st.multiselect("estimators", METHODS, default=["hansen-exact", "direct"],
+                             format_func=LABEL.get, key="mc_methods")
+with c3:
+    st.markdown("&nbsp;")
+    go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:")
+    st.caption("Experiment, factors and θ[0] are those of the Experiment and Identification pages.")
+
+if go:
+    try:
+        parts = [p for p in re.split(r"[,\s;]+", levels_text.strip()) if p]
+        if not parts:
+            raise HansenError("`levels` needs at least one value")
+        values = [float(S.parse_coefficients(p, "levels")[0]) for p in parts]
+        base = S.experiment_settings(spec)
+        sigma2 = tuple(values) if kind == "σ²" else sigma2_for_snr(base, values)
+        settings = StudySettings(base=base, sigma2=sigma2, runs=int(runs), methods=tuple(methods),
+                                 factors=S.factors(spec), theta0=S.theta0(spec),
+                                 iterations=spec["iterations"], tol=spec["tol"])
+        st.session_state[RESULT] = run_with_progress(settings, "Monte Carlo")
+    except HansenError as exc:
+        st.error(str(exc), icon=":material/error:")
+
+result = st.session_state.get(RESULT)
+if result is None:
+    st.info("Choose the levels and press **Run study**. 20 realizations × 3 levels × 2 estimators "
+            "take a few seconds.")
+    st.stop()
+
+runs_df = result.runs.assign(level=level_labels(result.runs))
+truth = dict(zip(result.settings.structure.param_names, result.settings.base.plant.theta))
+st.plotly_chart(figures.study_boxes(runs_df, truth, result.settings.structure.param_names),
+                key="fig_mc_boxes")
+summary = result.summary
+st.markdown("**Bias, standard deviation and RMSE**")
+st.dataframe(summary, hide_index=True, key="mc_summary",
+             column_config={c: st.column_config.NumberColumn(format="%.2e")
+                            for c in ("sigma2", "mean", "std", "bias", "rmse")} |
+             {"snr_db": st.column_config.NumberColumn("SNR (dB)", format="%.1f")})
+failed = int((~result.runs["success"]).sum())
+if failed:
+    st.caption(f"{failed} of {len(result.runs)} runs did not meet the convergence test (their last "
+               "estimate is still counted; the status column of the runs CSV says why).")
+d1, d2 = st.columns(2)
+d1.download_button("Runs CSV (one row per run)", result.runs.to_csv(index=False),
+                   file_name="hansen_mc_runs.csv", mime="text/csv", on_click="ignore",
+                   key="dl_mc_runs", icon=":material/download:")
+d2.download_button("Summary CSV", summary.to_csv(index=False), file_name="hansen_mc_summary.csv",
+                   mime="text/csv", on_click="ignore", key="dl_mc_summary", icon=":material/download:")
