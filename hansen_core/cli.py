@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from typing import Any, Sequence
@@ -17,10 +18,10 @@ import numpy as np
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import coprime_factors
-from .identify import PAPER_THETA0, HansenProblem, gauss_newton
+from .identify import PAPER_THETA0, DirectProblem, HansenProblem, default_theta0, gauss_newton
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
-from .model import ModelStructure, Plant
+from .model import NONLINEARITIES, ModelStructure, Plant
 from .study import METHODS, StudySettings, run_study, sigma2_for_snr
 
 __all__ = ["main", "build_parser"]
@@ -78,6 +79,14 @@ def _experiment_options(p: argparse.ArgumentParser) -> None:
                    help="noise filter H numerator (v = H e); default 1")
     g.add_argument("--noise-den", type=_number("--noise-den"), nargs="+", default=[1.0], metavar="H",
                    help="noise filter H denominator (stable); default 1")
+    g.add_argument("--plant-nonlinearity", choices=NONLINEARITIES, default="backlash",
+                   help="true plant's nonlinearity; --w is its width (backlash, deadzone) or level "
+                        "(saturation); default backlash")
+    g.add_argument("--plant-a", type=_number("--plant-a"), nargs="+", metavar="A",
+                   help="true plant's denominator coefficients a1 .. a_na of z^na + a1 z^(na-1) + ... "
+                        "(replaces --a for higher orders)")
+    g.add_argument("--plant-b", type=_number("--plant-b"), nargs="+", metavar="B",
+                   help="true plant's numerator coefficients b1 .. b_nb, nb <= na (replaces --b)")
 
 
 def _nominal_options(g) -> None:
@@ -91,9 +100,20 @@ def _nominal(args: argparse.Namespace) -> TransferFunction:
     return TransferFunction(tuple(args.nominal_num), tuple(args.nominal_den), "P0")
 
 
+def _plant(args: argparse.Namespace) -> Plant:
+    a = list(args.plant_a) if args.plant_a else [args.a]
+    b = list(args.plant_b) if args.plant_b else [args.b]
+    if len(b) > len(a):
+        raise HansenError(f"the plant must be strictly proper: --plant-b has {len(b)} coefficients, "
+                          f"more than the {len(a)} of --plant-a")
+    structure = ModelStructure(len(a), len(b), args.plant_nonlinearity)
+    theta = a + b + ([args.w] if structure.nl_index is not None else [])
+    return Plant(structure, tuple(theta))
+
+
 def _settings(args: argparse.Namespace) -> ExperimentSettings:
     return ExperimentSettings(
-        plant=Plant.first_order(args.a, args.b, args.w), sigma2=args.sigma2, n=args.n,
+        plant=_plant(args), sigma2=args.sigma2, n=args.n,
         seed=args.seed, r_std=args.r_std, r_pole=args.r_pole,
         controller=TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"),
         noise=TransferFunction(tuple(args.noise_num), tuple(args.noise_den), "H"))
@@ -121,8 +141,24 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--reference", choices=("r1r2", "r"), default="r1r2",
                    help="columns of --data: r1 and r2, or one r split as r1 = r2 = r/2; default r1r2")
     g = ide.add_argument_group("identification (5.7)-(5.10)")
-    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=list(PAPER_THETA0),
-                   metavar=("A", "B", "W"), help="initial θ[0] = [â, b̂, ŵ] (6.12); default 0.1 0.4 0")
+    g.add_argument("--theta0", type=_number("--theta0"), nargs="+", default=None, metavar="THETA",
+                   help="initial θ[0] in the order of the model's parameters; default 0.1 0.4 0 "
+                        "(6.12) for the paper's model, else 0.1 (a's), 0.4 (b's), 0 (w) or 1 (c)")
+    g.add_argument("--model-na", type=_count("--model-na"), default=1,
+                   help="poles of the model's linear part (6.10); default 1")
+    g.add_argument("--model-nb", type=_count("--model-nb"), default=1,
+                   help="numerator coefficients of the model's linear part, <= na; default 1")
+    g.add_argument("--model-nonlinearity", choices=NONLINEARITIES, default="backlash",
+                   help="the model's nonlinearity; default backlash (6.10)")
+    g.add_argument("--nominal-nonlinearity", nargs=2, metavar=("KIND", "PARAM"),
+                   help="a known static nonlinearity of the nominal model, P0 = (n/d) ∘ φ0: "
+                        "deadzone WIDTH or saturation LEVEL (N_l nonlinear, ΔN_l in (5.5))")
+    g.add_argument("--filter-num", type=_number("--filter-num"), nargs="+", default=[1.0], metavar="L",
+                   help="numerator of the stable data filter L of (5.7); default 1")
+    g.add_argument("--filter-den", type=_number("--filter-den"), nargs="+", default=[1.0], metavar="L",
+                   help="denominator of the data filter L; default 1")
+    g.add_argument("--method", choices=("hansen", "direct"), default="hansen",
+                   help="the Hansen scheme (default), or the direct method that ignores the feedback")
     g.add_argument("--iterations", type=_count("--iterations"), default=50,
                    help="most Gauss–Newton steps (5.9); default 50")
     g.add_argument("--step", type=_number("--step"), default=1.0, help="step size γ in (0, 1] of (5.9); default 1")
@@ -130,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop when the relative change of θ is below this; default 1e-9")
     g.add_argument("--gradient", choices=("exact", "paper"), default="exact",
                    help="ψ by exact sensitivities (5.5)-(5.6), or the paper's memoryless (6.11); default exact")
-    g.add_argument("--fix", nargs="+", choices=("a", "b", "w"), default=[], metavar="NAME",
+    g.add_argument("--fix", nargs="+", default=[], metavar="NAME",
                    help="hold these parameters at their initial value (e.g. --fix w)")
     g.add_argument("--json", action="store_true", help="print one JSON object with theta, history, status")
     g.add_argument("--out", metavar="FILE", help="write the iteration history CSV (iteration, a, b, w, cost)")
@@ -211,15 +247,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_identify(args: argparse.Namespace) -> int:
     factors = coprime_factors(
         TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"), _nominal(args))
+    if args.nominal_nonlinearity:
+        kind, par = args.nominal_nonlinearity
+        try:
+            value = float(par)
+        except ValueError:
+            raise HansenError(f"--nominal-nonlinearity expects KIND NUMBER, got {par!r}") from None
+        factors = factors.with_nominal_nonlinearity(kind, value)
+    structure = ModelStructure(args.model_na, args.model_nb, args.model_nonlinearity)
     if args.data:
         data = read_data_csv(args.data, reference=args.reference)
         truth = None
     else:
         settings = _settings(args)
         data = simulate(settings)
-        truth = settings.plant.as_dict()
-    problem = HansenProblem(data, factors, ModelStructure(), args.gradient)
-    result = gauss_newton(problem, args.theta0, iterations=args.iterations, step=args.step,
+        truth = settings.plant.as_dict() if settings.plant.structure == structure else None
+    data_filter = TransferFunction(tuple(args.filter_num), tuple(args.filter_den), "L")
+    if args.method == "hansen":
+        problem = HansenProblem(data, factors, structure, args.gradient, data_filter)
+    else:
+        problem = DirectProblem(data, structure, args.gradient, data_filter)
+    theta0 = args.theta0 if args.theta0 is not None else default_theta0(structure)
+    result = gauss_newton(problem, theta0, iterations=args.iterations, step=args.step,
                           tol=args.tol, fixed=args.fix)
     if args.out:
         _write(write_history_csv(result), args.out)
@@ -265,3 +314,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted\n")
         return 130
+    except Exception as exc:  # a bug of ours: one line, not a traceback (HANSEN_DEBUG=1 shows it)
+        if os.environ.get("HANSEN_DEBUG"):
+            raise
+        sys.stderr.write(f"error: internal error {type(exc).__name__}: {exc} "
+                         "(please report it; set HANSEN_DEBUG=1 for the traceback)\n")
+        return 1

@@ -35,6 +35,11 @@ class CoprimeFactors:
         Left factors of the controller, ``C = V_l^{-1} U_l``.
     bezout_residual : float
         ``max |N_l U_l + D_l V_l - 1|`` over 1024 points of the unit circle.
+    nominal_nonlinearity : (kind, parameter) or None
+        A known static nonlinearity φ0 of a nonlinear nominal model
+        ``P0 = (n/d) ∘ φ0``; then ``N_l = (n/f) ∘ φ0`` is nonlinear and its
+        linearization ``ΔN_l = (n/f) φ0'(z)`` enters (5.5). The Bezout identity is that of
+        the linear parts (the differential coprimeness of section 2 at the origin).
     """
 
     N_l: TransferFunction
@@ -42,6 +47,25 @@ class CoprimeFactors:
     U_l: TransferFunction
     V_l: TransferFunction
     bezout_residual: float
+    nominal_nonlinearity: tuple[str, float] | None = None
+
+    def apply_N_l(self, u: np.ndarray) -> np.ndarray:
+        """``N_l u``: the linear factor after φ0 when the nominal model is nonlinear."""
+        if self.nominal_nonlinearity is None:
+            return self.N_l.filter(u)
+        from .nonlinear import static_nonlinearity
+        return self.N_l.filter(static_nonlinearity(*self.nominal_nonlinearity, u)[0])
+
+    def with_nominal_nonlinearity(self, kind: str, parameter: float) -> "CoprimeFactors":
+        """The same factors for ``P0 = (n/d) ∘ φ0`` with φ0 a dead-zone or saturation."""
+        from dataclasses import replace
+
+        from . import _validate
+        from .nonlinear import STATIC_NONLINEARITIES
+        _validate.choice("nominal nonlinearity", kind, STATIC_NONLINEARITIES)
+        par = _validate.real("nominal nonlinearity parameter", parameter, lo=0.0,
+                             lo_open=kind == "saturation")
+        return replace(self, nominal_nonlinearity=(kind, par))
 
     @property
     def controller(self) -> TransferFunction:

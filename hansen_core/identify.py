@@ -31,7 +31,7 @@ from .model import ModelStructure, poly_radius
 from .youla import HansenPredictor, alpha_beta
 
 __all__ = ["Residual", "HansenProblem", "DirectProblem", "IterationRecord",
-           "IdentificationResult", "gauss_newton", "identify", "result_from_history", "STATUS_MESSAGES",
+           "IdentificationResult", "gauss_newton", "identify", "result_from_history", "default_theta0", "STATUS_MESSAGES",
            "PAPER_THETA0"]
 
 PAPER_THETA0 = (0.1, 0.4, 0.0)
@@ -407,6 +407,14 @@ def _std_errors(res: Residual, free: np.ndarray, cost: float) -> np.ndarray:
     diag = np.diag(cov)
     out[free] = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
     return out
+
+
+def default_theta0(structure: ModelStructure) -> tuple[float, ...]:
+    """The paper's θ[0] (6.12) for its model; for others 0.1 per a, 0.4 per b, 0 (width) or 1 (level)."""
+    if structure == ModelStructure():
+        return PAPER_THETA0
+    nl = {"backlash": (0.0,), "deadzone": (0.0,), "saturation": (1.0,), "none": ()}[structure.nonlinearity]
+    return (0.1,) * structure.na + (0.4,) * structure.nb + nl
 
 
 def identify(data: Any, factors: CoprimeFactors | None = None, *,

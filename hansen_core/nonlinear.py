@@ -17,7 +17,11 @@ from . import _validate
 from .loop import LureLoop
 from .model import ModelStructure
 
-__all__ = ["BacklashOutput", "backlash", "deadzone", "saturation"]
+__all__ = ["BacklashOutput", "backlash", "deadzone", "saturation", "static_nonlinearity",
+           "STATIC_NONLINEARITIES"]
+
+#: Memoryless nonlinearities, usable in a nonlinear nominal model P0 = (n/d) ∘ φ0.
+STATIC_NONLINEARITIES = ("deadzone", "saturation")
 
 
 @dataclass(frozen=True)
@@ -73,3 +77,16 @@ def saturation(q, c: float) -> np.ndarray:
     """Saturation at level ``c > 0``: ``clip(q, −c, c)``."""
     q = _validate.signal("q", q, min_length=0)
     return np.clip(q, -(c := _validate.real("c", c, lo=0.0, lo_open=True)), c)
+
+
+def static_nonlinearity(kind: str, par: float, q) -> tuple[np.ndarray, np.ndarray]:
+    """``φ0(q)`` and its derivative ``φ0'(q)`` for a dead-zone (width) or saturation (level).
+
+    The derivative is the linearization ΔX of (5.5) for a static φ0: 1 where the output
+    follows the input, 0 in the dead band or in saturation (taken as 0 on the corners).
+    """
+    _validate.choice("nominal nonlinearity", kind, STATIC_NONLINEARITIES)
+    q = np.asarray(q, dtype=float)
+    if kind == "deadzone":
+        return deadzone(q, par), (np.abs(q) > 0.5 * par).astype(float)
+    return saturation(q, par), (np.abs(q) < par).astype(float)

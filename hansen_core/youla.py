@@ -23,6 +23,7 @@ from .experiment import DataSet
 from .factors import CoprimeFactors
 from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
+from .nonlinear import static_nonlinearity
 
 __all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
 
@@ -30,11 +31,13 @@ __all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
 def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.ndarray]:
     """``α = U_l r1 + V_l r2`` (6.8) and ``β = D_l y − N_l u`` (4.2), (6.9).
 
+    With a nonlinear nominal model, ``N_l u = (n/f) φ0(u)``.
+
     Both filters start at rest. Since ``C`` is linear, ``α = V_l u + U_l y`` too,
     with or without noise.
     """
     alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
-    beta = factors.D_l.filter(data.y) - factors.N_l.filter(data.u)
+    beta = factors.D_l.filter(data.y) - factors.apply_N_l(data.u)
     return alpha, beta
 
 
@@ -95,8 +98,14 @@ class HansenPredictor:
             return Prediction(np.full_like(out.y, np.nan), out.z, out.y, None, out.mode,
                               out.diverged_at)
         f = self.factors
-        beta = f.D_l.filter(out.y) - f.N_l.filter(out.z)
         psi = None
-        if jacobian:
-            psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(out.dz, axis=-1)).T
+        if f.nominal_nonlinearity is None:
+            beta = f.D_l.filter(out.y) - f.N_l.filter(out.z)
+            if jacobian:
+                psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(out.dz, axis=-1)).T
+        else:  # N_l = (n/f) ∘ φ0, linearized as ΔN_l = (n/f) φ0'(z) in (5.5)
+            phi, slope = static_nonlinearity(*f.nominal_nonlinearity, out.z)
+            beta = f.D_l.filter(out.y) - f.N_l.filter(phi)
+            if jacobian:
+                psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(slope * out.dz, axis=-1)).T
         return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
