@@ -75,7 +75,8 @@ def coefficients(name: str, value: Any) -> tuple[float, ...]:
     if arr.size == 0:
         raise HansenError(f"`{name}` must have at least one coefficient")
     if not np.all(np.isfinite(arr)):
-        raise HansenError(f"`{name}` must contain finite numbers, got {_fmt(list(arr))}")
+        raise HansenError(f"`{name}` must contain finite numbers, got "
+                          f"[{', '.join(f'{x:g}' for x in arr.tolist())}]")
     return tuple(float(c) for c in arr)
 
 

@@ -38,7 +38,8 @@ PAPER_THETA0 = (0.1, 0.4, 0.0)
 
 STATUS_MESSAGES = {
     "converged": "converged: the relative change of θ fell below the tolerance",
-    "ftol": "converged: the decrease of V_N fell below ftol · V_N (the noise floor is reached)",
+    "ftol": "converged: V_N stopped decreasing (by less than ftol = 1e-8 of itself per step); "
+            "with noise this is the floor the data allow",
     "zero_cost": "converged: the prediction error is zero",
     "max_iterations": "stopped: the iteration limit was reached before convergence",
     "stalled": "stalled: no step along the Gauss–Newton direction lowers V_N",
@@ -161,7 +162,8 @@ class DirectProblem:
 
 @dataclass(frozen=True)
 class IterationRecord:
-    """One Gauss–Newton iterate: θ[i], V_N(θ[i]), the step size used and how often it was halved."""
+    """One Gauss–Newton iterate: θ[i], V_N(θ[i]), the step size used, how often it was
+    halved, whether H was singular, and the predictor runs so far (``nfev``)."""
 
     iteration: int
     theta: tuple[float, ...]
@@ -169,6 +171,7 @@ class IterationRecord:
     step: float
     halvings: int
     singular: bool = False
+    nfev: int = 0
 
 
 @dataclass(frozen=True)
@@ -308,7 +311,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
     lower = st.lower_bounds()
     cost = _cost(res.eps)
-    history = [IterationRecord(0, tuple(theta), cost, 0.0, 0)]
+    history = [IterationRecord(0, tuple(theta), cost, 0.0, 0, nfev=nfev)]
     status = "max_iterations"
     any_singular = False
     if callback is not None and callback(history[0]):
@@ -317,7 +320,18 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         status = "zero_cost"
     else:
         for it in range(1, iterations + 1):
-            d, H, singular = _gn_direction(res.jac[:, free], res.eps)
+            active = free.copy()
+            d, H, singular = _gn_direction(res.jac[:, active], res.eps)
+            # Active set of the bound ŵ >= 0: a parameter on its bound whose step points out
+            # of the model set is held there for this step, and the others are re-solved
+            # (projected Gauss–Newton); clipping alone stalls when the minimum is on the bound.
+            blocked = (theta[active] <= lower[active]) & (d < 0)
+            if blocked.any():
+                active[np.flatnonzero(active)[blocked]] = False
+                if not active.any():
+                    status = "converged"
+                    break
+                d, H, singular = _gn_direction(res.jac[:, active], res.eps)
             any_singular |= singular
             if 0.5 * float(d @ (H @ d)) <= ftol * cost:
                 status = "ftol"
@@ -326,7 +340,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
             accepted = None
             for h in range(max_halvings + 1):
                 cand = theta.copy()
-                cand[free] += gamma * d
+                cand[active] += gamma * d
                 cand = np.maximum(cand, lower)
                 if problem.infeasibility(cand) is None:
                     trial = problem.residual(cand, jacobian=True)
@@ -345,7 +359,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
             delta = np.max(np.abs(cand - theta))
             flat = cost - new_cost <= ftol * cost
             theta, cost = cand, new_cost
-            record = IterationRecord(it, tuple(theta), cost, gamma, h, singular)
+            record = IterationRecord(it, tuple(theta), cost, gamma, h, singular, nfev)
             history.append(record)
             stop_requested = callback is not None and bool(callback(record))
             if cost == 0.0:
@@ -374,8 +388,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
 
 
 def result_from_history(param_names: Sequence[str], history: Sequence[IterationRecord], *,
-                        status: str = "stopped", fixed: Sequence[str] = (),
-                        nfev: int = 0) -> IdentificationResult:
+                        status: str = "stopped", fixed: Sequence[str] = ()) -> IdentificationResult:
     """The result of a run that was interrupted (e.g. a dashboard run stopped mid-way).
 
     The estimate is the last iterate, which has the lowest cost (costs never increase).
@@ -383,13 +396,10 @@ def result_from_history(param_names: Sequence[str], history: Sequence[IterationR
     if not history:
         raise HansenError("`history` must contain at least the initial iterate")
     last = history[-1]
-    msg = STATUS_MESSAGES[status]
-    if status == "stopped":
-        msg += f" after {len(history) - 1} iteration(s)"
     return IdentificationResult(
         theta=np.array(last.theta), param_names=tuple(param_names), cost=last.cost,
-        history=tuple(history), status=status, message=msg, success=False,
-        n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
+        history=tuple(history), status=status, message=STATUS_MESSAGES[status], success=False,
+        n_iter=len(history) - 1, nfev=last.nfev, fixed=tuple(fixed),
         std_errors=np.full(len(param_names), np.nan))
 
 

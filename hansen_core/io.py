@@ -17,6 +17,7 @@ NaN/inf, too few rows and undecodable bytes are refused with a
 
 from __future__ import annotations
 
+import csv
 import io as _io
 import os
 import warnings
@@ -95,8 +96,10 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
     except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DataError(f"{name}: not a valid CSV file ({first})") from None
+    header = next(csv.reader(_io.StringIO(text.lstrip("\r\n"))), [])
     df.columns = [str(c).strip() for c in df.columns]
     needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
+    raw_names = [h.strip() for h in header]
     missing = [c for c in needed if c not in df.columns]
     if missing:
         found = ", ".join(df.columns[:8]) + (", ..." if len(df.columns) > 8 else "")
@@ -105,10 +108,14 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
             hint = " (the file seems to use another delimiter; use commas)"
         raise DataError(f"{name}: missing column(s) {', '.join(missing)}; "
                         f"found {found or 'no columns'}{hint}")
-    dupes = sorted({c for c in needed if list(df.columns).count(c) > 1})
+    dupes = sorted({c for c in needed if raw_names.count(c) > 1})  # pandas renames them u.1
     if dupes:
         raise DataError(f"{name}: column(s) {', '.join(dupes)} appear more than once")
-    cols = {c: _numeric_column(df[c], c, name) for c in needed}
+    # File line of each data row: pandas skips blank lines, the messages must not.
+    body = text.splitlines()
+    first = next((i for i, ln in enumerate(body) if ln.strip()), 0)
+    lines = [i + 1 for i, ln in enumerate(body) if i > first and ln.strip()]
+    cols = {c: _numeric_column(df[c], c, name, lines) for c in needed}
     if len(df) < MIN_SAMPLES:
         raise DataError(f"{name}: has {len(df)} data rows; at least {MIN_SAMPLES} are needed")
     if reference == "r":
@@ -118,7 +125,7 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
     return DataSet(r1=r1, r2=r2, u=cols["u"], y=cols["y"])
 
 
-def _numeric_column(col: pd.Series, label: str, name: str) -> np.ndarray:
+def _numeric_column(col: pd.Series, label: str, name: str, lines: list[int]) -> np.ndarray:
     values = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=float)
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
@@ -126,7 +133,8 @@ def _numeric_column(col: pd.Series, label: str, name: str) -> np.ndarray:
         cell = col.iloc[i]
         what = "an empty cell" if cell.strip() == "" else f"{cell.strip()[:30]!r}"
         more = f" (and {bad.size - 1} more)" if bad.size > 1 else ""
-        raise DataError(f"{name}: line {i + 2} (data row {i + 1}), column {label}: {what} is "
+        line = lines[i] if i < len(lines) else i + 2
+        raise DataError(f"{name}: line {line} (data row {i + 1}), column {label}: {what} is "
                         f"not a finite number{more}")
     return values
 

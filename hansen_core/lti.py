@@ -54,7 +54,7 @@ class TransferFunction:
         if num.size > den.size:
             raise HansenError(
                 f"`{self.name}` must be proper (degree of numerator {num.size - 1} <= "
-                f"degree of denominator {den.size - 1}), got num={list(num)}, den={list(den)}"
+                f"degree of denominator {den.size - 1}), got num={_fmt_list(num)}, den={_fmt_list(den)}"
             )
         object.__setattr__(self, "num", tuple(float(x) for x in num))
         object.__setattr__(self, "den", tuple(float(x) for x in den))
@@ -180,6 +180,10 @@ def as_tf(value: Any, name: str = "G") -> TransferFunction:
     if np.isscalar(value) and not isinstance(value, (str, bytes, bool)):
         return TransferFunction((_validate.real(name, value),), (1.0,), name)
     raise HansenError(f"`{name}` must be a transfer function, a number or a (num, den) pair, got {value!r}")
+
+
+def _fmt_list(c) -> str:
+    return "[" + ", ".join(f"{float(v):g}" for v in c) + "]"
 
 
 def _fmt_complex(z: complex) -> str:

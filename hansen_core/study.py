@@ -80,7 +80,8 @@ class StudySettings:
     factors: CoprimeFactors | None = None
 
     def __post_init__(self) -> None:
-        levels = tuple(_validate.real("sigma2", s, lo=0.0) for s in np.atleast_1d(self.sigma2))
+        levels = tuple(dict.fromkeys(_validate.real("sigma2", s, lo=0.0)
+                                     for s in np.atleast_1d(self.sigma2)))
         if not levels:
             raise HansenError("`sigma2` needs at least one noise level")
         object.__setattr__(self, "sigma2", levels)
@@ -96,21 +97,35 @@ class StudySettings:
         object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
         if self.factors is None:
             coprime_factors(self.base.controller, self.nominal)  # refuse an unstabilizing pair now
+        else:
+            zz = np.exp(1j * np.linspace(0.1, 3.0, 7))
+            if not np.allclose(self.factors.controller(zz), self.base.controller(zz), rtol=1e-9, atol=1e-12):
+                raise HansenError(
+                    f"`factors` belong to C = {self.factors.controller}, but the experiment's controller "
+                    f"is C = {self.base.controller}; the scheme needs the factors of the controller "
+                    "that ran the loop")
 
 
 @dataclass(frozen=True)
 class StudyResult:
-    """One row per run (``runs``) and bias/std/RMSE per method, level and parameter (``summary``)."""
+    """One row per run (``runs``) and bias/std/RMSE per method, level and parameter (``summary``).
+
+    ``truth`` holds the true values of the model parameters the plant shares with the model.
+    """
 
     settings: StudySettings
     runs: pd.DataFrame
     summary: pd.DataFrame
+    truth: dict[str, float] = field(default_factory=dict)
 
 
 def sigma2_for_snr(base: ExperimentSettings, snr_db: Sequence[float] | float) -> tuple[float, ...]:
     """Noise variances that give the requested SNRs (dB) for the experiment ``base``.
 
-    The signal power is that of the noise-free output; ``var v = σ² Σ h_k²``.
+    The signal power is that of the noise-free output and ``var v = σ² Σ h_k²``.
+    :attr:`ExperimentData.snr_db` measures ``y − v`` of the noisy loop instead, in which
+    C feeds the noise back into u; the two agree within 0.3 dB from 10 dB up and drift
+    apart below (about 1 dB at 0 dB).
     """
     clean = simulate(replace(base, sigma2=0.0))
     power = float(np.mean(clean.y ** 2))
@@ -204,6 +219,8 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         Rows are ordered by noise level, run and method whatever order the executor
         finishes in, so serial and parallel studies give identical tables.
     """
+    if chunksize is not None:
+        chunksize = _validate.integer("chunksize", chunksize, lo=1)
     seeds = _run_seeds(settings)
     tasks = [(lv, k, seeds[k]) for lv in range(len(settings.sigma2)) for k in range(settings.runs)]
     own = executor is None
@@ -232,6 +249,7 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     runs["_m"] = runs["method"].map(order)
     runs = runs.sort_values(["_level", "run", "_m"], kind="stable").drop(columns=["_level", "_m"])
     runs = runs.reset_index(drop=True)
-    truth = dict(zip(settings.base.plant.structure.param_names, settings.base.plant.theta))
-    truth = {k: v for k, v in truth.items() if k in settings.structure.param_names}
-    return StudyResult(settings, runs, summarize(runs, truth))
+    plant = settings.base.plant
+    truth = {k: v for k, v in plant.as_dict().items()
+             if k in settings.structure.param_names and plant.structure.na == settings.structure.na}
+    return StudyResult(settings, runs, summarize(runs, truth), truth)
