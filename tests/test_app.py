@@ -151,13 +151,14 @@ def test_an_interrupted_run_keeps_its_iterations(app):
     app.switch_page("pages/identification.py").run()
     records = [IterationRecord(0, (0.1, 0.4, 0.0), 1e-4, 0.0, 0),
                IterationRecord(1, (0.15, 0.45, 0.05), 1e-5, 1.0, 0)]
-    app.session_state["_ident_live"] = {"records": records, "exp_key": "x", "ident_key": "y",
-                                        "gradient": "exact", "fixed": (), "truth": dict(a=0.2, b=0.5, w=0.1)}
+    app.session_state["_ident_result_live"] = {
+        "records": records, "names": ("a", "b", "w"), "exp_key": "x", "ident_key": "y",
+        "fixed": (), "truth": dict(a=0.2, b=0.5, w=0.1)}
     app.run()
     assert not app.exception
     result = app.session_state["_ident_result"]["result"]
     assert result.status == "stopped" and result.n_iter == 1
-    assert any("stopped by the user after 1 iteration" in w.value for w in app.warning)
+    assert any("stopped by the user — after 1 iteration" in w.value for w in app.warning)
 
 
 def test_overview_reproduces_the_paper_example(app):
@@ -183,3 +184,87 @@ def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatc
     assert len(calls) == n, "same experiment: served from st.cache_data"
     app.number_input(key="w_seed").set_value(7).run()
     assert len(calls) == n + 1
+
+
+def _export_paper_data(sigma2: float = 5e-6) -> bytes:
+    """What the Experiment page's data download holds (the same core function writes it)."""
+    from hansen_app import spec as S
+    from hansen_app.compute import prepare
+    prep = prepare({**S.DEFAULTS, "sigma2": sigma2})
+    from hansen_core.io import write_data_csv
+    return write_data_csv(prep.data, alpha=prep.alpha, beta=prep.beta).encode()
+
+
+def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
+    at = app
+    at.switch_page("pages/experiment.py").run()
+    at.number_input(key="w_sigma2").set_value(5e-6).run()
+    at = _run_identification(at)
+    in_place = at.session_state["_ident_result"]["result"].theta
+    at.switch_page("pages/your_data.py").run()
+    at.file_uploader(key="upload_file").upload("exported.csv", _export_paper_data(), "text/csv").run()
+    assert not at.exception and not _errors(at)
+    at.slider(key="pause").set_value(0.0).run()
+    at.button(key="run").click().run()
+    assert not at.exception
+    uploaded = at.session_state["_upload_result"]["result"]
+    np.testing.assert_allclose(uploaded.theta, in_place, rtol=0, atol=1e-12)
+    assert uploaded.success
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    (b"", "the file is empty"),
+    (b"r1,r2,u\n" + b"1,2,3\n" * 20, "missing column(s) y"),
+    (b"r1;r2;u;y\n" + b"1;2;3;4\n" * 20, "another delimiter"),
+    (b"r1,r2,u,y\n" + b"1,2,3,4\n" * 5 + b"1,oops,3,4\n" + b"1,2,3,4\n" * 10, "line 7 (data row 6), column r2"),
+    (b"r1,r2,u,y\n" + b"1,2,3,4\n" * 5 + b"1,2,3,nan\n" + b"1,2,3,4\n" * 10, "column y: 'nan'"),
+    (b"r1,r2,u,y\n" + b"1,2,3,4\n" * 3, "at least 10 are needed"),
+    (b"\xff\xfe\x00\x01garbage", "not UTF-8"),
+], ids=["empty", "missing-column", "semicolons", "non-numeric", "nan", "too-few-rows", "binary"])
+def test_malformed_uploads_are_refused_with_their_reason(app, content, message):
+    app.switch_page("pages/your_data.py").run()
+    app.file_uploader(key="upload_file").upload("bad.csv", content, "text/csv").run()
+    assert not app.exception
+    errors = _errors(app)
+    assert errors and message in errors[0], errors
+    assert "bad.csv" in errors[0]
+
+
+def test_upload_with_a_single_reference_column(app):
+    import pandas as pd
+    from io import StringIO
+    frame = pd.read_csv(StringIO(_export_paper_data(0.0).decode()))
+    frame = frame.assign(r=frame.r1 + frame.r2)[["r", "u", "y"]]
+    app.switch_page("pages/your_data.py").run()
+    app.radio(key="upload_layout").set_value("r").run()
+    app.file_uploader(key="upload_file").upload("r.csv", frame.to_csv(index=False).encode(), "text/csv").run()
+    app.slider(key="pause").set_value(0.0).run()
+    app.button(key="run").click().run()
+    assert not app.exception
+    np.testing.assert_allclose(app.session_state["_upload_result"]["result"].theta, TRUTH, atol=1e-8)
+
+
+def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
+    app.switch_page("pages/identification.py").run()
+    app.radio(key="w_model_nl").set_value("none").run()
+    app.slider(key="pause").set_value(0.0).run()
+    app.button(key="run").click().run()
+    assert not app.exception
+    result = app.session_state["_ident_result"]["result"]
+    assert result.param_names == ("a", "b") and result.cost > 1e-6
+
+
+def test_second_order_plant_and_model(app):
+    app.switch_page("pages/experiment.py").run()
+    app.radio(key="w_plant_order").set_value(2).run()
+    app.number_input(key="w_a2").set_value(0.1).run()
+    app.number_input(key="w_b2").set_value(0.2).run()
+    app.switch_page("pages/identification.py").run()
+    app.radio(key="w_model_order").set_value(2).run()
+    app.number_input(key="w_theta0_b2").set_value(0.1).run()
+    app.slider(key="pause").set_value(0.0).run()
+    app.button(key="run").click().run()
+    assert not app.exception
+    result = app.session_state["_ident_result"]["result"]
+    assert result.param_names == ("a1", "a2", "b1", "b2", "w")
+    np.testing.assert_allclose(result.theta, [0.2, 0.1, 0.5, 0.2, 0.1], atol=1e-6)

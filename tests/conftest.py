@@ -1,0 +1,75 @@
+"""Shared fixtures of the unit tests (one test file per module of ``hansen_core``).
+
+The project runs pytest with ``--import-mode=importlib``, where test modules cannot
+import from this file; shared helpers are therefore handed out as fixtures.
+
+* ``rng``: a seeded :func:`numpy.random.default_rng` (never global seeding).
+* ``central_difference``: the central finite-difference Jacobian used to check
+  analytic sensitivities.
+* ``max_rel_diff``: ``max|a − b| / max|b|``, the "equal to rounding" measure.
+* ``paper_data`` / ``paper_factors``: the noise-free experiment of the paper's
+  section 6 and its factors (6.7) (pure functions of fixed settings, computed once).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from hansen_core import ExperimentSettings, coprime_factors, simulate
+
+#: Seed of the ``rng`` fixture; every random test signal derives from it.
+SEED = 20240607
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A fresh, seeded generator per test (tests do not share random state)."""
+    return np.random.default_rng(SEED)
+
+
+def _central_difference(fun: Callable[[np.ndarray], np.ndarray], x, rel_step: float = 1e-6,
+                        ) -> np.ndarray:
+    """Central differences ``(f(x + h e_j) − f(x − h e_j)) / 2h``, one column per ``x_j``.
+
+    ``h = rel_step · max(1, |x_j|)``; the truncation error is O(h²) for a smooth
+    ``f`` and the rounding error O(eps·|f|/h), both far below 1e-6 relative for the
+    signals used here. Returns an array of shape ``f(x).shape + (x.size,)``.
+    """
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for j in range(x.size):
+        h = rel_step * max(1.0, abs(float(x[j])))
+        e = np.zeros_like(x)
+        e[j] = h
+        cols.append((np.asarray(fun(x + e), float) - np.asarray(fun(x - e), float)) / (2.0 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.fixture(scope="session")
+def central_difference():
+    return _central_difference
+
+
+def _max_rel_diff(actual, reference) -> float:
+    actual, reference = np.asarray(actual, float), np.asarray(reference, float)
+    return float(np.max(np.abs(actual - reference)) / np.max(np.abs(reference)))
+
+
+@pytest.fixture(scope="session")
+def max_rel_diff():
+    return _max_rel_diff
+
+
+@pytest.fixture(scope="session")
+def paper_data():
+    """Section 6: a = 0.2, b = 0.5, w = 0.1, C = 1, r1 = r2 = r/2, N = 2000, σ² = 0."""
+    return simulate(ExperimentSettings())
+
+
+@pytest.fixture(scope="session")
+def paper_factors():
+    """The factors (6.7) of C = 1 and P0 = 0.6/(z + 0.1)."""
+    return coprime_factors()

@@ -1,0 +1,166 @@
+"""Tests of hansen_core.kernels (the one sample loop) and its wrapper hansen_core.loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hansen_core import kernels
+from hansen_core.loop import LureLoop
+from hansen_core.model import ModelStructure
+
+def _by_sample(sens: np.ndarray, n: int) -> np.ndarray:
+    """Sensitivities as (N, n_theta), whichever of the two layouts the loop uses
+    (the kernel's work-array layout is an implementation detail)."""
+    return sens if sens.shape[0] == n else sens.T
+
+
+def _run_plain(fun, x, a, b, c, d, kind, par, s0, limit=1e12):
+    """Call the kernel ``fun`` without sensitivities: (0, 0) sensitivity arrays mean
+    n_theta = 0 in either layout."""
+    n = x.size
+    z, p, y, mode = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, np.int8)
+    none = np.zeros((0, 0))
+    status, s_final = fun(x, np.asarray(a, float), np.asarray(b, float), np.asarray(c, float),
+                          np.asarray(d, float), kind, par, s0, np.zeros(0), kernels.GRAD_EXACT,
+                          limit, z, p, y, none, none.copy(), none.copy(), mode)
+    return status, s_final, dict(z=z, p=p, y=y, mode=mode)
+
+
+def _loop_outputs(loop: LureLoop, theta) -> dict:
+    out = loop(np.asarray(theta, float), jacobian=True)
+    n = out.z.size
+    return dict(z=out.z.copy(), p=out.p.copy(), y=out.y.copy(), mode=out.mode.copy(),
+                dz=_by_sample(out.dz, n).copy(), dy=_by_sample(out.dy, n).copy(),
+                s_final=out.s_final, diverged_at=out.diverged_at)
+
+
+# A small closed loop with sensitivities: second-order linear part (na = nb = 2), a
+# biproper loop controller c/d = (0.8z − 0.4)/(z − 0.2), every nonlinearity and both
+# gradient modes. The uncompiled ``py_func`` is swapped in for the compiled kernel
+# inside the same LureLoop, so both run on identical arguments.
+@pytest.mark.parametrize("nl, gradient, theta", [
+    ("backlash", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1]),
+    ("backlash", "paper", [-0.5, 0.2, 0.4, 0.1, 0.1]),
+    ("deadzone", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1]),
+    ("saturation", "exact", [-0.5, 0.2, 0.4, 0.1, 0.15]),
+    ("none", "exact", [-0.5, 0.2, 0.4, 0.1]),
+], ids=["backlash-exact", "backlash-paper", "deadzone", "saturation", "none"])
+def test_compiled_kernel_equals_uncompiled_py_func(rng, monkeypatch, nl, gradient, theta):
+    x = 0.2 * rng.standard_normal(300)
+    loop = LureLoop(x, np.array([0.8, -0.4]), np.array([1.0, -0.2]), ModelStructure(2, 2, nl),
+                    gradient)
+    compiled = _loop_outputs(loop, theta)
+    monkeypatch.setattr(kernels, "lure_loop", kernels.lure_loop.py_func)
+    plain = _loop_outputs(loop, theta)
+    assert compiled["diverged_at"] is None and plain["diverged_at"] is None
+    assert compiled["s_final"] == pytest.approx(plain["s_final"], rel=1e-13, abs=1e-15)
+    for key in ("z", "p", "y", "dz", "dy"):
+        np.testing.assert_allclose(compiled[key], plain[key], rtol=1e-12, atol=1e-14, err_msg=key)
+    np.testing.assert_array_equal(compiled["mode"], plain["mode"])
+    if nl != "none":
+        assert set(np.unique(compiled["mode"])) == {-1, 0, 1}  # every branch was run
+    assert np.all(np.any(compiled["dy"] != 0.0, axis=0))   # every sensitivity was exercised
+
+
+@pytest.mark.parametrize("fun", [kernels.lure_loop, kernels.lure_loop.py_func],
+                         ids=["compiled", "py_func"])
+@pytest.mark.parametrize("bad", [1e6, np.nan, np.inf], ids=["too-large", "nan", "inf"])
+def test_divergence_is_reported_at_the_first_bad_sample(fun, bad):
+    x = np.full(10, 0.1)
+    x[5] = bad
+    status, _, out = _run_plain(fun, x, [0.2], [0.5], [1.0], [1.0], kernels.NL_BACKLASH, 0.1, 0.05,
+                                limit=1e3)
+    assert status == 5
+    assert np.all(np.isfinite(out["z"][:5]))
+
+
+@pytest.mark.parametrize("fun", [kernels.lure_loop, kernels.lure_loop.py_func],
+                         ids=["compiled", "py_func"])
+def test_open_loop_kernel_is_the_backlash_followed_by_the_linear_part(rng, fun):
+    # c = 0, d = 1: z = x, p = backlash(x), y_t = −a y_{t−1} + b p_{t−1}.
+    x = 0.1 * rng.standard_normal(200)
+    status, s_final, out = _run_plain(fun, x, [0.2], [0.5], [0.0], [1.0], kernels.NL_BACKLASH,
+                                      0.1, 0.05)
+    assert status == kernels.OK
+    np.testing.assert_array_equal(out["z"], x)
+    y_ref = np.zeros_like(x)
+    for t in range(1, x.size):
+        y_ref[t] = -0.2 * y_ref[t - 1] + 0.5 * out["p"][t - 1]
+    np.testing.assert_allclose(out["y"], y_ref, rtol=1e-13, atol=1e-16)
+    assert s_final == pytest.approx(out["p"][-1] + 0.05, abs=1e-15)
+
+
+def test_open_loop_backlash_width_sensitivity_closed_form():
+    # Open loop (c = 0, d = 1) with a = 0, b = 1, so y_t = p_{t−1} and ∂y_t/∂w = ∂p_{t−1}/∂w.
+    # From (6.2)-(6.3): moving up ∂p/∂w = −1/2, moving down +1/2 (the values of (6.11)).
+    # Stuck, the edge is unchanged, so exactly ∂p_t/∂w = ∂s_{t−1}/∂w − 1/2: −1/2 after an
+    # up move, +1/2 after a down move, 0 from the centred start (∂s_0/∂w = 1/2).
+    # (6.11) instead sets 0 on every stuck sample: exactly where the two variants differ.
+    q = np.array([0.0, 0.3, 0.27, 0.21, 0.15, 0.18, 0.3, 0.25, 0.0])
+    modes = [0, 1, 0, 0, -1, 0, 1, 0]
+    dp_w = {"exact": [0.0, -0.5, -0.5, -0.5, 0.5, 0.5, -0.5, -0.5],
+            "paper": [0.0, -0.5, 0.0, 0.0, 0.5, 0.0, -0.5, 0.0]}
+    for gradient, expected in dp_w.items():
+        loop = LureLoop(q, np.zeros(1), np.ones(1), ModelStructure(), gradient)
+        out = _loop_outputs(loop, [0.0, 1.0, 0.1])
+        np.testing.assert_array_equal(out["mode"][:-1], modes)
+        np.testing.assert_array_equal(out["dy"][1:, 2], expected, err_msg=gradient)
+        np.testing.assert_array_equal(out["dz"], 0.0)
+
+
+@pytest.mark.parametrize("nl, theta", [
+    ("backlash", [0.3, 0.6, 0.08]), ("deadzone", [0.3, 0.6, 0.08]),
+    ("saturation", [0.3, 0.6, 0.12]), ("none", [0.3, 0.6]),
+], ids=["backlash", "deadzone", "saturation", "none"])
+def test_exact_sensitivities_match_central_differences(rng, central_difference, nl, theta):
+    # Closed loop with the first-order controller (0.8z − 0.4)/(z − 0.2); the signals are
+    # piecewise smooth in θ, and the mode sequence is checked to be the same at every
+    # perturbed θ, so the difference quotients stay on one smooth piece. Measure: the
+    # relative error per parameter, ‖dy_j − fd_j‖₂ / ‖fd_j‖₂ (per-sample relative errors
+    # are meaningless where a sensitivity crosses zero).
+    x = 0.2 * rng.standard_normal(400)
+    loop = LureLoop(x, np.array([0.8, -0.4]), np.array([1.0, -0.2]), ModelStructure(1, 1, nl))
+    base = _loop_outputs(loop, theta)
+    modes = []
+
+    def y_of(th):
+        out = loop(th)
+        modes.append(out.mode.copy())
+        return out.y.copy()
+
+    fd = central_difference(y_of, np.array(theta))
+    assert all(np.array_equal(m, base["mode"]) for m in modes)
+    err = np.linalg.norm(base["dy"] - fd, axis=0) / np.linalg.norm(fd, axis=0)
+    assert np.all(err < 1e-6), err
+
+
+def test_lure_loop_is_deterministic_across_reuse_of_its_work_arrays(rng):
+    x = 0.2 * rng.standard_normal(100)
+    loop = LureLoop(x, np.array([1.0]), np.array([1.0]), ModelStructure())
+    first = _loop_outputs(loop, [0.2, 0.5, 0.1])
+    _loop_outputs(loop, [0.1, 0.4, 0.0])
+    again = _loop_outputs(loop, [0.2, 0.5, 0.1])
+    for key in ("z", "p", "y", "dz", "dy", "mode"):
+        np.testing.assert_array_equal(first[key], again[key], err_msg=key)
+
+
+def test_lure_loop_without_jacobian_gives_the_same_signals(rng):
+    x = 0.2 * rng.standard_normal(100)
+    loop = LureLoop(x, np.array([1.0]), np.array([1.0]), ModelStructure())
+    y = _loop_outputs(loop, [0.2, 0.5, 0.1])["y"]
+    without = loop(np.array([0.2, 0.5, 0.1]))
+    assert without.dz is None and without.dy is None
+    np.testing.assert_array_equal(without.y, y)
+
+
+def test_lure_loop_reports_divergence_of_an_unstable_loop(rng):
+    # θ = [1.5, 0.5, 0] with C = 1: closed-loop pole at z = −(a + b) = −2, so |z_t| grows
+    # like 2^t and leaves the loop's limit 1e10·(max|x| + 1) within about 40 samples.
+    x = 0.1 * rng.standard_normal(200)
+    out = LureLoop(x, np.array([1.0]), np.array([1.0]), ModelStructure())(np.array([1.5, 0.5, 0.0]))
+    assert out.diverged_at is not None and 20 < out.diverged_at < 60
+
+
+def test_warm_up_runs():
+    kernels.warm_up()

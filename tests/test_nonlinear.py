@@ -1,0 +1,164 @@
+"""Tests of hansen_core.nonlinear: backlash (6.2)-(6.3), dead-zone, saturation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hansen_core.errors import DataError, HansenError
+from hansen_core.nonlinear import backlash, deadzone, saturation
+
+
+def _backlash_reference(q, w, s0):
+    """A literal transcription of the paper's (6.2)-(6.3) with DESIGN.md's strict
+    inequalities: up if q_t > s_{t−1}, down if q_t < s_{t−1} − w, else stuck;
+    p_t = s_t − w/2. Independent of the library's kernel."""
+    s, p, mode = s0, np.empty(len(q)), np.empty(len(q), int)
+    for t, qt in enumerate(q):
+        if qt > s:
+            s, mode[t] = qt, 1
+        elif qt < s - w:
+            s, mode[t] = qt + w, -1
+        else:
+            mode[t] = 0
+        p[t] = s - w / 2
+    return p, s, mode
+
+
+def test_monotone_increasing_input_closed_form():
+    # Centred start s0 = w/2: stuck (p = 0) while q <= w/2, then moving up with
+    # p = q − w/2 (6.2 first case). Values avoid the tie q = w/2.
+    w = 0.1
+    q = np.linspace(0.003, 0.5, 40)
+    out = backlash(q, w)
+    np.testing.assert_allclose(out.p, np.where(q > w / 2, q - w / 2, 0.0), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out.mode, np.where(q > w / 2, 1, 0))
+    assert out.s_final == pytest.approx(q[-1], abs=1e-15)
+
+
+def test_monotone_decreasing_input_closed_form():
+    # Moving down (6.2 second case): p = q + w/2 once q < s0 − w = −w/2.
+    w = 0.1
+    q = -np.linspace(0.003, 0.5, 40)
+    out = backlash(q, w)
+    np.testing.assert_allclose(out.p, np.where(q < -w / 2, q + w / 2, 0.0), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out.mode, np.where(q < -w / 2, -1, 0))
+
+
+def test_reversal_inside_the_dead_band_keeps_the_output():
+    # w = 0.1, centred start s0 = 0.05 (stuck at q = 0). Up to 0.3: edge s = 0.3, p = 0.25.
+    # Back to 0.27 and 0.21: inside [s − w, s] = [0.2, 0.3], stuck, p_t = p_{t−1} = 0.25
+    # (6.2 third case). Down to 0.15 < 0.2: s = q + w = 0.25, p = 0.2. Then 0.18 and 0.24
+    # are inside the new band [0.15, 0.25]: stuck at 0.2. Up to 0.3 > 0.25: p = 0.25.
+    q = [0.0, 0.3, 0.27, 0.21, 0.15, 0.18, 0.24, 0.3]
+    out = backlash(q, 0.1)
+    np.testing.assert_allclose(out.p, [0.0, 0.25, 0.25, 0.25, 0.2, 0.2, 0.2, 0.25], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out.mode, [0, 1, 0, 0, -1, 0, 0, 1])
+    assert out.s_final == pytest.approx(0.3, abs=1e-15)
+
+
+def test_zero_width_is_the_identity(rng):
+    q = rng.standard_normal(500)
+    out = backlash(q, 0.0)
+    np.testing.assert_array_equal(out.p, q)
+    assert np.all(out.mode != 0)  # a continuous signal never ties with the edge
+
+
+def test_docstring_example():
+    np.testing.assert_allclose(backlash([0.0, 0.2, 0.1, -0.2], 0.1).p, [0.0, 0.15, 0.15, -0.15],
+                               rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("w, s0", [(0.1, None), (0.3, None), (0.05, 0.8), (1.0, -0.4)],
+                         ids=["w0.1-centred", "w0.3-centred", "w0.05-s0.8", "w1-s-0.4"])
+def test_matches_literal_transcription_of_6_2_and_6_3(rng, w, s0):
+    # a random walk plus white noise, scaled with w so that all three cases occur
+    q = w * (3.0 * np.cumsum(rng.standard_normal(800)) / np.sqrt(800) + rng.standard_normal(800))
+    out = backlash(q, w, s0)
+    p_ref, s_ref, mode_ref = _backlash_reference(q, w, w / 2 if s0 is None else s0)
+    np.testing.assert_allclose(out.p, p_ref, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out.mode, mode_ref)
+    assert out.s_final == pytest.approx(s_ref, abs=1e-15)
+    assert np.any(out.mode == 0) and np.any(out.mode == 1) and np.any(out.mode == -1)
+
+
+@pytest.mark.parametrize("split", [0, 1, 137, 999, 1000], ids=["empty-first", "1", "137", "999",
+                                                               "empty-second"])
+def test_chunked_run_equals_whole_run(rng, split):
+    q = 0.1 * rng.standard_normal(1000)
+    whole = backlash(q, 0.1)
+    first = backlash(q[:split], 0.1)
+    second = backlash(q[split:], 0.1, s0=first.s_final)
+    np.testing.assert_array_equal(np.concatenate([first.p, second.p]), whole.p)
+    np.testing.assert_array_equal(np.concatenate([first.mode, second.mode]), whole.mode)
+    assert second.s_final == whole.s_final
+
+
+@pytest.mark.parametrize("s0", [1.0, -2.0, 0.05], ids=["far-above", "far-below", "centred"])
+def test_output_within_half_width_of_input_once_moved(rng, s0):
+    # When moving p = q ∓ w/2; when stuck s − w <= q <= s, so |p − q| <= w/2 (6.2)-(6.3).
+    w = 0.1
+    q = 0.1 * rng.standard_normal(1000)
+    out = backlash(q, w, s0)
+    first_move = int(np.flatnonzero(out.mode != 0)[0])
+    gap = np.abs(out.p - q)[first_move:]
+    assert np.all(gap <= w / 2 + 1e-15)
+    moving = out.mode[first_move:] != 0
+    np.testing.assert_allclose(gap[moving], w / 2, rtol=0, atol=1e-15)
+    if s0 != 0.05:
+        assert np.all(np.abs(out.p - q)[:first_move] > w / 2)  # the offset start is far away
+
+
+def test_stuck_samples_repeat_the_previous_output(rng):
+    out = backlash(0.1 * rng.standard_normal(1000), 0.1)
+    stuck = np.flatnonzero(out.mode[1:] == 0) + 1
+    assert stuck.size > 100
+    np.testing.assert_array_equal(out.p[stuck], out.p[stuck - 1])
+
+
+def test_output_arrays_are_independent_copies(rng):
+    q = rng.standard_normal(50)
+    a = backlash(q, 0.1)
+    p_before = a.p.copy()
+    backlash(-q, 0.1)
+    np.testing.assert_array_equal(a.p, p_before)
+
+
+def test_empty_input_returns_the_initial_edge():
+    out = backlash([], 0.1)
+    assert out.p.size == 0 and out.s_final == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("q, w, s0, error, match", [
+    ([0.0, 1.0], -0.1, None, HansenError, r"`w` must be >= 0, got -0.1"),
+    ([0.0, 1.0], np.nan, None, HansenError, r"`w` must be finite"),
+    ([0.0, np.nan], 0.1, None, DataError, r"`q` must be finite, got nan at sample 1"),
+    ([[0.0, 1.0]], 0.1, None, DataError, r"`q` must be 1-D"),
+    ([0.0, 1.0], 0.1, np.inf, HansenError, r"`s0` must be finite"),
+], ids=["negative-w", "nan-w", "nan-q", "2-d-q", "inf-s0"])
+def test_backlash_refuses_bad_input(q, w, s0, error, match):
+    with pytest.raises(error, match=match):
+        backlash(q, w, s0)
+
+
+def test_deadzone_closed_form():
+    # Dead-zone of total width w = 0.2: q − 0.1 above 0.1, q + 0.1 below −0.1, else 0.
+    q = np.array([-0.3, -0.1, -0.05, 0.0, 0.07, 0.1, 0.25])
+    np.testing.assert_allclose(deadzone(q, 0.2), [-0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.15],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(deadzone(q, 0.0), q)
+
+
+def test_saturation_closed_form():
+    q = np.array([-0.3, -0.1, 0.05, 0.1, 0.25])
+    np.testing.assert_array_equal(saturation(q, 0.1), [-0.1, -0.1, 0.05, 0.1, 0.1])
+
+
+@pytest.mark.parametrize("fun, par, match", [
+    (deadzone, -0.1, r"`w` must be >= 0, got -0.1"),
+    (saturation, 0.0, r"`c` must be > 0, got 0"),
+    (saturation, -1.0, r"`c` must be > 0, got -1"),
+], ids=["deadzone-negative", "saturation-zero", "saturation-negative"])
+def test_memoryless_refuse_bad_parameter(fun, par, match):
+    with pytest.raises(HansenError, match=match):
+        fun([0.0, 1.0], par)

@@ -1,0 +1,450 @@
+"""Tests of hansen_core.study: the Monte Carlo engine of issue 5 and the ``study`` CLI.
+
+What issue 5 asks to be shown: at σ² = 0 every run converges to the truth; the RMSE
+grows with σ²; under feedback with coloured noise the direct method is biased and the
+Hansen scheme is not (by a stated margin); serial, process-pool and Dask runs give
+identical rows. Every study here runs through an explicit executor (never the default
+process pool) with a fixed root seed, so each assertion is a deterministic check of
+numbers that were measured before the margins were chosen (values in the comments).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hansen_core.errors import HansenError, StabilityError
+from hansen_core.experiment import ExperimentSettings, simulate
+from hansen_core.factors import coprime_factors
+from hansen_core.identify import DirectProblem, HansenProblem, gauss_newton
+from hansen_core.lti import TransferFunction as TF
+from hansen_core.study import (METHODS, StudyResult, StudySettings, run_study, sigma2_for_snr,
+                               summarize)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+#: The true plant of section 6, (6.1): b/(z + a) ∘ backlash(w).
+TRUTH = {"a": 0.2, "b": 0.5, "w": 0.1}
+WHITE = TF((1.0,), (1.0,), "H")
+#: Coloured noise v_t = 0.9 v_{t−1} + e_t, H = 1/(1 − 0.9 z⁻¹); Σ h_k² = 1/(1 − 0.81).
+H_AR1 = TF((1.0, 0.0), (1.0, -0.9), "H")
+#: σ² from the paper's 5·10⁻⁶ to 5·10⁻⁴, a factor √10 apart.
+LEVELS = (5e-6, 1.5e-5, 5e-5, 1.5e-4, 5e-4)
+
+
+def _serial(settings: StudySettings, **options) -> StudyResult:
+    """``run_study`` in this process, one realization after another."""
+    with ThreadPoolExecutor(1) as executor:
+        return run_study(settings, executor, **options)
+
+
+def _bias(result, method: str, sigma2: float, param: str) -> float:
+    s = result.summary
+    row = s[(s["method"] == method) & (s["sigma2"] == sigma2) & (s["param"] == param)]
+    assert len(row) == 1
+    return float(row["bias"].iloc[0])
+
+
+# --------------------------------------------------------------------------- accuracy
+
+
+@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+def test_noise_free_runs_converge_to_the_truth(method):
+    # Without noise β = β(θ0) exactly (Hansen) and y = P(θ0) u exactly (direct): every
+    # realization's minimum is the true θ, whatever the reference.
+    result = _serial(StudySettings(sigma2=(0.0,), runs=4, methods=(method,)))
+    runs = result.runs
+    assert len(runs) == 4 and runs["success"].all(), runs["status"].tolist()
+    for name, true in TRUTH.items():
+        np.testing.assert_allclose(runs[name], true, rtol=0, atol=1e-8)
+    assert np.isinf(runs["snr_db"]).all()
+
+
+@pytest.fixture(scope="module")
+def white_study():
+    # K = 12: realization k reuses one standard-normal noise sequence at every level
+    # (common random numbers), so the RMSE scales with σ for the same draws and a few
+    # runs suffice; but the backlash and the stopping rule are not linear in σ. The
+    # smallest ratio of consecutive RMSEs (expected √√10 ≈ 1.78) over root seeds 0–9 was
+    # 1.06 with K = 6 (direct, w), 1.32 with K = 12 and 1.38 with K = 16; K = 12 keeps the
+    # worst case well above the 1.2 asserted below. Seed 0 measured: ≥ 1.48.
+    return _serial(StudySettings(sigma2=LEVELS, runs=12, methods=METHODS, seed=0))
+
+
+@pytest.mark.parametrize("param", tuple(TRUTH), ids=tuple(TRUTH))
+@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+def test_rmse_grows_with_the_noise_variance(white_study, method, param):
+    s = white_study.summary
+    rmse = s[(s["method"] == method) & (s["param"] == param)].set_index("sigma2")["rmse"]
+    rmse = rmse.loc[list(LEVELS)].to_numpy()
+    assert np.all(rmse[1:] >= 1.2 * rmse[:-1]), rmse
+
+
+def test_summary_of_a_study_is_consistent(white_study):
+    # rmse² = bias² + (n − 1)/n · std² (std with ddof = 1); every run gave an estimate.
+    s = white_study.summary
+    assert len(s) == len(LEVELS) * len(METHODS) * len(TRUTH)
+    assert (s["n"] == 12).all() and (s["n_failed"] == 0).all()
+    np.testing.assert_allclose(s["rmse"] ** 2, s["bias"] ** 2 + (s["n"] - 1) / s["n"] * s["std"] ** 2,
+                               rtol=1e-10)
+    np.testing.assert_allclose(s["mean"] - s["true"], s["bias"], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("sigma2", LEVELS, ids=[f"sigma2={s:g}" for s in LEVELS])
+def test_direct_method_is_nearly_unbiased_with_white_noise(white_study, sigma2):
+    # With white measurement noise the output error v is uncorrelated with the past of u
+    # that P(θ) u uses, so output error is consistent despite the feedback. Measured
+    # |bias|/std with K = 12, seed 0: at most 0.30 at 5e-6, 5e-5, 5e-4 (over seeds 0–4
+    # at most 0.46, i.e. within ≈ 1.6 standard errors std/√K); the bar is 0.6. Compare
+    # the coloured case below, where the bias in a is ≈ 4 std at 5e-5.
+    s = white_study.summary
+    rows = s[(s["method"] == "direct") & (s["sigma2"] == sigma2)]
+    ratio = (rows["bias"].abs() / rows["std"]).to_numpy()
+    assert len(ratio) == 3 and np.all(ratio < 0.6), dict(zip(rows["param"], ratio))
+
+
+#: Root seeds of the coloured-noise studies (seed 2 is the least favourable of 0–5).
+COLOURED_SEEDS = (0, 1, 2)
+#: (σ², least |bias_direct(a)| − |bias_hansen(a)|, least |bias_direct(a)| / |bias_hansen(a)|).
+#: Measured with K = 20 over seeds 0, 1, 2 (both Hansen gradients):
+#:   5e-6: direct |bias a| 0.0026–0.0049, Hansen 0.00005–0.00077 → excess ≥ 0.0018, ratio ≥ 3.4;
+#:   5e-5: direct |bias a| 0.033–0.041, Hansen 0.00009–0.0026 → excess ≥ 0.031, ratio ≥ 13.
+#: The direct bias grows linearly with σ² (≈ 700–900 σ²); the Hansen value is sampling
+#: error (≈ std/√K). The margins keep a factor ≈ 1.4–1.8 of slack.
+COLOURED_MARGINS = [(5e-6, 0.001, 2.5), (5e-5, 0.02, 8.0)]
+
+
+@pytest.fixture(scope="module")
+def coloured_studies():
+    # K = 20 so that the Hansen scheme's sampling error in the mean (≈ 0.0004 at the
+    # paper's 5e-6) stays well below the direct bias there (≈ 0.004).
+    base = ExperimentSettings(noise=H_AR1)
+    return {seed: _serial(StudySettings(base=base, sigma2=(5e-6, 5e-5), runs=20, methods=METHODS,
+                                        seed=seed))
+            for seed in COLOURED_SEEDS}
+
+
+@pytest.mark.parametrize("seed", COLOURED_SEEDS, ids=[f"seed{s}" for s in COLOURED_SEEDS])
+@pytest.mark.parametrize("hansen", ["hansen-exact", "hansen-paper"], ids=["exact", "paper"])
+@pytest.mark.parametrize("sigma2, excess, ratio", COLOURED_MARGINS,
+                         ids=[f"sigma2={m[0]:g}" for m in COLOURED_MARGINS])
+def test_direct_method_is_biased_with_coloured_noise_under_feedback(
+        coloured_studies, sigma2, excess, ratio, hansen, seed):
+    # Under the default feedback C = 1, u = r2 + C(r1 − y) contains −v; with coloured v
+    # the output error y − P(θ) u is correlated with past u and the direct fit is biased.
+    # The Hansen scheme fits β to α, both built with the coprime factors, and is not.
+    result = coloured_studies[seed]
+    direct = abs(_bias(result, "direct", sigma2, "a"))
+    scheme = abs(_bias(result, hansen, sigma2, "a"))
+    assert direct - scheme >= excess, (direct, scheme)
+    assert direct >= ratio * scheme, (direct, scheme)
+
+
+# --------------------------------------------------------------------------- executors
+
+#: 2 levels × 4 runs = 8 realizations, one per task (chunksize=1).
+EXECUTOR_STUDY = StudySettings(sigma2=(5e-6, 5e-5), runs=4, methods=METHODS, seed=3)
+N_TASKS = 8
+
+
+class _ReverseCompletionExecutor(ThreadPoolExecutor):
+    """Task i of n finishes only after task i + 1 has: completion in reverse submission order.
+
+    Shows that the table does not depend on the order in which the executor finishes.
+    """
+
+    def __init__(self, n_tasks: int) -> None:
+        super().__init__(max_workers=n_tasks)  # every task waits in its own thread
+        self.n_tasks = n_tasks
+        self.completed: list[int] = []
+        self._done = [threading.Event() for _ in range(n_tasks)]
+        self._submitted = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        i = self._submitted
+        self._submitted += 1
+
+        def after_the_next():
+            out = fn(*args, **kwargs)
+            if i + 1 < self.n_tasks and not self._done[i + 1].wait(60):
+                raise TimeoutError(f"task {i + 1} of {self.n_tasks} never finished")
+            return out
+
+        future = super().submit(after_the_next)
+
+        def finished(_):
+            self.completed.append(i)
+            self._done[i].set()
+
+        future.add_done_callback(finished)
+        return future
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is a dev dependency")
+    cluster = distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
+                                       dashboard_address=None)
+    client = distributed.Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+@pytest.fixture(scope="module")
+def serial_reference():
+    return _serial(EXECUTOR_STUDY, chunksize=1)
+
+
+@pytest.fixture(params=["process-pool-2", "dask-local-cluster", "reverse-completion"])
+def executor(request):
+    if request.param == "dask-local-cluster":
+        yield request.getfixturevalue("dask_client").get_executor()
+        return
+    if request.param == "process-pool-2":
+        pool = ProcessPoolExecutor(2)
+    else:
+        pool = _ReverseCompletionExecutor(N_TASKS)
+    with pool:
+        yield pool
+
+
+def test_parallel_study_equals_serial_study(serial_reference, executor):
+    result = run_study(EXECUTOR_STUDY, executor, chunksize=1)
+    pd.testing.assert_frame_equal(result.runs, serial_reference.runs, check_exact=True)
+    pd.testing.assert_frame_equal(result.summary, serial_reference.summary, check_exact=True)
+    if isinstance(executor, _ReverseCompletionExecutor):
+        assert executor.completed == list(range(N_TASKS))[::-1]
+
+
+# --------------------------------------------------------------------------- seeds and rows
+
+
+def test_same_settings_give_the_same_table():
+    settings = StudySettings(sigma2=(5e-6, 5e-5), runs=3, methods=("hansen-exact", "direct"), seed=11)
+    first, again = _serial(settings), _serial(replace(settings))
+    pd.testing.assert_frame_equal(first.runs, again.runs, check_exact=True)
+
+
+def test_each_realization_has_its_own_seed():
+    settings = StudySettings(sigma2=(0.0, 5e-6, 5e-5), runs=6, methods=("hansen-exact", "direct"), seed=5)
+    runs = _serial(settings).runs
+    per_run = runs.groupby("run")["seed"]
+    # one seed per realization, shared by all levels and methods (common random numbers)
+    assert (per_run.nunique() == 1).all()
+    assert per_run.first().nunique() == settings.runs
+    other = _serial(replace(settings, seed=6)).runs
+    assert set(runs["seed"]).isdisjoint(other["seed"])
+
+
+@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+def test_a_row_is_reproduced_from_its_seed_alone(method):
+    # A row's (σ², seed) rebuild its data set, and identifying it again gives its estimate.
+    settings = StudySettings(sigma2=(5e-6, 5e-5), runs=3, methods=METHODS, seed=7)
+    runs = _serial(settings).runs
+    row = runs[(runs["method"] == method) & (runs["sigma2"] == 5e-5) & (runs["run"] == 2)].iloc[0]
+    data = simulate(replace(settings.base, sigma2=5e-5, seed=int(row["seed"])))
+    if method == "direct":
+        problem = DirectProblem(data, settings.structure)
+    else:
+        problem = HansenProblem(data, coprime_factors(), settings.structure, method.split("-")[1])
+    res = gauss_newton(problem, settings.theta0, iterations=settings.iterations, tol=settings.tol)
+    np.testing.assert_array_equal(row[list(TRUTH)].to_numpy(float), res.theta)
+    assert (row["cost"], row["n_iter"], row["status"]) == (res.cost, res.n_iter, res.status)
+    assert row["snr_db"] == data.snr_db
+
+
+def test_rows_are_ordered_by_level_run_and_method():
+    # the settings' order of levels and methods, not a sorted one; duplicates of a method dropped
+    settings = StudySettings(sigma2=(5e-5, 0.0), runs=3, methods=("direct", "hansen-paper", "direct"))
+    assert settings.methods == ("direct", "hansen-paper")
+    runs = _serial(settings, chunksize=2).runs
+    expected = [(s, k, m) for s in (5e-5, 0.0) for k in range(3) for m in ("direct", "hansen-paper")]
+    assert list(zip(runs["sigma2"], runs["run"], runs["method"])) == expected
+    assert list(runs.index) == list(range(len(expected)))
+    assert list(runs.columns) == ["method", "sigma2", "snr_db", "run", "seed", "a", "b", "w",
+                                  "cost", "n_iter", "status", "success"]
+
+
+# --------------------------------------------------------------------------- summarize
+
+
+def test_summarize_formulas_on_a_hand_made_table():
+    # Per (method, σ²) and parameter, over the finite estimates x_i (n of them):
+    # bias = mean(x) − θ, std = sample std (ddof 1), rmse = sqrt(mean((x − θ)²));
+    # rows without an estimate count in n_failed; groups keep their first-seen order.
+    nan = np.nan
+    runs = pd.DataFrame({
+        "method": ["x", "x", "x", "x", "y", "z"],
+        "sigma2": [0.1, 0.1, 0.1, 0.1, 0.1, 0.1],
+        "snr_db": [10.0, 12.0, 14.0, 11.0, 10.0, 9.0],
+        "a": [1.1, 0.9, 1.3, nan, 1.5, nan],
+        "b": [2.0, 2.4, 1.6, nan, 2.5, nan],
+        "success": [True, True, False, False, True, False],
+    })
+    got = summarize(runs, {"a": 1.0, "b": 2.0})
+    expected = pd.DataFrame({
+        "method": ["x", "x", "y", "y", "z", "z"],
+        "sigma2": [0.1] * 6,
+        "snr_db": [11.75, 11.75, 10.0, 10.0, 9.0, 9.0],
+        "param": ["a", "b"] * 3,
+        "true": [1.0, 2.0] * 3,
+        # x, a: errors 0.1, −0.1, 0.3; x, b: errors 0, 0.4, −0.4; y: one run; z: none
+        "mean": [1.1, 2.0, 1.5, 2.5, nan, nan],
+        "std": [0.2, 0.4, nan, nan, nan, nan],
+        "bias": [0.1, 0.0, 0.5, 0.5, nan, nan],
+        "rmse": [np.sqrt(0.11 / 3), np.sqrt(0.32 / 3), 0.5, 0.5, nan, nan],
+        "n": [3, 3, 1, 1, 0, 0],
+        "n_converged": [2, 2, 1, 1, 0, 0],
+        "n_failed": [1, 1, 0, 0, 1, 1],
+    })
+    pd.testing.assert_frame_equal(got, expected, check_exact=False, rtol=1e-12, atol=1e-15)
+
+
+# --------------------------------------------------------------------------- SNR
+
+
+SNR_CASES = [(noise, snr) for noise in ("white", "ar1") for snr in (10.0, 20.0, 30.0, 40.0)]
+
+
+@pytest.mark.parametrize("noise, snr", SNR_CASES, ids=[f"{n}-{s:g}dB" for n, s in SNR_CASES])
+def test_sigma2_for_snr_gives_the_requested_snr(noise, snr):
+    # Measured |snr_db − requested| ≤ 0.17 dB (white, 10 dB) on the base experiment.
+    base = ExperimentSettings(noise={"white": WHITE, "ar1": H_AR1}[noise])
+    (sigma2,) = sigma2_for_snr(base, snr)
+    assert abs(simulate(replace(base, sigma2=sigma2)).snr_db - snr) < 0.3
+
+
+def test_sigma2_for_snr_scales_in_closed_form():
+    # 10 dB less SNR is 10 × σ²; the noise-free output does not depend on H, so the
+    # coloured σ² is the white one divided by Σ h_k² = 1/(1 − 0.9²).
+    white = np.array(sigma2_for_snr(ExperimentSettings(), [10.0, 20.0, 30.0]))
+    coloured = np.array(sigma2_for_snr(ExperimentSettings(noise=H_AR1), [10.0, 20.0, 30.0]))
+    np.testing.assert_allclose(white[:-1] / white[1:], 10.0, rtol=1e-12)
+    np.testing.assert_allclose(white / coloured, 1.0 / (1.0 - 0.81), rtol=1e-12)
+
+
+def test_sigma2_for_snr_at_low_snr_drifts_as_documented():
+    """Below 10 dB the feedback of the noise into u changes the signal power (docstring)."""
+    (sigma2,) = sigma2_for_snr(ExperimentSettings(), 0.0)
+    measured = simulate(ExperimentSettings(sigma2=sigma2)).snr_db
+    assert 0.3 < abs(measured) < 1.5
+
+
+# --------------------------------------------------------------------------- validation
+
+
+BAD_SETTINGS = [
+    ({"sigma2": (5e-6, -1.0)}, HansenError, r"`sigma2` must be >= 0, got -1"),
+    ({"sigma2": ()}, HansenError, r"`sigma2` needs at least one noise level"),
+    ({"runs": 0}, HansenError, r"`runs` must be >= 1, got 0"),
+    ({"runs": True}, HansenError, r"`runs` must be an integer, got True"),
+    ({"methods": ("hansen-exact", "foo")}, HansenError,
+     r"`methods` must be one of hansen-exact, hansen-paper, direct; got 'foo'"),
+    ({"methods": ()}, HansenError, r"`methods` needs at least one of hansen-exact"),
+    ({"nominal": TF((2.0,), (1.0, 0.1))}, StabilityError,
+     r"C = 1 does not stabilize P0 = 2 / \(z \+ 0\.1\)"),
+    ({"seed": -1}, HansenError, r"`seed` must be >= 0, got -1"),
+    ({"theta0": (0.1, 0.4)}, HansenError, r"`theta0` must have 3 values"),
+]
+
+
+@pytest.mark.parametrize("kwargs, error, match", BAD_SETTINGS,
+                         ids=["negative-sigma2", "no-sigma2", "zero-runs", "bool-runs", "unknown-method",
+                              "no-methods", "unstabilizing-nominal", "negative-seed", "short-theta0"])
+def test_invalid_settings_are_refused(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        StudySettings(**kwargs)
+
+
+def test_factors_of_another_controller_are_refused():
+    base = ExperimentSettings(controller=TF((0.5,), (1.0,), "C"))
+    with pytest.raises(HansenError, match="controller"):
+        _serial(StudySettings(base=base, factors=coprime_factors(), sigma2=(0.0,), runs=2))
+
+
+@pytest.mark.parametrize("chunksize", [-1, 2.5], ids=["negative", "fractional"])
+def test_invalid_chunksize_is_refused(chunksize):
+    with pytest.raises(HansenError, match="`chunksize`"):
+        _serial(StudySettings(runs=2), chunksize=chunksize)
+
+
+def test_repeated_noise_levels_do_not_pool_realizations():
+    result = _serial(StudySettings(sigma2=(5e-6, 5e-6), runs=2))
+    assert (result.summary["n"] == 2).all(), result.summary["n"].tolist()
+
+
+# --------------------------------------------------------------------------- progress
+
+
+def test_progress_is_reported_up_to_the_total():
+    calls: list[tuple[int, int]] = []
+    settings = StudySettings(sigma2=(0.0, 5e-6), runs=4, methods=("direct",))
+    _serial(settings, progress=lambda done, total: calls.append((done, total)), chunksize=3)
+    done = [d for d, _ in calls]
+    assert {t for _, t in calls} == {8}          # 2 levels × 4 runs
+    assert len(calls) == 3                       # chunks of 3, 3 and 2 realizations
+    assert done == sorted(done) and len(set(done)) == 3 and done[-1] == 8
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "hansen_core", "study", *args], cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+CLI_STUDY = ("--sigma2", "5e-6", "5e-5", "--runs", "3", "--jobs", "1")
+
+
+def test_cli_json_prints_the_summary():
+    proc = _cli(*CLI_STUDY, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("\n") == 1
+    records = json.loads(proc.stdout)["summary"]
+    assert len(records) == 2 * 3                 # levels × parameters, one method
+    for rec in records:
+        assert {"method", "sigma2", "param", "mean", "std", "bias", "rmse"} <= rec.keys()
+    assert {(r["method"], r["sigma2"], r["param"]) for r in records} == {
+        ("hansen-exact", s, p) for s in (5e-6, 5e-5) for p in TRUTH}
+    # the same numbers as the library's study with the CLI's defaults
+    library = _serial(StudySettings(sigma2=(5e-6, 5e-5), runs=3)).summary
+    for rec, (_, row) in zip(records, library.iterrows()):
+        assert [rec[k] for k in ("mean", "std", "bias", "rmse")] == \
+               [row[k] for k in ("mean", "std", "bias", "rmse")]
+
+
+def test_cli_out_writes_one_row_per_run(tmp_path):
+    out = tmp_path / "runs.csv"
+    proc = _cli(*CLI_STUDY, "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == ""
+    table = pd.read_csv(out)
+    library = _serial(StudySettings(sigma2=(5e-6, 5e-5), runs=3)).runs
+    assert len(table) == 2 * 3                   # levels × runs, one method
+    pd.testing.assert_frame_equal(table, library, check_exact=True)
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--methods", "foo"), "argument --methods: invalid choice: 'foo'"),
+    (("--sigma2", "-1"), "`sigma2` must be >= 0, got -1"),
+], ids=["unknown-method", "negative-sigma2"])
+def test_cli_bad_input_exits_2_with_one_error_line(args, message):
+    proc = _cli("--runs", "3", "--jobs", "1", "--json", *args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
+    assert message in lines[0]
+    assert proc.stdout == ""
