@@ -18,6 +18,7 @@ PAGES = {
     "Identify": [
         st.Page("pages/experiment.py", title="Experiment", icon=":material/tune:"),
         st.Page("pages/identification.py", title="Identification", icon=":material/query_stats:"),
+        st.Page("pages/your_data.py", title="Your data", icon=":material/upload_file:"),
     ],
     "Study": [
         st.Page("pages/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),

@@ -11,7 +11,6 @@ import streamlit as st
 
 from hansen_core import CoprimeFactors, ExperimentData, alpha_beta, simulate
 from hansen_core.identify import HansenProblem, IdentificationResult, gauss_newton
-from hansen_core.model import ModelStructure
 
 from . import spec as S
 
@@ -27,10 +26,6 @@ class Prepared:
     snr_db: float
     key: str
 
-    @property
-    def truth(self) -> dict[str, float]:
-        return self.data.settings.plant.as_dict()
-
 
 def experiment_key(spec: Mapping[str, Any]) -> str:
     return S.spec_json(spec, S.EXPERIMENT_KEYS)
@@ -43,7 +38,7 @@ def prepare(spec: Mapping[str, Any]) -> Prepared:
 
 @st.cache_data(max_entries=32, show_spinner="Simulating the closed loop …")
 def _prepare(key: str) -> Prepared:
-    spec = json.loads(key)
+    spec = {**S.DEFAULTS, **json.loads(key)}
     settings = S.experiment_settings(spec)
     factors = S.factors(spec)
     data = simulate(settings)
@@ -51,23 +46,18 @@ def _prepare(key: str) -> Prepared:
     return Prepared(data, factors, alpha, beta, data.snr_db, key)
 
 
-def problem(prepared: Prepared, gradient: str) -> HansenProblem:
-    return HansenProblem(prepared.data, prepared.factors, ModelStructure(), gradient)
+def problem_for(data, factors: CoprimeFactors, spec: Mapping[str, Any]) -> HansenProblem:
+    """The Hansen problem of the spec's model, gradient and data filter for these data."""
+    return HansenProblem(data, factors, S.structure(spec), spec["gradient"], S.data_filter(spec))
 
 
 @st.cache_data(max_entries=16, show_spinner=False)
 def identify_cached(exp_key: str, ident_key: str) -> IdentificationResult:
     """A whole identification without live display (the overview's one-click example)."""
-    spec = {**json.loads(exp_key), **json.loads(ident_key)}
+    spec = {**S.DEFAULTS, **json.loads(exp_key), **json.loads(ident_key)}
     prep = _prepare(exp_key)
-    return gauss_newton(problem(prep, spec["gradient"]), S.theta0(spec), **S.ident_options(spec))
-
-
-def final_prediction(prepared: Prepared, result: IdentificationResult, gradient: str):
-    """β(θ̂) and ε at the estimate, for the result plots."""
-    prob = problem(prepared, gradient)
-    res = prob.residual(result.theta, jacobian=False)
-    return prepared.beta - res.eps, res.eps
+    return gauss_newton(problem_for(prep.data, prep.factors, spec), S.theta0(spec),
+                        **S.ident_options(spec))
 
 
 @st.cache_resource(show_spinner="Compiling the sample loop (first start only, a few seconds) …")

@@ -3,8 +3,8 @@
 CLOSED_LOOP = r"""
 digraph G {
   rankdir=LR; bgcolor="transparent";
-  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=12];
-  edge [fontname="Helvetica", fontsize=11];
+  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=16];
+  edge [fontname="Helvetica", fontsize=14];
   r1 [shape=plaintext, fillcolor=none, label="r1"];
   r2 [shape=plaintext, fillcolor=none, label="r2"];
   e  [shape=plaintext, fillcolor=none, label="e"];
@@ -23,8 +23,8 @@ digraph G {
 YOULA = r"""
 digraph G {
   rankdir=LR; bgcolor="transparent";
-  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=12];
-  edge [fontname="Helvetica", fontsize=11];
+  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=16];
+  edge [fontname="Helvetica", fontsize=14];
   u [shape=plaintext, fillcolor=none, label="u"];
   y [shape=plaintext, fillcolor=none, label="y"];
   Ul [label="U_l"]; Vl [label="V_l"];

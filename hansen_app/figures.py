@@ -9,7 +9,7 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-__all__ = ["signals", "alpha_beta", "backlash_loop", "convergence", "prediction", "PARAM_STYLE"]
+__all__ = ["signals", "alpha_beta", "nonlinearity_plot", "study_boxes", "convergence", "prediction", "PARAM_STYLE"]
 
 #: Figure 6.1's line styles: ŵ solid, â dashed, b̂ dotted; colours for the rest.
 PARAM_STYLE = {"a": ("dash", "#1f77b4"), "b": ("dot", "#d62728"), "w": ("solid", "#2ca02c")}
@@ -22,8 +22,9 @@ def _style(name: str, i: int) -> tuple[str, str]:
 
 
 def _layout(fig: go.Figure, height: int, title: str | None = None) -> go.Figure:
-    fig.update_layout(height=height, margin=dict(l=60, r=20, t=50 if title else 30, b=40),
-                      title=title, legend=dict(orientation="h", y=1.02, yanchor="bottom", x=0),
+    """Common frame: the legend below the plot, so it never covers a subplot title."""
+    fig.update_layout(height=height, margin=dict(l=60, r=20, t=60 if title else 36, b=80),
+                      title=title, legend=dict(orientation="h", y=-0.16, yanchor="top", x=0),
                       hovermode="x unified")
     return fig
 
@@ -36,13 +37,21 @@ def signals(t: np.ndarray, r: np.ndarray, u: np.ndarray, y: np.ndarray,
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.06,
                         subplot_titles=("reference r and plant input u", "output y",
                                         "noise v = H e")[:rows])
-    fig.add_trace(go.Scatter(x=t[sl], y=r[sl], name="r", line=dict(width=1, color="#7f7f7f")), 1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=u[sl], name="u", line=dict(width=1.2, color="#1f77b4")), 1, 1)
+    fig.add_trace(go.Scatter(x=t[sl], y=r[sl], name="r", line=dict(width=1, color="#ff7f0e", dash="dot")),
+                  1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=y[sl], name="y", line=dict(width=1.2, color="#d62728")), 2, 1)
     if v is not None:
         fig.add_trace(go.Scatter(x=t[sl], y=v[sl], name="v", line=dict(width=1, color="#9467bd")), 3, 1)
     fig.update_xaxes(title_text="sample t", row=rows, col=1)
-    return _layout(fig, 180 * rows + 60)
+    _zoom_start(fig, t)
+    return _layout(fig, 190 * rows + 90)
+
+
+def _zoom_start(fig: go.Figure, t: np.ndarray, samples: int = 300) -> None:
+    """Open on the first samples, where single steps are visible; zoom out to see all."""
+    if len(t) > samples:
+        fig.update_xaxes(range=[float(t[0]), float(t[samples])])
 
 
 def alpha_beta(t: np.ndarray, alpha: np.ndarray, beta: np.ndarray, max_points: int = 4000) -> go.Figure:
@@ -56,23 +65,24 @@ def alpha_beta(t: np.ndarray, alpha: np.ndarray, beta: np.ndarray, max_points: i
     return _layout(fig, 420)
 
 
-def backlash_loop(u: np.ndarray, p: np.ndarray, w: float, max_points: int = 1500) -> go.Figure:
-    """The backlash input–output plot: p against u, tracing the hysteresis loop (6.2)-(6.3)."""
-    k = min(len(u), max_points)
+def nonlinearity_plot(u: np.ndarray, p: np.ndarray, w: float | None, samples: int = 300) -> go.Figure:
+    """The input–output plot p against u over the first samples; for a backlash of width
+    ``w`` it traces the hysteresis loop (6.2)-(6.3) between the lines p = u ∓ w/2."""
+    k = min(len(u), samples)
     fig = go.Figure()
-    fig.add_trace(go.Scatter(x=u[:k], y=p[:k], mode="lines+markers", name="p against u",
-                             line=dict(width=0.6, color="rgba(31,119,180,0.45)"),
-                             marker=dict(size=3, color=np.arange(k), colorscale="Viridis",
+    fig.add_trace(go.Scatter(x=u[:k], y=p[:k], mode="lines+markers", name=f"p against u (first {k} samples)",
+                             line=dict(width=0.8, color="rgba(31,119,180,0.55)"),
+                             marker=dict(size=4, color=np.arange(k), colorscale="Viridis",
                                          colorbar=dict(title="t", thickness=10))))
-    lo, hi = float(np.min(u[:k])), float(np.max(u[:k]))
-    edge = np.array([lo, hi])
-    fig.add_trace(go.Scatter(x=edge, y=edge - w / 2, name="moving up: p = u − w/2",
-                             line=dict(dash="dash", color="#2ca02c", width=1)))
-    fig.add_trace(go.Scatter(x=edge, y=edge + w / 2, name="moving down: p = u + w/2",
-                             line=dict(dash="dash", color="#d62728", width=1)))
-    fig.update_xaxes(title_text="backlash input u")
-    fig.update_yaxes(title_text="backlash output p", scaleanchor="x", scaleratio=1)
-    _layout(fig, 460)
+    if w is not None and k:
+        edge = np.array([float(np.min(u[:k])), float(np.max(u[:k]))])
+        fig.add_trace(go.Scatter(x=edge, y=edge - w / 2, name="moving up: p = u − w/2", mode="lines",
+                                 line=dict(dash="dash", color="#2ca02c", width=1.2)))
+        fig.add_trace(go.Scatter(x=edge, y=edge + w / 2, name="moving down: p = u + w/2", mode="lines",
+                                 line=dict(dash="dash", color="#d62728", width=1.2)))
+    fig.update_xaxes(title_text="nonlinearity input u")
+    fig.update_yaxes(title_text="nonlinearity output p")
+    _layout(fig, 480)
     fig.update_layout(hovermode="closest")
     return fig
 
@@ -85,7 +95,7 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     True values, when known, are dashed horizontal lines in the parameter's colour.
     """
     fig = make_subplots(rows=1, cols=2, column_widths=[0.62, 0.38], horizontal_spacing=0.1,
-                        subplot_titles=("parameter estimates θ[i]", "criterion V_N(θ[i])  (5.7)"))
+                        subplot_titles=("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)"))
     it = history["iteration"].to_numpy()
     for i, name in enumerate(param_names):
         dash, color = _style(name, i)
@@ -95,18 +105,25 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
         if truth and name in truth:
             fig.add_hline(y=truth[name], line=dict(dash="dash", color=color, width=1), opacity=0.6,
                           row=1, col=1, annotation_text=f"{name} = {truth[name]:g}",
-                          annotation_position="right", annotation_font_size=10)
+                          annotation_position="top left", annotation_font_size=10)
     cost = np.maximum(history["cost"].to_numpy(dtype=float), 1e-300)
-    fig.add_trace(go.Scatter(x=it, y=cost, name="V_N", mode="lines+markers",
+    fig.add_trace(go.Scatter(x=it, y=cost, name="V<sub>N</sub>", mode="lines+markers",
                              line=dict(color="#444", width=1.5)), 1, 2)
-    fig.update_yaxes(type="log", exponentformat="power", row=1, col=2)
-    fig.update_xaxes(title_text="iteration i", row=1, col=1)
-    fig.update_xaxes(title_text="iteration i", row=1, col=2)
-    if iterations:
-        fig.update_xaxes(range=[-0.3, max(iterations, int(it.max()) if it.size else 1) + 0.3])
+    fig.update_yaxes(type="log", exponentformat="power", dtick=1 if _decades(cost) > 1.5 else "D2",
+                     row=1, col=2)
+    last = int(it.max()) if it.size else 0
+    span = max(iterations or 0, last, 6)
+    fig.update_xaxes(title_text="iteration i", range=[-0.3, span + 0.3], tick0=0,
+                     dtick=max(1, int(np.ceil(span / 10))))
+    fig.update_yaxes(title_text="estimate", row=1, col=1)
     _layout(fig, 400, title)
     fig.update_layout(hovermode="x")
     return fig
+
+
+def _decades(values: np.ndarray) -> float:
+    v = values[values > 0]
+    return float(np.log10(v.max() / v.min())) if v.size else 0.0
 
 
 def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.ndarray,
@@ -120,7 +137,8 @@ def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.nd
                              line=dict(width=1.2, color="#17becf", dash="dot")), 1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=eps[sl], name="ε", line=dict(width=1, color="#7f7f7f")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
-    return _layout(fig, 440)
+    _zoom_start(fig, t)
+    return _layout(fig, 470)
 
 
 _METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#ff7f0e", "direct": "#d62728"}
@@ -135,7 +153,8 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
     ``group`` is the column on the x axis (a label per noise level); the truth is a dashed line.
     """
     fig = make_subplots(rows=1, cols=len(param_names), horizontal_spacing=0.07,
-                        subplot_titles=[f"{_HAT.get(p, p)}  (true {truth[p]:g})" for p in param_names])
+                        subplot_titles=[f"{_HAT.get(p, p)}" + (f"  (true {truth[p]:g})" if p in truth else "")
+                                        for p in param_names])
     seen = set()
     for col, p in enumerate(param_names, start=1):
         for method, g in runs.groupby("method", sort=False):
@@ -145,8 +164,9 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
                                  line=dict(width=1.2), fillcolor="rgba(0,0,0,0)",
                                  marker_color=_METHOD_COLOR.get(method)), 1, col)
             seen.add(method)
-        fig.add_hline(y=truth[p], line=dict(dash="dash", color="#2ca02c", width=1.5), row=1, col=col)
+        if p in truth:
+            fig.add_hline(y=truth[p], line=dict(dash="dash", color="#2ca02c", width=1.5), row=1, col=col)
         fig.update_xaxes(title_text="noise level", row=1, col=col)
-    _layout(fig, 430, title)
+    _layout(fig, 460, title)
     fig.update_layout(boxmode="group", hovermode="closest")
     return fig

@@ -15,31 +15,44 @@ from hansen_core import (CoprimeFactors, ExperimentSettings, ModelStructure, Pla
                          TransferFunction, coprime_factors, explicit_factors)
 from hansen_core.errors import HansenError
 
-__all__ = ["DEFAULTS", "EXPERIMENT_KEYS", "IDENT_KEYS", "parse_coefficients", "format_coefficients",
-           "experiment_settings", "factors", "from_query", "to_query", "spec_json", "theta0",
-           "fixed_names", "ident_options"]
+__all__ = ["DEFAULTS", "EXPERIMENT_KEYS", "IDENT_KEYS", "FACTOR_KEYS", "parse_coefficients",
+           "experiment_settings", "factors", "structure", "plant", "data_filter", "from_query",
+           "to_query", "spec_json", "theta0", "fixed_names", "ident_options", "truth_for"]
 
 DEFAULTS: dict[str, Any] = {
     # experiment (section 6)
     "a": 0.2, "b": 0.5, "w": 0.1, "sigma2": 0.0, "n": 2000, "seed": 0,
+    "plant_nl": "backlash", "plant_order": 1, "a2": 0.0, "b2": 0.0,
     "r_std": 0.1, "r_pole": 0.0,
     "c_num": "1", "c_den": "1", "h_num": "1", "h_den": "1",
     # nominal model and factors (6.5)-(6.7)
     "p0_num": "0.6", "p0_den": "1, 0.1", "factors": "computed",
     "nl_num": "0.6", "nl_den": "1, 0.7", "dl_num": "1, 0.1", "dl_den": "1, 0.7",
     "ul_num": "1", "ul_den": "1", "vl_num": "1", "vl_den": "1",
+    "p0_nl": "none", "p0_nl_par": 0.05,
     # identification (5.7)-(5.10), (6.12)
     "theta0_a": 0.1, "theta0_b": 0.4, "theta0_w": 0.0, "step": 1.0, "iterations": 50,
     "tol": 1e-9, "gradient": "exact", "fix": "",
+    "model_nl": "backlash", "model_order": 1, "theta0_a2": 0.0, "theta0_b2": 0.0,
+    "l_num": "1", "l_den": "1",
 }
 
+#: What the simulated data and the factors depend on.
 EXPERIMENT_KEYS = ("a", "b", "w", "sigma2", "n", "seed", "r_std", "r_pole", "c_num", "c_den",
                    "h_num", "h_den", "p0_num", "p0_den", "factors", "nl_num", "nl_den", "dl_num",
-                   "dl_den", "ul_num", "ul_den", "vl_num", "vl_den")
-IDENT_KEYS = ("theta0_a", "theta0_b", "theta0_w", "step", "iterations", "tol", "gradient", "fix")
+                   "dl_den", "ul_num", "ul_den", "vl_num", "vl_den", "plant_nl", "plant_order",
+                   "a2", "b2", "p0_nl", "p0_nl_par")
+#: What an identification run depends on besides the data.
+IDENT_KEYS = ("theta0_a", "theta0_b", "theta0_w", "step", "iterations", "tol", "gradient", "fix",
+              "model_nl", "model_order", "theta0_a2", "theta0_b2", "l_num", "l_den")
+#: Keys shared with a user's own data (everything but the simulation itself).
+FACTOR_KEYS = ("c_num", "c_den", "p0_num", "p0_den", "factors", "nl_num", "nl_den", "dl_num",
+               "dl_den", "ul_num", "ul_den", "vl_num", "vl_den", "p0_nl", "p0_nl_par")
+NONLINEARITY_LABEL = {"backlash": "backlash", "deadzone": "dead-zone", "saturation": "saturation",
+                      "none": "none (linear)"}
 
 _LABELS = {"c": "controller C", "h": "noise filter H", "p0": "nominal model P0",
-           "nl": "N_l", "dl": "D_l", "ul": "U_l", "vl": "V_l"}
+           "nl": "N_l", "dl": "D_l", "ul": "U_l", "vl": "V_l", "l": "data filter L"}
 
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
@@ -55,10 +68,6 @@ def parse_coefficients(text: str, label: str) -> tuple[float, ...]:
     return tuple(float(p) for p in parts)
 
 
-def format_coefficients(values) -> str:
-    return ", ".join(f"{v:g}" for v in values)
-
-
 def tf(spec: Mapping[str, Any], prefix: str, name: str) -> TransferFunction:
     label = _LABELS[prefix]
     num = parse_coefficients(spec[f"{prefix}_num"], f"{label} numerator")
@@ -66,15 +75,33 @@ def tf(spec: Mapping[str, Any], prefix: str, name: str) -> TransferFunction:
     return TransferFunction(num, den, name)
 
 
+def structure(spec: Mapping[str, Any], prefix: str = "model") -> ModelStructure:
+    """The model family (``prefix="model"``) or the true plant's (``prefix="plant"``)."""
+    order = int(spec[f"{prefix}_order"])
+    return ModelStructure(order, order, spec[f"{prefix}_nl"])
+
+
+def _by_order(spec: Mapping[str, Any], st: ModelStructure, a: str, a2: str, b: str, b2: str,
+              w: str) -> tuple[float, ...]:
+    lin = (spec[a], spec[b]) if st.na == 1 else (spec[a], spec[a2], spec[b], spec[b2])
+    return lin + ((spec[w],) if st.nl_index is not None else ())
+
+
+def plant(spec: Mapping[str, Any]) -> Plant:
+    st = structure(spec, "plant")
+    return Plant(st, _by_order(spec, st, "a", "a2", "b", "b2", "w"))
+
+
 def experiment_settings(spec: Mapping[str, Any]) -> ExperimentSettings:
     return ExperimentSettings(
-        plant=Plant.first_order(spec["a"], spec["b"], spec["w"]), sigma2=spec["sigma2"],
+        plant=plant(spec), sigma2=spec["sigma2"],
         n=spec["n"], seed=spec["seed"], r_std=spec["r_std"], r_pole=spec["r_pole"],
         controller=tf(spec, "c", "C"), noise=tf(spec, "h", "H"))
 
 
 def factors(spec: Mapping[str, Any]) -> CoprimeFactors:
-    """Computed from C and P0, or the four factors given explicitly (then C must match)."""
+    """Computed from C and P0, or the four factors given explicitly (then C must match);
+    with the nominal model's static nonlinearity when one is chosen."""
     if spec["factors"] == "explicit":
         f = explicit_factors(tf(spec, "nl", "N_l"), tf(spec, "dl", "D_l"), tf(spec, "ul", "U_l"),
                              tf(spec, "vl", "V_l"))
@@ -83,8 +110,15 @@ def factors(spec: Mapping[str, Any]) -> CoprimeFactors:
             raise HansenError(f"the factors give C = V_l^-1 U_l = {f.controller}, but the loop's "
                               f"controller is C = {C}; the scheme needs the factors of the "
                               "controller that ran the experiment")
-        return f
-    return coprime_factors(tf(spec, "c", "C"), tf(spec, "p0", "P0"))
+    else:
+        f = coprime_factors(tf(spec, "c", "C"), tf(spec, "p0", "P0"))
+    if spec["p0_nl"] != "none":
+        f = f.with_nominal_nonlinearity(spec["p0_nl"], spec["p0_nl_par"])
+    return f
+
+
+def data_filter(spec: Mapping[str, Any]) -> TransferFunction:
+    return tf(spec, "l", "L")
 
 
 def _same_tf(g: TransferFunction, h: TransferFunction) -> bool:
@@ -93,17 +127,28 @@ def _same_tf(g: TransferFunction, h: TransferFunction) -> bool:
     return bool(np.allclose(g(zz), h(zz), rtol=1e-9, atol=1e-12))
 
 
-def theta0(spec: Mapping[str, Any]) -> tuple[float, float, float]:
-    return (spec["theta0_a"], spec["theta0_b"], spec["theta0_w"])
+def theta0(spec: Mapping[str, Any]) -> tuple[float, ...]:
+    """θ[0] in the order of the model's parameters (6.12)."""
+    return _by_order(spec, structure(spec), "theta0_a", "theta0_a2", "theta0_b", "theta0_b2",
+                     "theta0_w")
 
 
 def fixed_names(spec: Mapping[str, Any]) -> tuple[str, ...]:
-    return tuple(n for n in str(spec["fix"]).split(",") if n in ModelStructure().param_names)
+    names = structure(spec).param_names
+    return tuple(n for n in str(spec["fix"]).split(",") if n in names)
 
 
 def ident_options(spec: Mapping[str, Any]) -> dict[str, Any]:
     return {"iterations": spec["iterations"], "step": spec["step"], "tol": spec["tol"],
             "fixed": fixed_names(spec)}
+
+
+def truth_for(spec: Mapping[str, Any]) -> dict[str, float]:
+    """True values of the model's parameters that the simulated plant shares with it."""
+    pl, st = plant(spec), structure(spec)
+    if pl.structure.na != st.na:
+        return {}
+    return {k: v for k, v in pl.as_dict().items() if k in st.param_names}
 
 
 def from_query(params: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
@@ -134,6 +179,12 @@ def from_query(params: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
         spec["gradient"] = "exact"
     if spec["factors"] not in ("computed", "explicit"):
         spec["factors"] = "computed"
+    for key, options in (("plant_nl", NONLINEARITY_LABEL), ("model_nl", NONLINEARITY_LABEL),
+                         ("p0_nl", ("none", "deadzone", "saturation")),
+                         ("plant_order", (1, 2)), ("model_order", (1, 2))):
+        if spec[key] not in options:
+            problems.append(f"URL parameter `{key}`={spec[key]!r} is not one of {', '.join(map(str, options))}")
+            spec[key] = DEFAULTS[key]
     return spec, problems
 
 

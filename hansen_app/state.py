@@ -35,17 +35,26 @@ def widget_key(key: str) -> str:
     return f"w_{key}"
 
 
-def seed_widget(key: str, clamp=None) -> str:
-    """Make sure the widget for ``key`` starts at the spec's value; return its key."""
+def bind(key: str, clamp=None) -> str:
+    """Set the widget for ``key`` to the spec's value before it is drawn; return its key.
+
+    The spec is the source of truth: widgets write into it from their ``on_change``
+    callback (:func:`commit`), which runs before the script, and every run seeds the
+    widget from it. Seeding on every run (not only when the key is missing) matters:
+    Streamlit keeps a widget's state for one run after a page change, and a widget with
+    the same key on the new page would otherwise start empty.
+    """
+    value = spec()[key]
+    if clamp is not None:
+        value = clamp(value)
+        spec()[key] = value
     wk = widget_key(key)
-    if wk not in st.session_state:
-        value = spec()[key]
-        st.session_state[wk] = clamp(value) if clamp else value
+    st.session_state[wk] = value
     return wk
 
 
 def commit(key: str) -> Any:
-    """Copy a widget's value into the spec."""
+    """Copy a widget's value into the spec (the widgets' ``on_change`` callback)."""
     value = st.session_state[widget_key(key)]
     spec()[key] = value
     return value
@@ -59,21 +68,40 @@ def number(container, label: str, key: str, *, min_value=None, max_value=None, *
         if max_value is not None and v > max_value:
             v = max_value
         return type(DEFAULTS[key])(v)
-    wk = seed_widget(key, clamp)
-    container.number_input(label, key=wk, min_value=min_value, max_value=max_value, **kwargs)
-    return commit(key)
+    container.number_input(label, key=bind(key, clamp), min_value=min_value, max_value=max_value,
+                           on_change=commit, args=(key,), **kwargs)
+    return spec()[key]
 
 
 def text(container, label: str, key: str, **kwargs) -> str:
-    wk = seed_widget(key)
-    container.text_input(label, key=wk, **kwargs)
-    return commit(key)
+    container.text_input(label, key=bind(key, lambda v: str(v)), on_change=commit, args=(key,),
+                         max_chars=200, **kwargs)
+    return spec()[key]
 
 
 def choice(container, label: str, key: str, options, **kwargs) -> Any:
-    wk = seed_widget(key, lambda v: v if v in options else options[0])
-    container.radio(label, options, key=wk, **kwargs)
-    return commit(key)
+    container.radio(label, options, key=bind(key, lambda v: v if v in options else options[0]),
+                    on_change=commit, args=(key,), **kwargs)
+    return spec()[key]
+
+
+def select_slider(container, label: str, key: str, options, **kwargs) -> Any:
+    def nearest(v):
+        return v if v in options else min(options, key=lambda o: abs(o - v))
+    container.select_slider(label, options, key=bind(key, nearest), on_change=commit, args=(key,),
+                            **kwargs)
+    return spec()[key]
+
+
+def multi(container, label: str, key: str, options, **kwargs) -> list[str]:
+    """A multi-select pills widget stored in the spec as a comma-separated string."""
+    wk = widget_key(key)
+    st.session_state[wk] = [n for n in str(spec()[key]).split(",") if n in options]
+
+    def store() -> None:
+        spec()[key] = ",".join(st.session_state[wk] or [])
+    container.pills(label, list(options), selection_mode="multi", key=wk, on_change=store, **kwargs)
+    return [n for n in str(spec()[key]).split(",") if n in options]
 
 
 def reset(keys) -> None:
@@ -81,7 +109,6 @@ def reset(keys) -> None:
     s = spec()
     for k in keys:
         s[k] = DEFAULTS[k]
-        st.session_state.pop(widget_key(k), None)
 
 
 def sync_url() -> None:

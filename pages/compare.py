@@ -42,7 +42,8 @@ if go:
     try:
         base = S.experiment_settings(spec)
         common = dict(sigma2=(float(sigma2),), runs=int(runs), methods=("hansen-exact", "direct"),
-                      factors=S.factors(spec), theta0=S.theta0(spec), iterations=spec["iterations"],
+                      factors=S.factors(spec), theta0=S.theta0(spec), structure=S.structure(spec),
+                      iterations=spec["iterations"],
                       tol=spec["tol"])
         white = StudySettings(base=replace(base, noise=TransferFunction((1.0,), (1.0,), "H")), **common)
         coloured = StudySettings(base=replace(base, noise=TransferFunction((1.0, 0.0), (1.0, -rho), "H")),
@@ -64,7 +65,7 @@ for col, key, title in ((cols[0], "white", "white noise, H = 1"),
                         (cols[1], "coloured", f"coloured noise, H = 1/(1 − {saved['rho']:g} z⁻¹)")):
     res = saved[key]
     names = res.settings.structure.param_names
-    truth = dict(zip(names, res.settings.base.plant.theta))
+    truth = res.truth
     with col:
         st.subheader(title)
         runs_df = res.runs.assign(level=level_labels(res.runs))

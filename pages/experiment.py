@@ -36,21 +36,38 @@ spec = state.spec()
 left, mid, right, far = st.columns(4, gap="medium")
 with left:
     st.subheader("Plant P (6.1)")
-    state.number(st, "a  (pole at z = −a)", "a", min_value=-0.999, max_value=0.999, step=0.05,
-                 format="%.4f", help="y_t = −a y_{t−1} + b p_{t−1}; |a| < 1 for a stable plant")
-    state.number(st, "b  (gain)", "b", min_value=-10.0, max_value=10.0, step=0.05, format="%.4f")
-    state.number(st, "w  (backlash width)", "w", min_value=0.0, max_value=5.0, step=0.01,
-                 format="%.4f", help="width of the dead band of the backlash (6.2)–(6.3); 0 = linear")
+    order = state.choice(st, "linear part", "plant_order", (1, 2), horizontal=True,
+                         format_func={1: "b/(z+a)", 2: "(b1 z + b2)/(z² + a1 z + a2)"}.get)
+    kind = state.choice(st, "nonlinearity", "plant_nl", tuple(S.NONLINEARITY_LABEL),
+                        format_func=S.NONLINEARITY_LABEL.get, horizontal=True,
+                        help="backlash (6.2)–(6.3) as in the paper, or a static dead-zone or saturation")
+    one = order == 1
+    state.number(st, "a  (pole at z = −a)" if one else "a1", "a", min_value=-0.999 if one else -1.999,
+                 max_value=0.999 if one else 1.999, step=0.05, format="%.4f",
+                 help="y_t = −a y_{t−1} + b p_{t−1}; |a| < 1 for a stable plant" if one else None)
+    if not one:
+        state.number(st, "a2", "a2", min_value=-0.999, max_value=0.999, step=0.05, format="%.4f")
+    state.number(st, "b  (gain)" if one else "b1", "b", min_value=-10.0, max_value=10.0, step=0.05,
+                 format="%.4f")
+    if not one:
+        state.number(st, "b2", "b2", min_value=-10.0, max_value=10.0, step=0.05, format="%.4f")
+    if kind != "none":
+        state.number(st, {"backlash": "w  (backlash width)", "deadzone": "w  (dead-zone width)",
+                          "saturation": "c  (saturation level)"}[kind], "w",
+                     min_value=0.0, max_value=5.0, step=0.01, format="%.4f",
+                     help="width of the dead band (6.2)–(6.3); 0 = linear" if kind != "saturation"
+                     else "output limited to [−c, c]; must be > 0")
 with mid:
     st.subheader("Noise v = H e")
     state.number(st, "σ²  (variance of e)", "sigma2", min_value=0.0, max_value=1.0, step=1e-6,
-                 format="%.2e", help="paper: 0 and 5·10⁻⁶ (about 24 dB SNR)")
+                 format="%.2e", help="paper: 0 and 5·10⁻⁶ (the paper says about 24 dB; the SNR "
+                                     "measured here is about 25 dB)")
     c1, c2 = st.columns(2)
-    state.text(c1, "H numerator", "h_num", help="coefficients in descending powers of z")
-    state.text(c2, "H denominator", "h_den", help="e.g. 1, -0.9 for H = z/(z − 0.9)")
+    state.text(c1, "H num", "h_num", help="numerator of H, coefficients in descending powers of z")
+    state.text(c2, "H den", "h_den", help="denominator of H, e.g. 1, -0.9 for H = z/(z − 0.9)")
     snr_slot = st.empty()
 with right:
-    st.subheader("Reference and run")
+    st.subheader("Reference")
     state.number(st, "std of r", "r_std", min_value=1e-6, max_value=100.0, step=0.01, format="%.4f",
                  help="r white Gaussian, r1 = r2 = r/2 (6.4); 0.1 gives rms(y) ≈ 0.04 as in the paper")
     state.number(st, "low-pass pole of r (0 = white)", "r_pole", min_value=0.0, max_value=0.99,
@@ -59,7 +76,7 @@ with right:
     state.number(c1, "N (samples)", "n", min_value=10, max_value=2_000_000, step=500)
     state.number(c2, "seed", "seed", min_value=0, max_value=2**31 - 1, step=1)
 with far:
-    st.subheader("Controller and factors")
+    st.subheader("Controller")
     c1, c2 = st.columns(2)
     state.text(c1, "C numerator", "c_num")
     state.text(c2, "C denominator", "c_den")
@@ -69,6 +86,14 @@ with far:
         c1, c2 = st.columns(2)
         state.text(c1, "P0 numerator", "p0_num")
         state.text(c2, "P0 denominator", "p0_den")
+        c1, c2 = st.columns(2)
+        p0_kind = state.choice(c1, "φ0 of P0", "p0_nl", ("none", "deadzone", "saturation"),
+                               format_func={"none": "none", "deadzone": "dead-zone",
+                                            "saturation": "saturation"}.get,
+                               help="a known static nonlinearity: P0 = (n/d) ∘ φ0 makes N_l nonlinear")
+        if p0_kind != "none":
+            state.number(c2, "φ0 width / level", "p0_nl_par", min_value=0.0, max_value=5.0, step=0.01,
+                         format="%.3f")
     else:
         for pre, name in (("nl", "N_l"), ("dl", "D_l"), ("ul", "U_l"), ("vl", "V_l")):
             c1, c2 = st.columns(2)
@@ -96,23 +121,30 @@ bez_ok = f.bezout_residual < 1e-8
 checks[0].metric("Bezout residual  max|N_l U_l + D_l V_l − 1|", f"{f.bezout_residual:.1e}",
                  delta="pass" if bez_ok else "fail", delta_color="normal" if bez_ok else "inverse",
                  delta_arrow="off")
-checks[1].metric("C stabilizes P0 and the plant", "yes", delta="pass", delta_arrow="off")
-checks[2].metric("backlash stuck", f"{np.mean(data.mode == 0):.0%} of samples",
-                 help="fraction of samples where the backlash output does not move")
+if stale:
+    checks[1].metric("C stabilizes P0 and the plant", "no", delta="fail", delta_color="inverse",
+                     delta_arrow="off", help=str(error))
+else:
+    checks[1].metric("C stabilizes P0 and the plant", "yes", delta="pass", delta_arrow="off")
+checks[2].metric("nonlinearity stuck / in its dead band", f"{np.mean(data.mode == 0):.0%} of samples",
+                 help="fraction of samples where the backlash (or dead-zone) output does not follow u")
 with st.expander("The factors (6.5)–(6.7)", expanded=False):
     st.code(f.describe() + f"\n\nC  = V_l⁻¹ U_l = {f.controller}\nP0 = D_l⁻¹ N_l = {f.nominal}",
             language=None)
 
 t = np.arange(data.n)
-tabs = st.tabs(["Signals r, u, y, v", "α and β", "Backlash p against u"])
+tabs = st.tabs(["Signals r, u, y, v", "α and β", "Nonlinearity: p against u"])
 with tabs[0]:
     st.plotly_chart(figures.signals(t, data.r, data.u, data.y, data.v if data.settings.sigma2 else None),
                     key="fig_signals")
 with tabs[1]:
     st.plotly_chart(figures.alpha_beta(t, prepared.alpha, prepared.beta), key="fig_alpha_beta")
 with tabs[2]:
-    st.plotly_chart(figures.backlash_loop(data.u, data.p, data.settings.plant.theta[2]),
-                    key="fig_backlash")
+    plant = data.settings.plant
+    if plant.structure.nonlinearity == "none":
+        st.caption("The plant is linear: p = u.")
+    width = plant.theta[-1] if plant.structure.nonlinearity == "backlash" else None
+    st.plotly_chart(figures.nonlinearity_plot(data.u, data.p, width), key="fig_backlash")
 
 st.subheader("Export")
 d1, d2 = st.columns(2)

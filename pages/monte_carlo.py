@@ -56,7 +56,7 @@ if go:
         base = S.experiment_settings(spec)
         sigma2 = tuple(values) if kind == "σ²" else sigma2_for_snr(base, values)
         settings = StudySettings(base=base, sigma2=sigma2, runs=int(runs), methods=tuple(methods),
-                                 factors=S.factors(spec), theta0=S.theta0(spec),
+                                 factors=S.factors(spec), theta0=S.theta0(spec), structure=S.structure(spec),
                                  iterations=spec["iterations"], tol=spec["tol"])
         st.session_state[RESULT] = run_with_progress(settings, "Monte Carlo")
     except HansenError as exc:
@@ -69,8 +69,7 @@ if result is None:
     st.stop()
 
 runs_df = result.runs.assign(level=level_labels(result.runs))
-truth = dict(zip(result.settings.structure.param_names, result.settings.base.plant.theta))
-st.plotly_chart(figures.study_boxes(runs_df, truth, result.settings.structure.param_names),
+st.plotly_chart(figures.study_boxes(runs_df, result.truth, result.settings.structure.param_names),
                 key="fig_mc_boxes")
 summary = result.summary
 st.markdown("**Bias, standard deviation and RMSE**")

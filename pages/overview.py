@@ -5,7 +5,7 @@ import streamlit as st
 
 from hansen_app import diagrams, figures
 from hansen_app import spec as S
-from hansen_app.compute import identify_cached, prepare
+from hansen_app.compute import experiment_key, identify_cached, prepare
 
 st.title("Closed-loop identification with the Hansen scheme")
 st.markdown("""
@@ -26,17 +26,13 @@ with c2:
     st.graphviz_chart(diagrams.YOULA, width="stretch")
 
 st.markdown("**The key equations**")
-e1, e2, e3 = st.columns(3)
-with e1:
-    st.caption("Signals of R from the data (4.2), (6.8)")
-    st.latex(r"\alpha = U_l r_1 + V_l r_2,\qquad \beta = -N_l u + D_l y")
-with e2:
-    st.caption("The model-based predictor (5.2)")
-    st.latex(r"\beta(\theta) = \bigl(D_l P(\theta) - N_l\bigr)\bigl(V_l + U_l P(\theta)\bigr)^{-1}\alpha")
-with e3:
-    st.caption("Gauss–Newton step (5.9), (5.10)")
-    st.latex(r"\theta_{i+1} = \theta_i - \gamma\, H_i^{-1} V_N'(\theta_i),\quad "
-             r"H_i = \tfrac{1}{N}\textstyle\sum_t \psi_t\psi_t^{\mathsf T}")
+st.caption("Signals of R from the data (4.2), (6.8)")
+st.latex(r"\alpha = U_l r_1 + V_l r_2,\qquad \beta = -N_l u + D_l y")
+st.caption("The model-based predictor of the Youla–Kučera parameter (5.2)")
+st.latex(r"\beta(\theta) = \bigl(D_l P(\theta) - N_l\bigr)\bigl(V_l + U_l P(\theta)\bigr)^{-1}\alpha")
+st.caption("The Gauss–Newton step (5.9) with the Hessian estimate (5.10), ψ = ∂β(θ)/∂θ")
+st.latex(r"\theta_{i+1} = \theta_i - \gamma\, H_i^{-1} V_N'(\theta_i),\qquad "
+         r"H_i = \frac{1}{N}\sum_{t=1}^{N} \psi_t(\theta_i)\,\psi_t(\theta_i)^{\mathsf T}")
 
 st.divider()
 st.subheader("The paper's example (section 6, Figure 6.1)")
@@ -48,15 +44,14 @@ if st.button("Reproduce the paper's example", type="primary", key="reproduce",
     st.session_state["_overview_example"] = True
 
 if st.session_state.get("_overview_example"):
-    cols = st.columns(2)
     rows = []
     ident_key = S.spec_json(S.DEFAULTS, S.IDENT_KEYS)
-    for col, sigma2 in zip(cols, (0.0, 5e-6)):
+    for sigma2 in (0.0, 5e-6):
+        col = st.container()
         spec = {**S.DEFAULTS, "sigma2": sigma2}
         prep = prepare(spec)
-        from hansen_app.compute import experiment_key
         result = identify_cached(experiment_key(spec), ident_key)
-        truth = prep.truth
+        truth = prep.data.settings.plant.as_dict()
         col.plotly_chart(figures.convergence(result.to_frame(), result.param_names, truth,
                                              title=f"σ² = {sigma2:g}" + (
                                                  f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")),

@@ -1,0 +1,111 @@
+"""Your data: identify a plant from your own closed-loop measurements."""
+
+import hashlib
+
+import numpy as np
+import pandas as pd
+import streamlit as st
+
+from hansen_app import figures, live, state
+from hansen_app.compute import problem_for
+from hansen_app.widgets import explain
+from hansen_app import spec as S
+from hansen_core.errors import HansenError
+from hansen_core.io import MAX_BYTES, read_data_csv, write_data_csv
+
+STORE, DATA = "_upload_result", "_upload_data"
+#: Same limit as server.maxUploadSize in .streamlit/config.toml, checked again here.
+UPLOAD_LIMIT_MB = 5
+
+st.title("Your data")
+st.caption("Upload closed-loop measurements, choose the controller, the nominal model and the "
+           "model structure, and identify — with the same live view as the Identification page.")
+explain("""
+**The file.** A CSV with a header and one row per sample: columns `r1, r2, u, y` (any order;
+a column `t` and other extra columns are ignored) — or `r, u, y` when both references were the
+same signal split as r1 = r2 = r/2 (the paper's (6.4)). Cells must be plain numbers, UTF-8.
+
+**What the scheme needs from you.** The controller C that ran the loop (C = V_l⁻¹ U_l) and a
+nominal model P0 that C stabilizes; from them the coprime factors and the signals α (6.8) and
+β (6.9) are computed. They are the settings of the **Experiment** page, shown here and shared
+with it. The model P(θ) and θ[0] are those of the **Identification** page.
+""")
+
+spec = state.spec()
+c1, c2 = st.columns([0.55, 0.45], gap="large")
+with c1:
+    layout = st.radio("columns of the file", ["r1r2", "r"], horizontal=True, key="upload_layout",
+                      format_func={"r1r2": "r1, r2, u, y", "r": "r, u, y  (r1 = r2 = r/2)"}.get)
+    upload = st.file_uploader("data CSV", type=["csv", "txt"], key="upload_file",
+                              help=f"at most {UPLOAD_LIMIT_MB} MB")
+with c2:
+    st.markdown("**Controller and nominal model** (shared with the Experiment page)")
+    a1, a2 = st.columns(2)
+    state.text(a1, "C numerator", "c_num")
+    state.text(a2, "C denominator", "c_den")
+    a1, a2 = st.columns(2)
+    state.text(a1, "P0 numerator", "p0_num")
+    state.text(a2, "P0 denominator", "p0_den")
+    if spec["factors"] == "explicit":
+        st.caption("The Experiment page holds explicit factors N_l, D_l, U_l, V_l; they are used.")
+
+if upload is not None:
+    raw = upload.getvalue()
+    digest = hashlib.sha256(raw).hexdigest()
+    if len(raw) > UPLOAD_LIMIT_MB * 1024 * 1024 or len(raw) > MAX_BYTES:
+        st.error(f"`{upload.name}` is {len(raw) / 1e6:.1f} MB; the limit is {UPLOAD_LIMIT_MB} MB.")
+    elif st.session_state.get(DATA, {}).get("key") != (digest, layout):
+        try:
+            data = read_data_csv(raw, reference=layout)
+            st.session_state[DATA] = {"key": (digest, layout), "name": upload.name, "data": data}
+        except HansenError as exc:
+            st.error(f"`{upload.name}`: {str(exc).removeprefix('data: ')}", icon=":material/error:")
+
+loaded = st.session_state.get(DATA)
+if loaded is None:
+    st.info("Upload a CSV to start. To try the page, download a data CSV from the Experiment page "
+            "and upload it here.")
+    st.stop()
+
+data = loaded["data"]
+st.markdown(f"**{loaded['name']}**: {data.n} samples")
+p1, p2 = st.columns([0.35, 0.65])
+with p1:
+    st.dataframe(pd.DataFrame({"r1": data.r1, "r2": data.r2, "u": data.u, "y": data.y}).head(200),
+                 height=300, key="upload_preview")
+with p2:
+    st.plotly_chart(figures.signals(np.arange(data.n), data.r1 + data.r2, data.u, data.y),
+                    key="fig_upload_signals")
+
+try:
+    factors = S.factors(spec)
+except HansenError as exc:
+    st.error(str(exc), icon=":material/error:")
+    st.stop()
+
+pause, run = live.controls(spec)
+live.recover(STORE)
+data_key = loaded["key"][0] + loaded["key"][1] + S.spec_json(spec, S.FACTOR_KEYS)
+if run:
+    try:
+        live.run(STORE, problem_for(data, factors, spec), spec, {}, pause, data_key=data_key)
+    except HansenError as exc:
+        st.error(str(exc), icon=":material/error:")
+
+
+def prediction(result):
+    prob = problem_for(data, factors, spec)
+    beta_hat = prob.predictor(result.theta, jacobian=False).beta
+    return np.arange(data.n), prob.beta, beta_hat, prob.residual(result.theta, False).eps
+
+
+def data_download(saved):
+    prob = problem_for(data, factors, spec)
+    st.download_button("Data CSV (with α, β)", write_data_csv(data, alpha=prob.alpha, beta=prob.beta),
+                       file_name="hansen_your_data.csv", mime="text/csv", on_click="ignore",
+                       key="dl_upload_data", icon=":material/download:")
+
+
+if live.show_result(STORE, spec, current={"data_key": data_key}, prediction=prediction,
+                    extra_downloads=data_download) is None:
+    st.info("Press **Run identification**.")
