@@ -1,13 +1,29 @@
-"""Helpers for the real-browser (Playwright) tests.
+"""Helpers for the real-browser (Playwright) tests and ``tools/screenshot.py``.
 
 Import them in a test module as::
 
     from helpers import wait_for_app_idle, assert_no_streamlit_exception
 
-(``tests/browser/conftest.py`` puts this directory on ``sys.path``.)
+(``tests/browser/conftest.py`` puts this directory on ``sys.path``.) Besides the
+waits and the exception check: the chromium to launch, and small drivers of the
+dashboard (sidebar navigation, slider, the identification run, reading plotly
+traces and ``st.dataframe`` cells).
 """
 
 from __future__ import annotations
+
+#: Debian's chromium (apt-get install chromium), never a `playwright install` download.
+CHROMIUM = "/usr/bin/chromium"
+#: Quiet on a closed network: no QUIC, no component updates, no sync, no first-run UI.
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 APP_IDLE_SELECTOR = '[data-testid="stApp"][data-test-script-state="notRunning"]'
 EXCEPTION_SELECTOR = '[data-testid="stException"]'
@@ -40,3 +56,91 @@ def assert_no_streamlit_exception(page) -> None:
         raise AssertionError(
             f"{n} Streamlit exception element(s) on the page:\n" + "\n---\n".join(texts)
         )
+
+
+# ---------------------------------------------------------------- driving the dashboard
+
+SIDEBAR_LINK_SELECTOR = '[data-testid="stSidebarNavLink"]'
+PLOTLY_SELECTOR = '[data-testid="stPlotlyChart"]'
+DATAFRAME_SELECTOR = '[data-testid="stDataFrame"]'
+ALERT_SELECTOR = '[data-testid="stAlert"]'
+#: st.success / st.info / st.warning / st.error put their text in one of these.
+ALERT_CONTENT = {kind: f'[data-testid="stAlertContent{kind.capitalize()}"]'
+                 for kind in ("success", "info", "warning", "error")}
+
+
+def open_app(page, base_url: str, timeout_ms: int = 60_000) -> None:
+    """Load the app (a new session) and wait until its first run is done.
+
+    The first run of a fresh server compiles or loads the numba kernel, hence the
+    longer default timeout.
+    """
+    page.goto(base_url)
+    wait_for_app_idle(page, timeout_ms, expect_selector=SIDEBAR_LINK_SELECTOR)
+
+
+def go_to_page(page, title: str, expect_selector: str, timeout_ms: int = 30_000) -> None:
+    """Switch page with the sidebar link named ``title`` (keeps the session, unlike goto).
+
+    ``expect_selector`` is something only the target page shows; it is awaited
+    before the idle state (see :func:`wait_for_app_idle`).
+    """
+    label = page.get_by_text(title, exact=True)
+    page.locator(SIDEBAR_LINK_SELECTOR).filter(has=label).click()
+    wait_for_app_idle(page, timeout_ms, expect_selector=expect_selector)
+
+
+def set_slider_to_min(page, label: str) -> None:
+    """Move the slider labelled ``label`` to its minimum with the keyboard (Home)."""
+    thumb = page.get_by_role("slider", name=label)
+    thumb.focus()
+    thumb.press("Home")
+    minimum = thumb.get_attribute("min")
+    page.wait_for_function(
+        "([el, v]) => el.value === v", arg=[thumb.element_handle(), minimum], timeout=5_000)
+    wait_for_app_idle(page)
+
+
+def run_identification(page, timeout_ms: int = 120_000):
+    """Press "Run" on the Identification page and wait for the result.
+
+    Returns the locator of the termination alert (success or warning), awaited
+    together with the end of the script run.
+    """
+    page.get_by_role("button", name="Run", exact=True).click()
+    # The alert with "predictor runs" is the termination message; it appears only
+    # once the run has finished (the live view shows a progress bar instead).
+    message = page.locator(ALERT_SELECTOR, has_text="predictor runs")
+    message.wait_for(state="visible", timeout=timeout_ms)
+    wait_for_app_idle(page, timeout_ms)
+    return message
+
+
+def plotly_chart(page, has_text: str):
+    """The ``st.plotly_chart`` element whose SVG text contains ``has_text`` (e.g. a title)."""
+    return page.locator(PLOTLY_SELECTOR, has_text=has_text)
+
+
+def drawn_traces(chart) -> list[dict]:
+    """The scatter traces plotly has drawn in ``chart``: for each, whether it has a
+    non-empty line path and how many marker points."""
+    chart.locator(".js-plotly-plot .scatterlayer .trace").first.wait_for(state="attached")
+    return chart.locator(".js-plotly-plot .scatterlayer .trace").evaluate_all("""
+        traces => traces.map(t => ({
+            line: Array.from(t.querySelectorAll('path.js-line'))
+                       .some(p => (p.getAttribute('d') || '').length > 2),
+            points: t.querySelectorAll('.points path.point').length,
+        }))""")
+
+
+def dataframe_rows(frame, timeout_ms: int = 10_000) -> list[dict[str, str]]:
+    """The cells of an ``st.dataframe`` as ``{column header: text}`` rows.
+
+    The grid draws on a canvas; the text is read from the accessibility table the
+    grid (glide-data-grid) renders inside it, shortly after the canvas. It holds the
+    raw values (e.g. ``0.20000000000000004``), not the column format.
+    """
+    rows = frame.locator("table[role=grid] tbody tr")
+    rows.first.wait_for(state="attached", timeout=timeout_ms)
+    header = frame.locator("table[role=grid] thead th").all_text_contents()
+    return [dict(zip(header, row.locator("td").all_text_contents())) for row in rows.all()]
