@@ -109,8 +109,9 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     cost = np.maximum(history["cost"].to_numpy(dtype=float), 1e-300)
     fig.add_trace(go.Scatter(x=it, y=cost, name="V<sub>N</sub>", mode="lines+markers",
                              line=dict(color="#444", width=1.5)), 1, 2)
-    fig.update_yaxes(type="log", exponentformat="power", dtick=1 if _decades(cost) > 1.5 else "D2",
-                     row=1, col=2)
+    decades = _decades(cost)
+    fig.update_yaxes(type="log", exponentformat="power",
+                     dtick=max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2", row=1, col=2)
     last = int(it.max()) if it.size else 0
     span = max(iterations or 0, last, 6)
     fig.update_xaxes(title_text="iteration i", range=[-0.3, span + 0.3], tick0=0,

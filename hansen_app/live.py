@@ -76,10 +76,9 @@ def controls(spec: dict[str, Any]) -> tuple[float, bool]:
         st.markdown("**Run**")
         pause = st.slider("pause per iteration (s)", 0.0, 1.0, 0.15, 0.05, key="pause",
                           help="slows the live chart down so a class can follow the iterations")
-        b1, b2 = st.columns([0.62, 0.38])
-        run = b1.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch",
+        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch",
                         help="run Gauss–Newton from θ[0] on the current data")
-        b2.button("Stop", key="stop", icon=":material/stop:", width="stretch",
+        st.button("Stop", key="stop", icon=":material/stop:", width="stretch",
                   help="stops a running identification and keeps the iterations done so far")
     return pause, run
 
