@@ -12,7 +12,7 @@ import os
 import platform
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from hansen_core import ExperimentSettings, coprime_factors, kernels, simulate  # noqa: E402
 from hansen_core.identify import HansenProblem, gauss_newton  # noqa: E402
+from hansen_core.study import StudySettings, run_study  # noqa: E402
 
 THETA0 = (0.1, 0.4, 0.0)
 TRUTH = np.array([0.2, 0.5, 0.1])
@@ -43,27 +44,22 @@ def problem(n: int, sigma2: float = 5e-6, seed: int = 0) -> HansenProblem:
 
 
 def gn_ms_per_iteration(n: int, iterations: int) -> tuple[float, int]:
+    """Whole Gauss–Newton run from θ0 with no early stop: ms per iteration, predictor runs."""
     prob = problem(n)
     t = time.perf_counter()
-    res = gauss_newton(prob, THETA0, iterations=iterations, tol=0.0)
+    res = gauss_newton(prob, THETA0, iterations=iterations, tol=0.0, ftol=0.0)
     dt = time.perf_counter() - t
-    return 1e3 * dt / max(res.nfev, 1), res.nfev
+    return 1e3 * dt / max(res.n_iter, 1), res.nfev
 
 
-def one_identification(seed: int) -> np.ndarray:
-    prob = problem(2000, 5e-6, seed)
-    return gauss_newton(prob, THETA0).theta
-
-
-def monte_carlo(runs: int, workers: int | None) -> float:
+def monte_carlo(runs: int, executor) -> float:
+    """The paper's example at σ² = 5e-6, ``runs`` realizations, through the study engine."""
+    settings = StudySettings(sigma2=(5e-6,), runs=runs)
     t = time.perf_counter()
-    if workers == 1:
-        out = [one_identification(s) for s in range(runs)]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            out = list(ex.map(one_identification, range(runs), chunksize=max(1, runs // 16)))
+    result = run_study(settings, executor)
     dt = time.perf_counter() - t
-    assert np.all(np.abs(np.mean(out, axis=0) - TRUTH) < 0.01)
+    assert result.runs["success"].all()
+    assert np.all(np.abs(result.summary["bias"]) < 0.005)
     return dt
 
 
@@ -93,10 +89,10 @@ def main() -> None:
     rows: list[tuple[str, str, str]] = []
     sizes = (2_000, 20_000) if args.quick else (2_000, 100_000, 1_000_000)
     for n in sizes:
-        ms, nfev = gn_ms_per_iteration(n, 3 if n >= 100_000 else 10)
+        ms, nfev = gn_ms_per_iteration(n, 4)
         rows.append((f"Gauss–Newton, compiled, N = {n:,}", f"{ms:.2f} ms/iter",
                      f"{ms * 1e3 / n:.3f} µs/sample/iter ({nfev} predictor runs)"))
-    compiled_ms = {n: gn_ms_per_iteration(n, 3)[0] for n in sizes[:2]}
+    compiled_ms = {n: gn_ms_per_iteration(n, 4)[0] for n in sizes[:2]}
     with uncompiled():
         for n in sizes[:2]:
             ms, nfev = gn_ms_per_iteration(n, 2)
@@ -104,8 +100,11 @@ def main() -> None:
                          f"{ms * 1e3 / n:.3f} µs/sample/iter; {ms / compiled_ms[n]:.0f}× the compiled"))
     runs = 100 if args.quick else 1000
     cores = os.cpu_count() or 1
-    serial = monte_carlo(runs, 1)
-    parallel = monte_carlo(runs, cores)
+    with ThreadPoolExecutor(1) as one:
+        serial = monte_carlo(runs, one)
+    with ProcessPoolExecutor(cores) as pool:
+        pool.submit(kernels.warm_up).result()  # workers load the compiled kernel first
+        parallel = monte_carlo(runs, pool)
     rows.append((f"Monte Carlo, {runs} identifications, N = 2000, serial", f"{serial:.2f} s",
                  f"{1e3 * serial / runs:.1f} ms per identification"))
     rows.append((f"Monte Carlo, {runs} identifications, {cores} processes", f"{parallel:.2f} s",

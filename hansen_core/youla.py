@@ -17,10 +17,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal as _signal
 
 from . import _validate
 from .experiment import DataSet
 from .factors import CoprimeFactors
+from .lti import TransferFunction
 from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
 from .nonlinear import static_nonlinearity
@@ -39,6 +41,36 @@ def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.n
     alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
     beta = factors.D_l.filter(data.y) - factors.apply_N_l(data.u)
     return alpha, beta
+
+
+class _Difference:
+    """``D y − N z`` for two stable filters, along the last axis, starting at rest.
+
+    When D and N share their denominator (the computed factors do, D_l = d/f and
+    N_l = n/f) this is one recursive filter, ``(d y − n z)/f``, with the numerators applied
+    as short FIR sums: half the passes of filtering y and z separately.
+    """
+
+    def __init__(self, D: TransferFunction, N: TransferFunction) -> None:
+        self.D, self.N = D, N
+        (bd, ad), (bn, an) = D.aligned(), N.aligned()
+        self.shared = ad.size == an.size and np.allclose(ad / ad[0], an / an[0], rtol=1e-14, atol=0)
+        if self.shared:
+            self.bd, self.bn, self.a = bd / ad[0], bn / ad[0], ad / ad[0]
+
+    @staticmethod
+    def _fir(b: np.ndarray, x: np.ndarray) -> np.ndarray:
+        out = b[0] * x
+        for k in range(1, b.size):
+            if b[k] != 0.0:
+                out[..., k:] += b[k] * x[..., :-k]
+        return out
+
+    def __call__(self, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+        if not self.shared:
+            return self.D.filter(y, axis=-1) - self.N.filter(z, axis=-1)
+        w = self._fir(self.bd, y) - self._fir(self.bn, z)
+        return w if self.a.size == 1 else _signal.lfilter(np.ones(1), self.a, w, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -91,6 +123,7 @@ class HansenPredictor:
         self.factors = factors
         c, d, X = factors.loop_polynomials()
         self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient)
+        self._beta_of = _Difference(factors.D_l, factors.N_l)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = True) -> Prediction:
         out = self._loop(theta, jacobian=jacobian)
@@ -100,12 +133,12 @@ class HansenPredictor:
         f = self.factors
         psi = None
         if f.nominal_nonlinearity is None:
-            beta = f.D_l.filter(out.y) - f.N_l.filter(out.z)
+            beta = self._beta_of(out.y, out.z)
             if jacobian:
-                psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(out.dz, axis=-1)).T
+                psi = self._beta_of(out.dy, out.dz).T
         else:  # N_l = (n/f) ∘ φ0, linearized as ΔN_l = (n/f) φ0'(z) in (5.5)
             phi, slope = static_nonlinearity(*f.nominal_nonlinearity, out.z)
-            beta = f.D_l.filter(out.y) - f.N_l.filter(phi)
+            beta = self._beta_of(out.y, phi)
             if jacobian:
-                psi = (f.D_l.filter(out.dy, axis=-1) - f.N_l.filter(slope * out.dz, axis=-1)).T
+                psi = self._beta_of(out.dy, slope * out.dz).T
         return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)

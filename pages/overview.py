@@ -6,6 +6,7 @@ import streamlit as st
 from hansen_app import diagrams, figures
 from hansen_app import spec as S
 from hansen_app.compute import experiment_key, identify_cached, prepare
+from hansen_app.widgets import explain
 
 st.title("Closed-loop identification with the Hansen scheme")
 st.markdown("""
@@ -15,6 +16,20 @@ The **Hansen scheme** turns the closed-loop problem into an open-loop one: with 
 of the controller and of a nominal model it computes two signals α and β from the data, which
 are related by the **Youla–Kučera parameter** R, β = R α. R is parametrized through a model
 P(θ) of the plant, and θ = [â, b̂, ŵ] is fitted by Gauss–Newton.
+""")
+
+explain("""
+**Figure 1.1** is the experiment: the controller C acts on r1 − y, the second reference r2 is
+added to its output, and the plant P — here a backlash followed by b/(z+a) — produces y, to
+which the measurement noise v = H e is added.
+
+**Figure 4.1** is the same plant written through coprime factors of a nominal model,
+P0 = D_l⁻¹N_l, and the Youla–Kučera parameter R: every plant that C stabilizes has such an R,
+and R maps α (computed from the references) to β (computed from u and y). Identifying R is an
+open-loop problem, and R is parametrized by a model P(θ) so that θ can be read off directly.
+
+**Figure 6.1** (below) shows the estimates against the iteration of Gauss–Newton (5.9):
+ŵ solid, â dashed, b̂ dotted, the true values as thin dashed lines.
 """)
 
 c1, c2 = st.columns(2)

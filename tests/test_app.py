@@ -268,3 +268,33 @@ def test_second_order_plant_and_model(app):
     result = app.session_state["_ident_result"]["result"]
     assert result.param_names == ("a1", "a2", "b1", "b2", "w")
     np.testing.assert_allclose(result.theta, [0.2, 0.1, 0.5, 0.2, 0.1], atol=1e-6)
+
+
+def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
+    app.switch_page("pages/monte_carlo.py").run()
+    app.number_input(key="mc_runs").set_value(3).run()
+    app.text_input(key="mc_levels_σ²").input("5e-6, 5e-5").run()
+    app.button(key="mc_run").click().run()
+    assert not app.exception and not _errors(app)
+    summary = app.dataframe[0].value
+    assert set(summary["method"]) == {"hansen-exact", "direct"}
+    assert len(summary) == 2 * 2 * 3  # methods × levels × parameters
+    assert app.get("plotly_chart")
+
+
+def test_monte_carlo_page_refuses_bad_levels(app):
+    app.switch_page("pages/monte_carlo.py").run()
+    app.text_input(key="mc_levels_σ²").input("5e-6, lots").run()
+    app.button(key="mc_run").click().run()
+    assert not app.exception
+    assert any("levels" in e for e in _errors(app))
+
+
+def test_compare_page_shows_the_direct_method_bias_under_coloured_noise(app):
+    app.switch_page("pages/compare.py").run()
+    app.number_input(key="cmp_runs").set_value(4).run()
+    app.button(key="cmp_run").click().run()
+    assert not app.exception and not _errors(app)
+    white, coloured = app.dataframe[0].value, app.dataframe[1].value
+    assert abs(coloured.loc["a", "direct"]) > 5 * abs(coloured.loc["a", "hansen-exact"])
+    assert abs(white.loc["a", "direct"]) < 0.01
