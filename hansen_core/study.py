@@ -19,7 +19,7 @@ blurred by different draws. Work is spread over any :class:`concurrent.futures.E
 from __future__ import annotations
 
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
@@ -230,15 +230,21 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     size = chunksize or max(1, min(64, len(tasks) // (4 * workers) or 1))
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     results: list[list[dict[str, Any]] | None] = [None] * len(chunks)
+    futures: dict[Any, int] = {}
     try:
         futures = {executor.submit(_chunk, settings, chunk): i for i, chunk in enumerate(chunks)}
         done = 0
-        from concurrent.futures import as_completed
         for fut in as_completed(futures):
             results[futures[fut]] = fut.result()
             done += len(chunks[futures[fut]])
             if progress is not None:
                 progress(done, len(tasks))
+    except BaseException:
+        # Interrupted (e.g. a dashboard user left the page) or failed: do not leave the
+        # remaining chunks queued on a shared executor.
+        for fut in futures:
+            fut.cancel()
+        raise
     finally:
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
