@@ -12,7 +12,10 @@ import numpy as np
 
 from .errors import DataError, HansenError
 
-__all__ = ["real", "integer", "coefficients", "signal", "choice"]
+__all__ = ["real", "integer", "coefficients", "signal", "choice", "MAX_MAGNITUDE"]
+
+#: Largest magnitude of a sample: squares and sums of squares stay far from overflow.
+MAX_MAGNITUDE = 1e100
 
 
 def _fmt(value: Any) -> str:
@@ -34,6 +37,8 @@ def real(name: str, value: Any, *, lo: float | None = None, hi: float | None = N
         value = float(value)
     except (TypeError, ValueError):
         raise HansenError(f"`{name}` must be a real number, got {_fmt(value)}") from None
+    except OverflowError:
+        raise HansenError(f"`{name}` must be finite, got a number too large for a float") from None
     if not np.isfinite(value):
         raise HansenError(f"`{name}` must be finite, got {_fmt(value)}")
     if lo is not None and (value < lo or (lo_open and value == lo)):
@@ -68,6 +73,8 @@ def coefficients(name: str, value: Any) -> tuple[float, ...]:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise HansenError(f"`{name}` must be a list of numbers, got {_fmt(value)}") from None
+    except OverflowError:
+        raise HansenError(f"`{name}` must contain finite numbers, got one too large for a float") from None
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != 1:
@@ -86,6 +93,8 @@ def signal(name: str, value: Any, *, length: int | None = None, min_length: int 
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise DataError(f"`{name}` must be a 1-D array of numbers") from None
+    except OverflowError:
+        raise DataError(f"`{name}` must be finite, got a number too large for a float") from None
     if arr.ndim != 1:
         raise DataError(f"`{name}` must be 1-D, got shape {arr.shape}")
     if length is not None and arr.size != length:
@@ -95,6 +104,10 @@ def signal(name: str, value: Any, *, length: int | None = None, min_length: int 
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
         raise DataError(f"`{name}` must be finite, got {arr[bad[0]]} at sample {bad[0]}")
+    big = np.flatnonzero(np.abs(arr) > MAX_MAGNITUDE)
+    if big.size:
+        raise DataError(f"`{name}` must stay within ±{MAX_MAGNITUDE:g} (rescale the data), got "
+                        f"{arr[big[0]]:g} at sample {big[0]}")
     return arr
 
 

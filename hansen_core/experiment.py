@@ -107,7 +107,7 @@ class ExperimentSettings:
         object.__setattr__(self, "sigma2", _validate.real("sigma2", self.sigma2, lo=0.0))
         object.__setattr__(self, "n", _validate.integer("n", self.n, lo=MIN_SAMPLES, hi=50_000_000))
         object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
-        object.__setattr__(self, "r_std", _validate.real("r_std", self.r_std, lo=0.0, lo_open=True))
+        object.__setattr__(self, "r_std", _validate.real("r_std", self.r_std, lo=1e-9, hi=1e6))
         object.__setattr__(self, "r_pole", _validate.real("r_pole", self.r_pole, lo=0.0, hi=1.0,
                                                           hi_open=True))
         object.__setattr__(self, "r1_share", _validate.real("r1_share", self.r1_share, lo=0.0, hi=1.0))
@@ -151,7 +151,10 @@ class ExperimentData(DataSet):
         if s.sigma2 == 0.0:
             return float("inf")
         var_v = s.sigma2 * float(np.sum(s.noise.impulse(4096) ** 2))
-        return float(10 * np.log10(np.mean((self.y - self.v) ** 2) / var_v))
+        power = float(np.mean((self.y - self.v) ** 2))
+        if power == 0.0:  # e.g. a backlash that never moved
+            return float("-inf")
+        return 10.0 * (np.log10(power) - np.log10(var_v))  # a difference: no overflow
 
     def truth_frame(self) -> pd.DataFrame:
         """All signals, measurable and not: ``t, r, r1, r2, u, y, v, p``."""

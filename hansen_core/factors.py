@@ -116,6 +116,9 @@ def characteristic_polynomial(controller: TransferFunction, plant: TransferFunct
 
 def _require_stabilizing(chi: np.ndarray, controller: TransferFunction,
                          plant: TransferFunction, plant_name: str) -> np.ndarray:
+    if not np.all(np.isfinite(chi)):
+        raise HansenError(f"the characteristic polynomial of C and {plant_name} is not finite: "
+                          "their coefficients are too large; rescale them")
     expected = plant.order + controller.order
     if chi.size - 1 != expected:
         raise HansenError(

@@ -311,12 +311,14 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
     lower = st.lower_bounds()
     cost = _cost(res.eps)
+    if not np.isfinite(cost):
+        raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
     history = [IterationRecord(0, tuple(theta), cost, 0.0, 0, nfev=nfev)]
     status = "max_iterations"
     any_singular = False
     if callback is not None and callback(history[0]):
         status = "stopped"
-    elif cost == 0.0:
+    elif not np.any(res.eps):
         status = "zero_cost"
     else:
         for it in range(1, iterations + 1):
@@ -362,7 +364,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
             record = IterationRecord(it, tuple(theta), cost, gamma, h, singular, nfev)
             history.append(record)
             stop_requested = callback is not None and bool(callback(record))
-            if cost == 0.0:
+            if not np.any(res.eps):
                 status = "zero_cost"
                 break
             if delta <= scale:

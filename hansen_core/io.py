@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import DataError
+from ._validate import MAX_MAGNITUDE
 from .experiment import MIN_SAMPLES, DataSet
 from .identify import IdentificationResult
 
@@ -52,6 +53,8 @@ def _read_bytes(source: Any) -> tuple[bytes, str]:
                 return fh.read(), path
         except OSError as exc:
             raise DataError(f"cannot read data file {path}: {exc.strerror or exc}") from None
+        except (ValueError, UnicodeError):  # NUL bytes or lone surrogates in the path
+            raise DataError(f"cannot read data file {path!r}: not a valid file name") from None
     if hasattr(source, "read"):
         raw = source.read(MAX_BYTES + 1)
         if isinstance(raw, str):
@@ -96,7 +99,10 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
     except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DataError(f"{name}: not a valid CSV file ({first})") from None
-    header = next(csv.reader(_io.StringIO(text.lstrip("\r\n"))), [])
+    try:
+        header = next(csv.reader(_io.StringIO(text.lstrip("\r\n"), newline="")), [])
+    except csv.Error as exc:
+        raise DataError(f"{name}: the header row cannot be read ({exc})") from None
     df.columns = [str(c).strip() for c in df.columns]
     needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
     raw_names = [h.strip() for h in header]
@@ -127,15 +133,17 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
 
 def _numeric_column(col: pd.Series, label: str, name: str, lines: list[int]) -> np.ndarray:
     values = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=float)
-    bad = np.flatnonzero(~np.isfinite(values))
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero(~(np.abs(values) <= MAX_MAGNITUDE))
     if bad.size:
         i = int(bad[0])
         cell = col.iloc[i]
         what = "an empty cell" if cell.strip() == "" else f"{cell.strip()[:30]!r}"
+        problem = (f"is beyond ±{MAX_MAGNITUDE:g} (rescale the data)" if np.isfinite(values[i])
+                   else "is not a finite number")
         more = f" (and {bad.size - 1} more)" if bad.size > 1 else ""
         line = lines[i] if i < len(lines) else i + 2
-        raise DataError(f"{name}: line {line} (data row {i + 1}), column {label}: {what} is "
-                        f"not a finite number{more}")
+        raise DataError(f"{name}: line {line} (data row {i + 1}), column {label}: {what} {problem}{more}")
     return values
 
 

@@ -51,6 +51,11 @@ class TransferFunction:
         den = poly_trim(_validate.coefficients(f"{self.name} denominator", self.den))
         if den[0] == 0.0:
             raise HansenError(f"`{self.name}` denominator must not be zero")
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            scaled = np.concatenate([num, den]) / den[0]
+        if not np.all(np.isfinite(scaled)):
+            raise HansenError(f"`{self.name}` has a leading denominator coefficient {den[0]:g} too small "
+                              "for its other coefficients (they overflow when normalized)")
         if num.size > den.size:
             raise HansenError(
                 f"`{self.name}` must be proper (degree of numerator {num.size - 1} <= "
@@ -176,7 +181,8 @@ def as_tf(value: Any, name: str = "G") -> TransferFunction:
     if isinstance(value, TransferFunction):
         return value
     if isinstance(value, tuple) and len(value) == 2 and not np.isscalar(value[0]):
-        return TransferFunction(tuple(np.atleast_1d(value[0])), tuple(np.atleast_1d(value[1])), name)
+        return TransferFunction(_validate.coefficients(f"{name} numerator", value[0]),
+                                _validate.coefficients(f"{name} denominator", value[1]), name)
     if np.isscalar(value) and not isinstance(value, (str, bytes, bool)):
         return TransferFunction((_validate.real(name, value),), (1.0,), name)
     raise HansenError(f"`{name}` must be a transfer function, a number or a (num, den) pair, got {value!r}")

@@ -121,7 +121,7 @@ def test_settings_and_data_are_immutable(paper_data):
     (dict(n=10.5), HansenError, r"`n` must be an integer, got 10.5"),
     (dict(n=True), HansenError, r"`n` must be an integer, got True"),
     (dict(seed=-1), HansenError, r"`seed` must be >= 0, got -1"),
-    (dict(r_std=0.0), HansenError, r"`r_std` must be > 0, got 0"),
+    (dict(r_std=0.0), HansenError, r"`r_std` must be >= 1e-09, got 0"),
     (dict(r_pole=1.0), HansenError, r"`r_pole` must be < 1, got 1"),
     (dict(r1_share=1.5), HansenError, r"`r1_share` must be <= 1, got 1.5"),
     (dict(controller=((1.0, 2.0), (1.0,))), HansenError, r"`C` must be proper"),
