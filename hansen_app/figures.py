@@ -143,7 +143,7 @@ def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.nd
 
 
 _METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#ff7f0e", "direct": "#d62728"}
-_METHOD_LABEL = {"hansen-exact": "Hansen, exact ψ", "hansen-paper": "Hansen, paper's ψ (6.11)",
+_METHOD_LABEL = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (paper's ψ, 6.11)",
                  "direct": "direct method"}
 
 
@@ -167,7 +167,8 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
             seen.add(method)
         if p in truth:
             fig.add_hline(y=truth[p], line=dict(dash="dash", color="#2ca02c", width=1.5), row=1, col=col)
-        fig.update_xaxes(title_text="noise level", row=1, col=col)
-    _layout(fig, 460, title)
-    fig.update_layout(boxmode="group", hovermode="closest")
+        fig.update_xaxes(title_text="noise level σ² and SNR", tickangle=0, row=1, col=col)
+    _layout(fig, 480, title)
+    fig.update_layout(boxmode="group", hovermode="closest", margin=dict(b=120),
+                      legend=dict(y=-0.3))
     return fig

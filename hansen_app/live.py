@@ -74,12 +74,12 @@ def controls(spec: dict[str, Any]) -> tuple[float, bool]:
             state.text(st, "L denominator", "l_den")
     with c4:
         st.markdown("**Run**")
-        pause = st.slider("pause per iteration (s)", 0.0, 1.0, 0.15, 0.05, key="pause",
-                          help="slows the live chart down so a class can follow the iterations")
-        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch",
-                        help="run Gauss–Newton from θ[0] on the current data")
-        st.button("Stop", key="stop", icon=":material/stop:", width="stretch",
-                  help="stops a running identification and keeps the iterations done so far")
+        state.slider(st, "pause per iteration (s)", "pause", 0.0, 1.0, 0.05,
+                     help="slows the live chart down so a class can follow the iterations")
+        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch")
+        st.button("Stop", key="stop", icon=":material/stop:", width="stretch")
+        st.caption("Stop keeps the iterations done so far.")
+        pause = spec["pause"]
     return pause, run
 
 
@@ -146,7 +146,7 @@ def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, An
     same_data = all(saved.get(k) == v for k, v in current.items())
     if not same_data or saved["ident_key"] != S.spec_json(spec, S.IDENT_KEYS):
         st.info("The settings changed since this run; the results below are from the earlier "
-                "settings. Press **Run identification** to update them.", icon=":material/history:")
+                "settings. Press **Run** to update them.", icon=":material/history:")
     (st.success if result.success else st.warning)(
         f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
         f"V_N = {result.cost:.3e}.")
@@ -154,8 +154,9 @@ def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, An
     names = result.param_names
     st.plotly_chart(figures.convergence(result.to_frame(), names, truth), key=f"fig_convergence_{store}")
     true = np.array([truth.get(n, np.nan) for n in names])
-    table = pd.DataFrame({"parameter": [hat(n) for n in names], "estimate": result.theta,
-                          "std. error": result.std_errors})
+    table = pd.DataFrame({"parameter": [hat(n) for n in names], "estimate": result.theta})
+    if np.isfinite(result.std_errors).any():
+        table["std. error"] = result.std_errors
     if result.fixed:
         table["fixed"] = [n in result.fixed for n in names]
     if truth:

@@ -35,7 +35,12 @@ DEFAULTS: dict[str, Any] = {
     "tol": 1e-9, "gradient": "exact", "fix": "",
     "model_nl": "backlash", "model_order": 1, "theta0_a2": 0.0, "theta0_b2": 0.0,
     "l_num": "1", "l_den": "1",
+    # display only
+    "pause": 0.15,
 }
+
+#: Display settings kept per session but not put into shared links.
+SESSION_ONLY = frozenset({"pause"})
 
 #: What the simulated data and the factors depend on.
 EXPERIMENT_KEYS = ("a", "b", "w", "sigma2", "n", "seed", "r_std", "r_pole", "c_num", "c_den",
@@ -156,7 +161,7 @@ def from_query(params: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
     spec = dict(DEFAULTS)
     problems = []
     for key, default in DEFAULTS.items():
-        if key not in params:
+        if key not in params or key in SESSION_ONLY:
             continue
         raw = params[key]
         try:
@@ -191,7 +196,7 @@ def from_query(params: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
 def to_query(spec: Mapping[str, Any]) -> dict[str, str]:
     """The parameters that differ from the defaults, as strings."""
     return {k: (repr(v) if isinstance(v, float) else str(v)) for k, v in spec.items()
-            if k in DEFAULTS and v != DEFAULTS[k]}
+            if k in DEFAULTS and k not in SESSION_ONLY and v != DEFAULTS[k]}
 
 
 def spec_json(spec: Mapping[str, Any], keys=None) -> str:

@@ -93,6 +93,12 @@ def select_slider(container, label: str, key: str, options, **kwargs) -> Any:
     return spec()[key]
 
 
+def slider(container, label: str, key: str, lo: float, hi: float, step: float, **kwargs) -> float:
+    container.slider(label, lo, hi, step=step, key=bind(key, lambda v: min(max(float(v), lo), hi)),
+                     on_change=commit, args=(key,), **kwargs)
+    return spec()[key]
+
+
 def multi(container, label: str, key: str, options, **kwargs) -> list[str]:
     """A multi-select pills widget stored in the spec as a comma-separated string."""
     wk = widget_key(key)

@@ -45,17 +45,25 @@ def run_with_progress(settings: StudySettings, label: str) -> StudyResult:
     return result
 
 
-def run_with_progress(settings: StudySettings, label: str) -> StudyResult:
-    bar = st.progress(0.0, text=f"{label}: starting …")
-
-    def report(done: int, total: int) -> None:
-        bar.progress(done / total, text=f"{label}: {done} of {total} realizations")
-    result = run_study(settings, pool(), progress=report)
-    bar.empty()
-    return result
-
-
-def level_labels(runs: pd.DataFrame) -> pd.Series:
-    """``σ² = 5e-06 (25 dB)`` per row, for the x axis of the box plots."""
+def level_labels(runs: pd.DataFrame) -> list[str]:
+    """``5e-06<br>25 dB`` per row: short two-line labels for the x axis of the box plots."""
     snr = runs.groupby("sigma2")["snr_db"].transform("mean")
-    return [f"σ²={s:.1e} ({d:.0f} dB)" if s > 0 else "σ²=0" for s, d in zip(runs["sigma2"], snr)]
+    return [f"{s:.0e}<br>{d:.0f} dB" if s > 0 else "0<br>∞ dB" for s, d in zip(runs["sigma2"], snr)]
+
+
+#: One name per estimator everywhere on the study pages (legend, selector, tables).
+METHOD_LABEL = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (paper's ψ, 6.11)",
+                "direct": "direct method"}
+
+
+def summary_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """The study summary with readable names, in the order a reader scans it."""
+    out = summary.assign(method=summary["method"].map(METHOD_LABEL))
+    out = out.rename(columns={"sigma2": "σ²", "snr_db": "SNR (dB)", "param": "parameter",
+                              "n_converged": "converged", "n_failed": "failed"})
+    return out[["method", "σ²", "SNR (dB)", "parameter", "true", "mean", "bias", "std", "rmse", "n",
+                "converged", "failed"]]
+
+
+SUMMARY_FORMAT = {"σ²": "%.1e", "SNR (dB)": "%.1f", "true": "%.4f", "mean": "%.4f",
+                  "bias": "%.2e", "std": "%.2e", "rmse": "%.2e"}

@@ -6,7 +6,7 @@ import streamlit as st
 
 from hansen_app import figures, state
 from hansen_app import spec as S
-from hansen_app.studies import level_labels, run_with_progress
+from hansen_app.studies import METHOD_LABEL, level_labels, run_with_progress
 from hansen_app.widgets import explain
 from hansen_core import TransferFunction
 from hansen_core.errors import HansenError
@@ -55,6 +55,9 @@ if go:
         st.error(str(exc), icon=":material/error:")
 
 saved = st.session_state.get(RESULT)
+if saved is not None:
+    st.caption("The same σ² gives a lower SNR with the coloured noise: H amplifies e by "
+               "Σh² = 1/(1 − ρ²).")
 if saved is None:
     st.info("Press **Compare**: K realizations with white noise and K with coloured noise, each "
             "identified by the Hansen scheme and by the direct method.")
@@ -70,7 +73,8 @@ for col, key, title in ((cols[0], "white", "white noise, H = 1"),
         st.subheader(title)
         runs_df = res.runs.assign(level=level_labels(res.runs))
         st.plotly_chart(figures.study_boxes(runs_df, truth, names), key=f"fig_cmp_{key}")
-        table = res.summary.pivot(index="param", columns="method", values="bias")
+        table = res.summary.pivot(index="param", columns="method", values="bias")[
+            ["hansen-exact", "direct"]].rename(columns=METHOD_LABEL).rename_axis("parameter")
         st.markdown("**bias** (mean estimate − truth)")
         st.dataframe(table, key=f"cmp_table_{key}",
                      column_config={c: st.column_config.NumberColumn(format="%.2e") for c in table.columns})

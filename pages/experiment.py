@@ -133,6 +133,7 @@ with st.expander("The factors (6.5)–(6.7)", expanded=False):
             language=None)
 
 t = np.arange(data.n)
+st.caption("Time plots open on the first 300 samples; drag to pan, double-click to see all N.")
 tabs = st.tabs(["Signals r, u, y, v", "α and β", "Nonlinearity: p against u"])
 with tabs[0]:
     st.plotly_chart(figures.signals(t, data.r, data.u, data.y, data.v if data.settings.sigma2 else None),

@@ -72,5 +72,5 @@ def data_download(saved):
 
 if live.show_result(STORE, spec, current={"exp_key": experiment_key(spec)}, prediction=prediction,
                     extra_downloads=data_download) is None:
-    st.info("Press **Run identification** to start from θ[0]. The experiment is the one on the "
+    st.info("Press **Run** to start from θ[0]. The experiment is the one on the "
             "Experiment page (default: the paper's example).")

@@ -7,14 +7,12 @@ import streamlit as st
 
 from hansen_app import figures, state
 from hansen_app import spec as S
-from hansen_app.studies import level_labels, run_with_progress
+from hansen_app.studies import METHOD_LABEL, SUMMARY_FORMAT, level_labels, run_with_progress, summary_table
 from hansen_app.widgets import explain
 from hansen_core.errors import HansenError
 from hansen_core.study import METHODS, StudySettings, sigma2_for_snr
 
 RESULT = "_mc_result"
-LABEL = {"hansen-exact": "Hansen, exact gradient", "hansen-paper": "Hansen, paper's gradient (6.11)",
-         "direct": "direct method (ignores the feedback)"}
 
 st.title("Monte Carlo")
 st.caption("Repeat the experiment K times per noise level with independent noise and see the spread "
@@ -41,7 +39,7 @@ with c1:
 with c2:
     runs = st.number_input("realizations K per level", 2, 2000, 20, 10, key="mc_runs")
     methods = st.multiselect("estimators", METHODS, default=["hansen-exact", "direct"],
-                             format_func=LABEL.get, key="mc_methods")
+                             format_func=METHOD_LABEL.get, key="mc_methods")
 with c3:
     st.markdown("&nbsp;")
     go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:")
@@ -72,11 +70,9 @@ runs_df = result.runs.assign(level=level_labels(result.runs))
 st.plotly_chart(figures.study_boxes(runs_df, result.truth, result.settings.structure.param_names),
                 key="fig_mc_boxes")
 summary = result.summary
-st.markdown("**Bias, standard deviation and RMSE**")
-st.dataframe(summary, hide_index=True, key="mc_summary",
-             column_config={c: st.column_config.NumberColumn(format="%.2e")
-                            for c in ("sigma2", "mean", "std", "bias", "rmse")} |
-             {"snr_db": st.column_config.NumberColumn("SNR (dB)", format="%.1f")})
+st.markdown("**Bias, standard deviation and RMSE** per estimator, noise level and parameter")
+st.dataframe(summary_table(summary), hide_index=True, key="mc_summary", height=38 * (len(summary) + 1),
+             column_config={c: st.column_config.NumberColumn(format=f) for c, f in SUMMARY_FORMAT.items()})
 failed = int((~result.runs["success"]).sum())
 if failed:
     st.caption(f"{failed} of {len(result.runs)} runs did not meet the convergence test (their last "

@@ -108,4 +108,4 @@ def data_download(saved):
 
 if live.show_result(STORE, spec, current={"data_key": data_key}, prediction=prediction,
                     extra_downloads=data_download) is None:
-    st.info("Press **Run identification**.")
+    st.info("Press **Run**.")

@@ -43,7 +43,7 @@ def test_every_page_runs_with_defaults(app, page):
 
 def _run_identification(at: AppTest) -> AppTest:
     at.switch_page("pages/identification.py").run()
-    at.slider(key="pause").set_value(0.0).run()
+    at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
     assert not at.exception
     return at
@@ -179,7 +179,7 @@ def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatc
     monkeypatch.setattr(compute, "simulate", lambda s: calls.append(s) or real(s))
     app.switch_page("pages/identification.py").run()
     n = len(calls)
-    app.slider(key="pause").set_value(0.5).run()
+    app.slider(key="w_pause").set_value(0.5).run()
     app.switch_page("pages/experiment.py").run()
     assert len(calls) == n, "same experiment: served from st.cache_data"
     app.number_input(key="w_seed").set_value(7).run()
@@ -204,7 +204,7 @@ def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
     at.switch_page("pages/your_data.py").run()
     at.file_uploader(key="upload_file").upload("exported.csv", _export_paper_data(), "text/csv").run()
     assert not at.exception and not _errors(at)
-    at.slider(key="pause").set_value(0.0).run()
+    at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
     assert not at.exception
     uploaded = at.session_state["_upload_result"]["result"]
@@ -238,7 +238,7 @@ def test_upload_with_a_single_reference_column(app):
     app.switch_page("pages/your_data.py").run()
     app.radio(key="upload_layout").set_value("r").run()
     app.file_uploader(key="upload_file").upload("r.csv", frame.to_csv(index=False).encode(), "text/csv").run()
-    app.slider(key="pause").set_value(0.0).run()
+    app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
     np.testing.assert_allclose(app.session_state["_upload_result"]["result"].theta, TRUTH, atol=1e-8)
@@ -247,7 +247,7 @@ def test_upload_with_a_single_reference_column(app):
 def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
     app.switch_page("pages/identification.py").run()
     app.radio(key="w_model_nl").set_value("none").run()
-    app.slider(key="pause").set_value(0.0).run()
+    app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
     result = app.session_state["_ident_result"]["result"]
@@ -262,7 +262,7 @@ def test_second_order_plant_and_model(app):
     app.switch_page("pages/identification.py").run()
     app.radio(key="w_model_order").set_value(2).run()
     app.number_input(key="w_theta0_b2").set_value(0.1).run()
-    app.slider(key="pause").set_value(0.0).run()
+    app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
     result = app.session_state["_ident_result"]["result"]
@@ -277,7 +277,7 @@ def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
     app.button(key="mc_run").click().run()
     assert not app.exception and not _errors(app)
     summary = app.dataframe[0].value
-    assert set(summary["method"]) == {"hansen-exact", "direct"}
+    assert set(summary["method"]) == {"Hansen (exact ψ)", "direct method"}
     assert len(summary) == 2 * 2 * 3  # methods × levels × parameters
     assert app.get("plotly_chart")
 
@@ -296,5 +296,5 @@ def test_compare_page_shows_the_direct_method_bias_under_coloured_noise(app):
     app.button(key="cmp_run").click().run()
     assert not app.exception and not _errors(app)
     white, coloured = app.dataframe[0].value, app.dataframe[1].value
-    assert abs(coloured.loc["a", "direct"]) > 5 * abs(coloured.loc["a", "hansen-exact"])
-    assert abs(white.loc["a", "direct"]) < 0.01
+    assert abs(coloured.loc["a", "direct method"]) > 5 * abs(coloured.loc["a", "Hansen (exact ψ)"])
+    assert abs(white.loc["a", "direct method"]) < 0.01
