@@ -63,6 +63,29 @@ def monte_carlo(runs: int, executor) -> float:
     return dt
 
 
+_MEMORY_PROBE = """
+import resource, sys
+sys.path.insert(0, {root!r})
+from hansen_core import ExperimentSettings, coprime_factors, simulate, kernels
+from hansen_core.identify import HansenProblem, gauss_newton
+kernels.warm_up()
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+if {n}:
+    prob = HansenProblem(simulate(ExperimentSettings(n={n}, sigma2=5e-6)), coprime_factors())
+    gauss_newton(prob, (0.1, 0.4, 0.0), iterations=3, tol=0.0, ftol=0.0)
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base)
+"""
+
+
+def peak_memory_mb(n: int) -> float:
+    """Peak resident memory an identification adds to a fresh process (MB)."""
+    import subprocess
+    root = str(Path(__file__).resolve().parent.parent)
+    out = subprocess.run([sys.executable, "-c", _MEMORY_PROBE.format(root=root, n=n)],
+                         capture_output=True, text=True, check=True)
+    return int(out.stdout.strip()) / 1024
+
+
 def peer_least_squares(prob: HansenProblem) -> tuple[float, int, int, np.ndarray]:
     calls = [0]
 
@@ -92,6 +115,9 @@ def main() -> None:
         ms, nfev = gn_ms_per_iteration(n, 4)
         rows.append((f"Gauss–Newton, compiled, N = {n:,}", f"{ms:.2f} ms/iter",
                      f"{ms * 1e3 / n:.3f} µs/sample/iter ({nfev} predictor runs)"))
+    mem = peak_memory_mb(sizes[-1])
+    rows.append((f"peak memory of that identification, N = {sizes[-1]:,}", f"{mem:.0f} MB",
+                 f"{mem * 1e6 / sizes[-1] / 8:.0f} doubles per sample (3 parameters)"))
     compiled_ms = {n: gn_ms_per_iteration(n, 4)[0] for n in sizes[:2]}
     with uncompiled():
         for n in sizes[:2]:

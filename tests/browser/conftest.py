@@ -75,7 +75,7 @@ def streamlit_server(tmp_path_factory):
 # ---------------------------------------------------------------- browser
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")  # a Playwright loop left running upsets later asyncio users (dask)
 def browser():
     # Fail (never skip): CI installs both, so a missing one is a broken setup.
     if not os.path.exists(CHROMIUM):

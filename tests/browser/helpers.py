@@ -144,3 +144,121 @@ def dataframe_rows(frame, timeout_ms: int = 10_000) -> list[dict[str, str]]:
     rows.first.wait_for(state="attached", timeout=timeout_ms)
     header = frame.locator("table[role=grid] thead th").all_text_contents()
     return [dict(zip(header, row.locator("td").all_text_contents())) for row in rows.all()]
+
+
+# ---------------------------------------------------------------- sessions, live runs, studies
+
+from urllib.parse import parse_qs, urlsplit  # noqa: E402
+
+PROGRESS_SELECTOR = '[data-testid="stProgress"]'
+#: The main area (the header has Streamlit's own "Stop" while a script runs).
+MAIN_SELECTOR = '[data-testid="stMain"]'
+DEFAULT_VIEWPORT = {"width": 1400, "height": 2200}
+
+# A log of the page's script runs from the app's data-test-script-state, with Date.now()
+# (shared by all contexts of one browser). A run shorter than a frame or two may never
+# show as "running" in the DOM (React batches both state changes), so this is for runs
+# of a second or more, e.g. a live identification. Sidebar navigation keeps the log;
+# page.goto does not.
+_TRACKER_JS = """() => {
+  if (window.__hansenRuns) return;
+  const runs = window.__hansenRuns = [];
+  const stateOf = () => {
+    const app = document.querySelector('[data-testid="stApp"]');
+    return app ? app.getAttribute('data-test-script-state') : null;
+  };
+  let last = stateOf();
+  if (last === 'running') runs.push({start: Date.now(), end: null});
+  new MutationObserver(() => {
+    const now = stateOf();
+    if (now === last) return;
+    if (now === 'running') runs.push({start: Date.now(), end: null});
+    else if (last === 'running' && runs.length) runs[runs.length - 1].end = Date.now();
+    last = now;
+  }).observe(document.documentElement, {subtree: true, childList: true, attributes: true,
+                                        attributeFilter: ['data-test-script-state']});
+}"""
+
+
+def new_session_page(browser, viewport: dict | None = None, timeout_ms: int = 30_000):
+    """A page in a fresh browser context (a separate Streamlit session), like the ``page``
+    fixture: downloads accepted, page and console errors collected in ``page.errors``.
+    Close it with ``page.context.close()``."""
+    context = browser.new_context(viewport=viewport or DEFAULT_VIEWPORT, accept_downloads=True)
+    pg = context.new_page()
+    pg.set_default_timeout(timeout_ms)
+    errors: list[str] = []
+    pg.on("pageerror", lambda exc: errors.append(f"pageerror: {exc}"))
+    pg.on("console", lambda msg: errors.append(f"console error: {msg.text}") if msg.type == "error" else None)
+    pg.errors = errors
+    return pg
+
+
+def track_script_runs(page) -> None:
+    """Start logging the page's script runs (idempotent; see :func:`script_runs`)."""
+    page.evaluate(_TRACKER_JS)
+
+
+def script_runs(page) -> list[dict]:
+    """Script runs seen since :func:`track_script_runs`: ``{"start": ms, "end": ms or None}``."""
+    return page.evaluate("() => window.__hansenRuns || []")
+
+
+def query_params(page) -> dict[str, str]:
+    """The page URL's query parameters (the last value of each)."""
+    return {k: v[-1] for k, v in parse_qs(urlsplit(page.url).query, keep_blank_values=True).items()}
+
+
+def fill_number(page, label: str, value, expect_query: dict[str, str] | None = None,
+                timeout_ms: int = 30_000):
+    """Type ``value`` into the ``st.number_input`` whose accessible name contains ``label``
+    and press Enter (which commits it); returns the field.
+
+    A setting mirrored in the URL passes ``expect_query`` (e.g. ``{"a": "0.3"}``): the wait
+    is then until the URL holds it, i.e. the rerun with the new value is over. Without it
+    the wait is only for the idle state; the value is in the browser's widget state either
+    way and goes with the next button click's rerun.
+    """
+    field = page.get_by_role("spinbutton", name=label)
+    field.fill(str(value))
+    field.press("Enter")
+    if expect_query:
+        page.wait_for_function(
+            """want => { const q = new URLSearchParams(location.search);
+                         return Object.entries(want).every(([k, v]) => q.get(k) === v); }""",
+            arg=expect_query, timeout=timeout_ms)
+    wait_for_app_idle(page, timeout_ms)
+    return field
+
+
+def set_slider_to_max(page, label: str) -> None:
+    """Move the slider labelled ``label`` to its maximum with the keyboard (End)."""
+    thumb = page.get_by_role("slider", name=label)
+    thumb.focus()
+    thumb.press("End")
+    maximum = thumb.get_attribute("max")
+    page.wait_for_function(
+        "([el, v]) => el.value === v", arg=[thumb.element_handle(), maximum], timeout=5_000)
+    wait_for_app_idle(page)
+
+
+def main_button(page, name: str):
+    """The button named ``name`` in the page's main area (not the header's, not the sidebar's)."""
+    return page.locator(MAIN_SELECTOR).get_by_role("button", name=name, exact=True)
+
+
+def record_server_texts(page) -> list[str]:
+    """Collect the websocket frames the page receives from the Streamlit server, decoded
+    as UTF-8 with errors replaced (the protobuf's strings stay readable). Call it before
+    ``open_app`` (the socket opens with the page); the list fills as frames arrive.
+
+    It sees elements too short-lived for the DOM (e.g. a quick study's progress bar), but
+    not every update: the server coalesces updates of one element sent within a few ms.
+    """
+    frames: list[str] = []
+
+    def on_ws(ws):
+        ws.on("framereceived", lambda payload: frames.append(
+            payload.decode("utf-8", "replace") if isinstance(payload, bytes) else payload))
+    page.on("websocket", on_ws)
+    return frames
