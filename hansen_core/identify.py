@@ -243,6 +243,13 @@ def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndar
     n = eps.size
     H = jac.T @ jac / n
     g = jac.T @ eps / n
+    try:  # the common, well-conditioned case: one Cholesky solve
+        chol = np.linalg.cholesky(H)
+        diag = np.diag(chol)
+        if diag.min() ** 2 > 1e-12 * np.max(np.diag(H)):
+            return np.linalg.solve(H, g), H, False
+    except np.linalg.LinAlgError:
+        pass
     lam, vecs = np.linalg.eigh(H)
     top = float(lam[-1]) if lam.size else 0.0
     keep = lam > 1e-12 * top if top > 0 else np.zeros_like(lam, bool)
@@ -323,7 +330,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     else:
         for it in range(1, iterations + 1):
             active = free.copy()
-            d, H, singular = _gn_direction(res.jac[:, active], res.eps)
+            d, H, singular = _gn_direction(res.jac if active.all() else res.jac[:, active], res.eps)
             # Active set of the bound ŵ >= 0: a parameter on its bound whose step points out
             # of the model set is held there for this step, and the others are re-solved
             # (projected Gauss–Newton); clipping alone stalls when the minimum is on the bound.

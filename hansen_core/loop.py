@@ -31,6 +31,7 @@ class LoopOutput:
     mode : int8 array, +1/-1 moving up/down (or outside a dead band), 0 stuck/inside.
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
+    Z, Y : the blocks ``[z; dz]`` and ``[y; dy]`` (one row each without sensitivities).
     """
 
     z: np.ndarray
@@ -41,6 +42,8 @@ class LoopOutput:
     mode: np.ndarray
     diverged_at: int | None
     s_final: float
+    Z: np.ndarray | None = None
+    Y: np.ndarray | None = None
 
 
 class LureLoop:
@@ -65,18 +68,22 @@ class LureLoop:
         self.grad_code = _GRAD_CODE[gradient]
         n = self.x.size
         self.limit = 1e10 * (float(np.max(np.abs(self.x))) + 1.0) if n else 1.0
-        self._z = np.empty(n)
+        # y and its sensitivities share one block (row 0 = y, rows 1.. = ∂y/∂θ), z likewise,
+        # so that the filters after the loop treat a signal and its gradient in one pass.
+        self._Z = np.empty((1, n))
+        self._Y = np.empty((1, n))
         self._p = np.empty(n)
-        self._y = np.empty(n)
         self._mode = np.empty(n, np.int8)
-        self._sens: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._dp: np.ndarray | None = None
         self._nosens = np.empty((0, n))
 
-    def _sensitivity_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if self._sens is None:
-            shape = (self.structure.n_params, self.x.size)
-            self._sens = (np.empty(shape), np.empty(shape), np.empty(shape))
-        return self._sens
+    def _blocks(self, jacobian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rows = 1 + self.structure.n_params if jacobian else 1
+        if self._Z.shape[0] < rows:
+            n = self.x.size
+            self._Z, self._Y = np.empty((rows, n)), np.empty((rows, n))
+            self._dp = np.empty((rows - 1, n))
+        return self._Z[:rows], self._Y[:rows], (self._dp if jacobian else self._nosens)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = False,
                  s0: float | None = None) -> LoopOutput:
@@ -86,14 +93,13 @@ class LureLoop:
         s_init, ds0 = st.initial_edge(theta)
         if s0 is not None:
             s_init = float(s0)
-        if jacobian:
-            dz, dp, dy = self._sensitivity_arrays()
-        else:
-            dz = dp = dy = self._nosens
+        Z, Y, dp = self._blocks(jacobian)
+        if not jacobian:
             ds0 = ds0[:0]
+        z, y, dz, dy = Z[0], Y[0], Z[1:], Y[1:]
         status, s_final = kernels.lure_loop(
             self.x, a, b, self.c, self.d, st.nl_code, par, s_init, ds0, self.grad_code,
-            self.limit, self._z, self._p, self._y, dz, dp, dy, self._mode)
-        return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
-                          dy if jacobian else None, self._mode,
-                          None if status == kernels.OK else int(status), float(s_final))
+            self.limit, z, self._p, y, dz, dp, dy, self._mode)
+        return LoopOutput(z, self._p, y, dz if jacobian else None, dy if jacobian else None,
+                          self._mode, None if status == kernels.OK else int(status), float(s_final),
+                          Z, Y)

@@ -58,18 +58,18 @@ class _Difference:
         if self.shared:
             self.bd, self.bn, self.a = bd / ad[0], bn / ad[0], ad / ad[0]
 
-    @staticmethod
-    def _fir(b: np.ndarray, x: np.ndarray) -> np.ndarray:
-        out = b[0] * x
-        for k in range(1, b.size):
-            if b[k] != 0.0:
-                out[..., k:] += b[k] * x[..., :-k]
-        return out
-
     def __call__(self, y: np.ndarray, z: np.ndarray) -> np.ndarray:
         if not self.shared:
             return self.D.filter(y, axis=-1) - self.N.filter(z, axis=-1)
-        w = self._fir(self.bd, y) - self._fir(self.bn, z)
+        w = np.multiply(y, self.bd[0])
+        tmp = np.empty_like(w)
+        for b, x, sign in ((self.bd, y, 1.0), (self.bn, z, -1.0)):
+            for k in range(b.size):
+                if b[k] == 0.0 or (k == 0 and sign > 0):
+                    continue
+                n = x.shape[-1] - k
+                np.multiply(x[..., :n], sign * b[k], out=tmp[..., :n])
+                w[..., k:] += tmp[..., :n]
         return w if self.a.size == 1 else _signal.lfilter(np.ones(1), self.a, w, axis=-1)
 
 
@@ -132,13 +132,12 @@ class HansenPredictor:
                               out.diverged_at)
         f = self.factors
         psi = None
-        if f.nominal_nonlinearity is None:
-            beta = self._beta_of(out.y, out.z)
-            if jacobian:
-                psi = self._beta_of(out.dy, out.dz).T
-        else:  # N_l = (n/f) ∘ φ0, linearized as ΔN_l = (n/f) φ0'(z) in (5.5)
+        Z = out.Z
+        if f.nominal_nonlinearity is not None:  # N_l = (n/f) ∘ φ0, ΔN_l = (n/f) φ0'(z) in (5.5)
             phi, slope = static_nonlinearity(*f.nominal_nonlinearity, out.z)
-            beta = self._beta_of(out.y, phi)
-            if jacobian:
-                psi = self._beta_of(out.dy, slope * out.dz).T
+            Z = np.vstack([phi, slope * out.dz]) if jacobian else phi[None, :]
+        B = self._beta_of(out.Y, Z)  # row 0: β(θ) (5.3); rows 1..: ψ (5.5), in one pass
+        beta = B[0]
+        if jacobian:
+            psi = B[1:].T
         return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
