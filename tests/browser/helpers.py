@@ -90,15 +90,19 @@ def go_to_page(page, title: str, expect_selector: str, timeout_ms: int = 30_000)
     wait_for_app_idle(page, timeout_ms, expect_selector=expect_selector)
 
 
-def set_slider_to_min(page, label: str) -> None:
-    """Move the slider labelled ``label`` to its minimum with the keyboard (Home)."""
+def _slider_to_end(page, label: str, key: str, bound: str) -> None:
+    """Move the slider labelled ``label`` with the keyboard (Home/End) to its min/max."""
     thumb = page.get_by_role("slider", name=label)
     thumb.focus()
-    thumb.press("Home")
-    minimum = thumb.get_attribute("min")
+    thumb.press(key)
+    value = thumb.get_attribute(bound)
     page.wait_for_function(
-        "([el, v]) => el.value === v", arg=[thumb.element_handle(), minimum], timeout=5_000)
+        "([el, v]) => el.value === v", arg=[thumb.element_handle(), value], timeout=5_000)
     wait_for_app_idle(page)
+
+
+def set_slider_to_min(page, label: str) -> None:
+    _slider_to_end(page, label, "Home", "min")
 
 
 def run_identification(page, timeout_ms: int = 120_000):
@@ -232,14 +236,7 @@ def fill_number(page, label: str, value, expect_query: dict[str, str] | None = N
 
 
 def set_slider_to_max(page, label: str) -> None:
-    """Move the slider labelled ``label`` to its maximum with the keyboard (End)."""
-    thumb = page.get_by_role("slider", name=label)
-    thumb.focus()
-    thumb.press("End")
-    maximum = thumb.get_attribute("max")
-    page.wait_for_function(
-        "([el, v]) => el.value === v", arg=[thumb.element_handle(), maximum], timeout=5_000)
-    wait_for_app_idle(page)
+    _slider_to_end(page, label, "End", "max")
 
 
 def main_button(page, name: str):
