@@ -180,7 +180,7 @@ def from_query(params: Mapping[str, str]) -> tuple[dict[str, Any], list[str]]:
             continue
         spec[key] = value
     if spec["gradient"] not in ("exact", "paper"):
-        problems.append(f"URL parameter `gradient` must be exact or paper; using exact")
+        problems.append("URL parameter `gradient` must be exact or paper; using exact")
         spec["gradient"] = "exact"
     if spec["factors"] not in ("computed", "explicit"):
         spec["factors"] = "computed"

@@ -23,7 +23,7 @@ import pandas as pd
 
 from . import _validate
 from .errors import HansenError
-from .experiment import DataSet, MIN_SAMPLES, as_dataset
+from .experiment import DataSet, as_dataset
 from .factors import CoprimeFactors, coprime_factors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf
 from .loop import GRADIENTS, LureLoop

@@ -15,7 +15,7 @@ nonlinearity parameter]``; the first-order model keeps the paper's names
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 

@@ -1,6 +1,5 @@
 """Overview: what the Hansen scheme does, and the paper's example in one click."""
 
-import numpy as np
 import streamlit as st
 
 from hansen_app import diagrams, figures

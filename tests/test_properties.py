@@ -44,7 +44,6 @@ only that example (section "Regression tests" at the end).
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
