@@ -132,12 +132,13 @@ def run(store: str, problem: HansenProblem, spec: Mapping[str, Any], truth: Mapp
 
 
 def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, Any],
-                prediction: Callable[[IdentificationResult], tuple[np.ndarray, np.ndarray, np.ndarray]] | None,
+                problem: HansenProblem | None,
                 extra_downloads: Callable[[Any], None] | None = None) -> IdentificationResult | None:
     """Termination message, convergence chart, estimate table, β against β(θ̂), downloads.
 
     ``current`` holds the keys that must match the stored run for its β plot to be drawn
-    (e.g. the experiment key); ``prediction(result)`` returns (t, β, β(θ̂), ε).
+    (e.g. the experiment key); ``problem`` gives β(θ̂) and ε for the current data (None
+    when the current settings do not make one).
     """
     saved = st.session_state.get(store)
     if saved is None:
@@ -174,9 +175,10 @@ def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, An
         st.caption("Standard errors from λ̂ (Σψψᵀ)⁻¹ with λ̂ the residual variance: an order of "
                    "magnitude, since the noise in β is filtered, not white.")
     with right:
-        if same_data and prediction is not None:
-            t, beta, beta_hat, eps = prediction(result)
-            st.plotly_chart(figures.prediction(t, beta, beta_hat, eps), key=f"fig_prediction_{store}")
+        if same_data and problem is not None and problem.structure.param_names == names:
+            beta_hat, eps = problem.prediction(result.theta)
+            st.plotly_chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
+                            key=f"fig_prediction_{store}")
         else:
             st.caption("β(θ̂) is drawn for the data the run used; run again to see it for these.")
     st.subheader("Export")

@@ -111,7 +111,7 @@ def factors(spec: Mapping[str, Any]) -> CoprimeFactors:
         f = explicit_factors(tf(spec, "nl", "N_l"), tf(spec, "dl", "D_l"), tf(spec, "ul", "U_l"),
                              tf(spec, "vl", "V_l"))
         C = tf(spec, "c", "C")
-        if not _same_tf(f.controller, C):
+        if not f.controller.same_response(C):
             raise HansenError(f"the factors give C = V_l^-1 U_l = {f.controller}, but the loop's "
                               f"controller is C = {C}; the scheme needs the factors of the "
                               "controller that ran the experiment")
@@ -124,12 +124,6 @@ def factors(spec: Mapping[str, Any]) -> CoprimeFactors:
 
 def data_filter(spec: Mapping[str, Any]) -> TransferFunction:
     return tf(spec, "l", "L")
-
-
-def _same_tf(g: TransferFunction, h: TransferFunction) -> bool:
-    import numpy as np
-    zz = np.exp(1j * np.linspace(0.1, 3.0, 7))
-    return bool(np.allclose(g(zz), h(zz), rtol=1e-9, atol=1e-12))
 
 
 def theta0(spec: Mapping[str, Any]) -> tuple[float, ...]:

@@ -110,6 +110,11 @@ class HansenProblem:
     def _filtered(self, x: np.ndarray) -> np.ndarray:
         return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
 
+    def prediction(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """β(θ) (5.3) and the prediction error ε = L[β − β(θ)] (5.7), from one predictor run."""
+        beta_hat = self.predictor(theta, jacobian=False).beta
+        return beta_hat, self._filtered(self.beta - beta_hat)
+
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
         pred = self.predictor(theta, jacobian)
         if pred.diverged_at is not None:

@@ -161,6 +161,12 @@ class TransferFunction:
         x[0] = 1.0
         return self.filter(x)
 
+    def same_response(self, other: "TransferFunction", rtol: float = 1e-9) -> bool:
+        """Whether both have the same frequency response (e.g. ``V_l⁻¹U_l`` against C),
+        compared at seven points of the unit circle; common factors do not matter."""
+        zz = np.exp(1j * np.linspace(0.1, 3.0, 7))
+        return bool(np.allclose(self(zz), as_tf(other)(zz), rtol=rtol, atol=1e-12))
+
     def dc_gain(self) -> float:
         return float(np.real(self(1.0)))
 

@@ -98,8 +98,7 @@ class StudySettings:
         if self.factors is None:
             coprime_factors(self.base.controller, self.nominal)  # refuse an unstabilizing pair now
         else:
-            zz = np.exp(1j * np.linspace(0.1, 3.0, 7))
-            if not np.allclose(self.factors.controller(zz), self.base.controller(zz), rtol=1e-9, atol=1e-12):
+            if not self.factors.controller.same_response(self.base.controller):
                 raise HansenError(
                     f"`factors` belong to C = {self.factors.controller}, but the experiment's controller "
                     f"is C = {self.base.controller}; the scheme needs the factors of the controller "

@@ -1,6 +1,5 @@
 """Identification: Gauss–Newton on the Hansen scheme's criterion, drawn live."""
 
-import numpy as np
 import streamlit as st
 
 from hansen_app import live, state
@@ -49,18 +48,13 @@ if prepared is None:
 pause, run = live.controls(spec)
 live.recover(STORE)
 
-if run:
-    try:
-        live.run(STORE, problem_for(prepared.data, prepared.factors, spec), spec, S.truth_for(spec),
-                 pause, exp_key=prepared.key)
-    except HansenError as exc:
-        st.error(f"{exc}", icon=":material/error:")
-
-
-def prediction(result):
+try:  # one problem for the run and the result plots; a bad data filter L is reported here
     prob = problem_for(prepared.data, prepared.factors, spec)
-    beta_hat = prob.predictor(result.theta, jacobian=False).beta
-    return np.arange(prepared.data.n), prob.beta, beta_hat, prob.residual(result.theta, False).eps
+except HansenError as exc:
+    prob = None
+    st.error(f"{exc}", icon=":material/error:")
+if run and prob is not None:
+    live.run(STORE, prob, spec, S.truth_for(spec), pause, exp_key=prepared.key)
 
 
 def data_download(saved):
@@ -70,7 +64,8 @@ def data_download(saved):
                        key="dl_data_ident", icon=":material/download:")
 
 
-if live.show_result(STORE, spec, current={"exp_key": experiment_key(spec)}, prediction=prediction,
+if live.show_result(STORE, spec, current={"exp_key": experiment_key(spec)},
+                    problem=prob,
                     extra_downloads=data_download) is None:
     st.info("Press **Run** to start from θ[0]. The experiment is the one on the "
             "Experiment page (default: the paper's example).")

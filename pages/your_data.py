@@ -86,26 +86,23 @@ except HansenError as exc:
 pause, run = live.controls(spec)
 live.recover(STORE)
 data_key = loaded["key"][0] + loaded["key"][1] + S.spec_json(spec, S.FACTOR_KEYS)
-if run:
-    try:
-        live.run(STORE, problem_for(data, factors, spec), spec, {}, pause, data_key=data_key)
-    except HansenError as exc:
-        st.error(str(exc), icon=":material/error:")
-
-
-def prediction(result):
+try:  # one problem for the run, the result plots and the export
     prob = problem_for(data, factors, spec)
-    beta_hat = prob.predictor(result.theta, jacobian=False).beta
-    return np.arange(data.n), prob.beta, beta_hat, prob.residual(result.theta, False).eps
+except HansenError as exc:
+    prob = None
+    st.error(str(exc), icon=":material/error:")
+if run and prob is not None:
+    live.run(STORE, prob, spec, {}, pause, data_key=data_key)
 
 
 def data_download(saved):
-    prob = problem_for(data, factors, spec)
+    if prob is None:
+        return
     st.download_button("Data CSV (with α, β)", write_data_csv(data, alpha=prob.alpha, beta=prob.beta),
                        file_name="hansen_your_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_upload_data", icon=":material/download:")
 
 
-if live.show_result(STORE, spec, current={"data_key": data_key}, prediction=prediction,
+if live.show_result(STORE, spec, current={"data_key": data_key}, problem=prob,
                     extra_downloads=data_download) is None:
     st.info("Press **Run**.")

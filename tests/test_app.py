@@ -298,3 +298,18 @@ def test_compare_page_shows_the_direct_method_bias_under_coloured_noise(app):
     white, coloured = app.dataframe[0].value, app.dataframe[1].value
     assert abs(coloured.loc["a", "direct method"]) > 5 * abs(coloured.loc["a", "Hansen (exact ψ)"])
     assert abs(white.loc["a", "direct method"]) < 0.01
+
+
+def test_changing_the_model_after_a_run_keeps_the_old_result_without_error(app):
+    """The stored estimate has three parameters; a linear model now has two."""
+    at = _run_identification(app)
+    at.radio(key="w_model_nl").set_value("none").run()
+    assert not at.exception
+    assert any("settings changed" in i.value for i in at.info)
+
+
+def test_a_bad_data_filter_is_reported_on_the_page(app):
+    app.switch_page("pages/identification.py").run()
+    app.text_input(key="w_l_den").input("1, -1.5").run()
+    assert not app.exception
+    assert any("`L` must be stable" in e for e in _errors(app))
