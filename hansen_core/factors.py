@@ -101,6 +101,17 @@ class CoprimeFactors:
             raise HansenError("`V_l` must be biproper (its inverse appears in (5.4))")
         return pad(c), d, TransferFunction(tuple(pad(x)), tuple(np.eye(1, m)[0]), "X")
 
+    def beta_polynomials(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(fy, fz, ff)`` with ``D_l = fy/ff`` and ``N_l = fz/ff``: one denominator, equal
+        lengths, in powers of z^-1, so that ``β = D_l y − N_l z`` (4.2), (5.3) is the single
+        recursion ``ff β = fy y − fz z``. The computed factors share ``f`` already;
+        otherwise the denominator is the product of the two.
+        """
+        (dn, dd), (nn, nd) = self.D_l.aligned(), self.N_l.aligned()
+        if dd.size != nd.size or not np.allclose(dd / dd[0], nd / nd[0], rtol=1e-14, atol=0):
+            dn, nn, dd = np.convolve(dn, nd), np.convolve(nn, dd), np.convolve(dd, nd)  # untrimmed
+        return dn / dd[0], nn / dd[0], dd / dd[0]
+
     def to_dict(self) -> dict[str, dict[str, list[float]]]:
         return {k: getattr(self, k).to_dict() for k in ("N_l", "D_l", "U_l", "V_l")}
 

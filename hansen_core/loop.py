@@ -14,10 +14,38 @@ import numpy as np
 from . import kernels
 from .model import ModelStructure
 
-__all__ = ["LureLoop", "LoopOutput", "GRADIENTS"]
+__all__ = ["LureLoop", "LoopOutput", "OutputFilter", "GRADIENTS"]
 
 GRADIENTS = ("exact", "paper")
 _GRAD_CODE = {"exact": kernels.GRAD_EXACT, "paper": kernels.GRAD_PAPER}
+
+
+def _coefficients(v: np.ndarray) -> tuple[float, ...]:
+    """A polynomial as the kernel takes it: a tuple of floats (see :func:`kernels.lure_loop`)."""
+    return tuple(np.asarray(v, dtype=float).ravel().tolist())
+
+
+@dataclass(frozen=True)
+class OutputFilter:
+    """The output ``ff β = fy y − fz φ0(z)`` that the loop also computes, in powers of z^-1.
+
+    For the predictor, ``D_l = fy/ff`` and ``N_l = fz/ff`` (one denominator) and φ0 is the
+    nominal nonlinearity (``kernels.NL_NONE`` for a linear nominal model).
+    """
+
+    fy: np.ndarray
+    fz: np.ndarray
+    ff: np.ndarray
+    kind: int = kernels.NL_NONE
+    par: float = 0.0
+
+    def kernel_arguments(self) -> tuple:
+        """``has_out, fy, fz, ff, out_kind, out_par`` of :func:`kernels.lure_loop`."""
+        return (True, _coefficients(self.fy), _coefficients(self.fz), _coefficients(self.ff),
+                int(self.kind), float(self.par))
+
+
+_NO_OUTPUT = (False, (0.0,), (0.0,), (1.0,), kernels.NL_NONE, 0.0)
 
 
 @dataclass(frozen=True)
@@ -31,7 +59,8 @@ class LoopOutput:
     mode : int8 array, +1/-1 moving up/down (or outside a dead band), 0 stuck/inside.
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
-    Z, Y : the blocks ``[z; dz]`` and ``[y; dy]`` (one row each without sensitivities).
+    beta, dbeta : the output of the :class:`OutputFilter` and its (n_theta, N)
+        sensitivities, or None (no output filter, or no sensitivities requested).
     """
 
     z: np.ndarray
@@ -42,8 +71,8 @@ class LoopOutput:
     mode: np.ndarray
     diverged_at: int | None
     s_final: float
-    Z: np.ndarray | None = None
-    Y: np.ndarray | None = None
+    beta: np.ndarray | None = None
+    dbeta: np.ndarray | None = None
 
 
 class LureLoop:
@@ -57,33 +86,33 @@ class LureLoop:
         Aligned loop controller polynomials (``c = 0``, ``d = 1``: open loop).
     structure : ModelStructure
     gradient : {"exact", "paper"}
+    output : OutputFilter, optional
+        An output filter run in the same pass (the predictor's β(θ) (5.3) and ψ (5.5)).
     """
 
     def __init__(self, x: np.ndarray, c: np.ndarray, d: np.ndarray, structure: ModelStructure,
-                 gradient: str = "exact") -> None:
+                 gradient: str = "exact", output: OutputFilter | None = None) -> None:
         self.x = np.ascontiguousarray(x, dtype=float)
-        self.c = np.ascontiguousarray(c, dtype=float)
-        self.d = np.ascontiguousarray(d, dtype=float)
+        self.c, self.d = _coefficients(c), _coefficients(d)
         self.structure = structure
         self.grad_code = _GRAD_CODE[gradient]
+        self.output = output
+        self._has_output = output is not None
+        self._out_args = output.kernel_arguments() if output is not None else _NO_OUTPUT
         n = self.x.size
         self.limit = 1e10 * (float(np.max(np.abs(self.x))) + 1.0) if n else 1.0
-        # y and its sensitivities share one block (row 0 = y, rows 1.. = ∂y/∂θ), z likewise,
-        # so that the filters after the loop treat a signal and its gradient in one pass.
-        self._Z = np.empty((1, n))
-        self._Y = np.empty((1, n))
-        self._p = np.empty(n)
+        self._z, self._p, self._y = np.empty(n), np.empty(n), np.empty(n)
         self._mode = np.empty(n, np.int8)
-        self._dp: np.ndarray | None = None
-        self._nosens = np.empty((0, n))
+        self._beta = np.empty(n if self._has_output else 0)
+        self._none = np.empty((0, n))
+        self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy, dbeta: allocated when first asked
 
-    def _blocks(self, jacobian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        rows = 1 + self.structure.n_params if jacobian else 1
-        if self._Z.shape[0] < rows:
-            n = self.x.size
-            self._Z, self._Y = np.empty((rows, n)), np.empty((rows, n))
-            self._dp = np.empty((rows - 1, n))
-        return self._Z[:rows], self._Y[:rows], (self._dp if jacobian else self._nosens)
+    def _sensitivities(self) -> tuple[np.ndarray, ...]:
+        if self._sens is None:
+            shape = (self.structure.n_params, self.x.size)
+            out_shape = shape if self._has_output else (0, self.x.size)
+            self._sens = (np.empty(shape), np.empty(shape), np.empty(shape), np.empty(out_shape))
+        return self._sens
 
     def __call__(self, theta: np.ndarray, jacobian: bool = False,
                  s0: float | None = None) -> LoopOutput:
@@ -93,13 +122,17 @@ class LureLoop:
         s_init, ds0 = st.initial_edge(theta)
         if s0 is not None:
             s_init = float(s0)
-        Z, Y, dp = self._blocks(jacobian)
-        if not jacobian:
+        if jacobian:
+            dz, dp, dy, dbeta = self._sensitivities()
+        else:
+            dz = dp = dy = dbeta = self._none
             ds0 = ds0[:0]
-        z, y, dz, dy = Z[0], Y[0], Z[1:], Y[1:]
         status, s_final = kernels.lure_loop(
-            self.x, a, b, self.c, self.d, st.nl_code, par, s_init, ds0, self.grad_code,
-            self.limit, z, self._p, y, dz, dp, dy, self._mode)
-        return LoopOutput(z, self._p, y, dz if jacobian else None, dy if jacobian else None,
-                          self._mode, None if status == kernels.OK else int(status), float(s_final),
-                          Z, Y)
+            self.x, tuple(a.tolist()), tuple(b.tolist()), self.c, self.d, st.nl_code, par,
+            s_init, ds0, self.grad_code, self.limit, self._z, self._p, self._y, dz, dp, dy,
+            self._mode, *self._out_args, self._beta, dbeta)
+        return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
+                          dy if jacobian else None, self._mode,
+                          None if status == kernels.OK else int(status), float(s_final),
+                          self._beta if self._has_output else None,
+                          dbeta if jacobian and self._has_output else None)

@@ -26,8 +26,9 @@ from .lti import STABILITY_RADIUS, TransferFunction
 __all__ = ["NONLINEARITIES", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT"]
 
 NONLINEARITIES = ("backlash", "deadzone", "saturation", "none")
-_NL_CODE = {"none": kernels.NL_NONE, "backlash": kernels.NL_BACKLASH,
-            "deadzone": kernels.NL_DEADZONE, "saturation": kernels.NL_SATURATION}
+#: Kernel code of each nonlinearity name (:mod:`hansen_core.kernels`).
+NL_CODE = {"none": kernels.NL_NONE, "backlash": kernels.NL_BACKLASH,
+           "deadzone": kernels.NL_DEADZONE, "saturation": kernels.NL_SATURATION}
 _NL_PARAM = {"backlash": "w", "deadzone": "w", "saturation": "c", "none": None}
 
 
@@ -71,7 +72,7 @@ class ModelStructure:
 
     @property
     def nl_code(self) -> int:
-        return _NL_CODE[self.nonlinearity]
+        return NL_CODE[self.nonlinearity]
 
     @property
     def nl_index(self) -> int | None:
@@ -143,7 +144,8 @@ class ModelStructure:
                 return f"saturation level {self.param_names[i]} must be > 0"
             if theta[i] < 0:
                 return f"{self.param_names[i]} must be >= 0"
-        radius = poly_radius(np.concatenate([[1.0], theta[: self.na]]))
+        a = theta[: self.na]
+        radius = abs(float(a[0])) if a.size == 1 else poly_radius(np.concatenate([[1.0], a]))
         if not radius < STABILITY_RADIUS:
             return f"the model's linear part is unstable (pole radius {radius:.4g})"
         return None

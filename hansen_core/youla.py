@@ -17,15 +17,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal as _signal
 
 from . import _validate
 from .experiment import DataSet
 from .factors import CoprimeFactors
-from .lti import TransferFunction
-from .loop import GRADIENTS, LureLoop
-from .model import ModelStructure
-from .nonlinear import static_nonlinearity
+from .loop import GRADIENTS, LureLoop, OutputFilter
+from .model import NL_CODE, ModelStructure
 
 __all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
 
@@ -41,36 +38,6 @@ def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.n
     alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
     beta = factors.D_l.filter(data.y) - factors.apply_N_l(data.u)
     return alpha, beta
-
-
-class _Difference:
-    """``D y − N z`` for two stable filters, along the last axis, starting at rest.
-
-    When D and N share their denominator (the computed factors do, D_l = d/f and
-    N_l = n/f) this is one recursive filter, ``(d y − n z)/f``, with the numerators applied
-    as short FIR sums: half the passes of filtering y and z separately.
-    """
-
-    def __init__(self, D: TransferFunction, N: TransferFunction) -> None:
-        self.D, self.N = D, N
-        (bd, ad), (bn, an) = D.aligned(), N.aligned()
-        self.shared = ad.size == an.size and np.allclose(ad / ad[0], an / an[0], rtol=1e-14, atol=0)
-        if self.shared:
-            self.bd, self.bn, self.a = bd / ad[0], bn / ad[0], ad / ad[0]
-
-    def __call__(self, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-        if not self.shared:
-            return self.D.filter(y, axis=-1) - self.N.filter(z, axis=-1)
-        w = np.multiply(y, self.bd[0])
-        tmp = np.empty_like(w)
-        for b, x, sign in ((self.bd, y, 1.0), (self.bn, z, -1.0)):
-            for k in range(b.size):
-                if b[k] == 0.0 or (k == 0 and sign > 0):
-                    continue
-                n = x.shape[-1] - k
-                np.multiply(x[..., :n], sign * b[k], out=tmp[..., :n])
-                w[..., k:] += tmp[..., :n]
-        return w if self.a.size == 1 else _signal.lfilter(np.ones(1), self.a, w, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -112,8 +79,9 @@ class HansenPredictor:
     The loop ``V_l z = α − U_l y`` is run as ``d z = X α − c y`` with ``c/d = C``
     (:meth:`CoprimeFactors.loop_polynomials`), so ``X α`` is filtered once outside
     the sample loop and the controller's poles stay inside the stable model loop.
-    Then ``β(θ) = D_l y − N_l z`` and ``ψ = D_l ∂y − N_l ∂z`` are filtered over whole
-    arrays.
+    ``β(θ) = D_l y − N_l z`` and ``ψ = D_l ∂y − N_l ∂z`` are computed in the same pass
+    (:meth:`CoprimeFactors.beta_polynomials`): filtering them afterwards with
+    ``lfilter`` cost as much as the loop itself, since ψ has one row per parameter.
     """
 
     def __init__(self, alpha: np.ndarray, factors: CoprimeFactors,
@@ -122,22 +90,30 @@ class HansenPredictor:
         self.structure = structure or ModelStructure()
         self.factors = factors
         c, d, X = factors.loop_polynomials()
-        self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient)
-        self._beta_of = _Difference(factors.D_l, factors.N_l)
+        kind, par = factors.nominal_nonlinearity or ("none", 0.0)
+        output = OutputFilter(*factors.beta_polynomials(), NL_CODE[kind], float(par))
+        self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient,
+                              output)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = True) -> Prediction:
         out = self._loop(theta, jacobian=jacobian)
         if out.diverged_at is not None:
-            return Prediction(np.full_like(out.y, np.nan), out.z, out.y, None, out.mode,
-                              out.diverged_at)
-        f = self.factors
-        psi = None
-        Z = out.Z
-        if f.nominal_nonlinearity is not None:  # N_l = (n/f) ∘ φ0, ΔN_l = (n/f) φ0'(z) in (5.5)
-            phi, slope = static_nonlinearity(*f.nominal_nonlinearity, out.z)
-            Z = np.vstack([phi, slope * out.dz]) if jacobian else phi[None, :]
-        B = self._beta_of(out.Y, Z)  # row 0: β(θ) (5.3); rows 1..: ψ (5.5), in one pass
-        beta = B[0]
-        if jacobian:
-            psi = B[1:].T
-        return Prediction(beta, out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
+            return Prediction(np.full_like(out.y, np.nan), out.z.copy(), out.y.copy(), None,
+                              out.mode.copy(), out.diverged_at)
+        # The loop's work arrays are reused by the next call: the prediction keeps copies.
+        psi = out.dbeta.copy().T if jacobian else None  # (N, n_theta), column-major
+        return Prediction(out.beta.copy(), out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
+
+    def beta_psi(self, theta: np.ndarray, jacobian: bool = True
+                 ) -> tuple[np.ndarray | None, np.ndarray | None, int | None]:
+        """``(β(θ), ψ, diverged_at)`` only: the residual's path, without the copies of the
+        model's signals that a :class:`Prediction` keeps.
+
+        β(θ) is a view of a work array, valid until the next call; ψ is a copy (an
+        optimizer keeps the Jacobian of its current iterate while it tries a step).
+        Both are None when the model loop diverged.
+        """
+        out = self._loop(theta, jacobian=jacobian)
+        if out.diverged_at is not None:
+            return None, None, out.diverged_at
+        return out.beta, (out.dbeta.copy().T if jacobian else None), None

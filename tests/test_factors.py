@@ -132,6 +132,17 @@ def test_explicit_factors_accept_factors_scaled_by_a_unit():
     assert f.bezout_residual <= 1e-12
 
 
+@pytest.mark.parametrize("own", [False, True], ids=["shared-denominator", "own-denominators"])
+def test_beta_polynomials_are_D_l_and_N_l_over_one_denominator(own):
+    f = coprime_factors(*PAIRS["first-order-C"])
+    if own:  # N_l over (z + 0.5) f: the product of both denominators is needed
+        f = explicit_factors(f.N_l * TF((1.0, 0.5), (1.0, 0.5)), f.D_l, f.U_l, f.V_l)
+    fy, fz, ff = f.beta_polynomials()
+    assert fy.size == fz.size == ff.size == (4 if own else 2) and ff[0] == 1.0
+    assert TF(tuple(fy), tuple(ff)).same_response(f.D_l, rtol=1e-13)
+    assert TF(tuple(fz), tuple(ff)).same_response(f.N_l, rtol=1e-13)
+
+
 @pytest.mark.parametrize("change, error, match", [
     (dict(N_l=TF((0.6,), (1.0, 1.5))), StabilityError, r"`N_l` must be stable.*z = -1\.5"),
     (dict(U_l=TF((1.0,), (1.0, -1.0))), StabilityError, r"`U_l` must be stable"),

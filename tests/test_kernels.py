@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from hansen_core import kernels
-from hansen_core.loop import LureLoop
-from hansen_core.model import ModelStructure
+from hansen_core.loop import LureLoop, OutputFilter
+from hansen_core.model import NL_CODE, ModelStructure
+
+_NO_OUTPUT = (False, (0.0,), (0.0,), (1.0,), kernels.NL_NONE, 0.0, np.zeros(0))
 
 def _by_sample(sens: np.ndarray, n: int) -> np.ndarray:
     """Sensitivities as (N, n_theta), whichever of the two layouts the loop uses
@@ -21,46 +23,84 @@ def _run_plain(fun, x, a, b, c, d, kind, par, s0, limit=1e12):
     n = x.size
     z, p, y, mode = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, np.int8)
     none = np.zeros((0, 0))
-    status, s_final = fun(x, np.asarray(a, float), np.asarray(b, float), np.asarray(c, float),
-                          np.asarray(d, float), kind, par, s0, np.zeros(0), kernels.GRAD_EXACT,
-                          limit, z, p, y, none, none.copy(), none.copy(), mode)
+    coeffs = [tuple(float(v) for v in poly) for poly in (a, b, c, d)]
+    status, s_final = fun(x, *coeffs, kind, par, s0, np.zeros(0), kernels.GRAD_EXACT,
+                          limit, z, p, y, none, none.copy(), none.copy(), mode, *_NO_OUTPUT,
+                          none.copy())
     return status, s_final, dict(z=z, p=p, y=y, mode=mode)
 
 
 def _loop_outputs(loop: LureLoop, theta) -> dict:
     out = loop(np.asarray(theta, float), jacobian=True)
     n = out.z.size
-    return dict(z=out.z.copy(), p=out.p.copy(), y=out.y.copy(), mode=out.mode.copy(),
-                dz=_by_sample(out.dz, n).copy(), dy=_by_sample(out.dy, n).copy(),
-                s_final=out.s_final, diverged_at=out.diverged_at)
+    res = dict(z=out.z.copy(), p=out.p.copy(), y=out.y.copy(), mode=out.mode.copy(),
+               dz=_by_sample(out.dz, n).copy(), dy=_by_sample(out.dy, n).copy(),
+               s_final=out.s_final, diverged_at=out.diverged_at)
+    if out.beta is not None:
+        res.update(beta=out.beta.copy(), dbeta=_by_sample(out.dbeta, n).copy())
+    return res
 
 
 # A small closed loop with sensitivities: second-order linear part (na = nb = 2), a
-# biproper loop controller c/d = (0.8z − 0.4)/(z − 0.2), every nonlinearity and both
-# gradient modes. The uncompiled ``py_func`` is swapped in for the compiled kernel
-# inside the same LureLoop, so both run on identical arguments.
-@pytest.mark.parametrize("nl, gradient, theta", [
-    ("backlash", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1]),
-    ("backlash", "paper", [-0.5, 0.2, 0.4, 0.1, 0.1]),
-    ("deadzone", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1]),
-    ("saturation", "exact", [-0.5, 0.2, 0.4, 0.1, 0.15]),
-    ("none", "exact", [-0.5, 0.2, 0.4, 0.1]),
-], ids=["backlash-exact", "backlash-paper", "deadzone", "saturation", "none"])
-def test_compiled_kernel_equals_uncompiled_py_func(rng, monkeypatch, nl, gradient, theta):
+# biproper loop controller c/d = (0.8z − 0.4)/(z − 0.2), a second-order output filter
+# (the predictor's β = D_l y − N_l φ0(z)) with each nominal nonlinearity φ0, every model
+# nonlinearity and both gradient modes. ``kernels.uncompiled()`` swaps in the plain
+# ``py_func`` inside the same LureLoop, so both run on identical arguments.
+_OUTPUT = (np.array([1.0, 0.1, -0.06]), np.array([0.0, 0.6, 0.3]), np.array([1.0, 1.2, 0.35]))
+
+
+@pytest.mark.parametrize("nl, gradient, theta, phi0", [
+    ("backlash", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1], "none"),
+    ("backlash", "paper", [-0.5, 0.2, 0.4, 0.1, 0.1], "none"),
+    ("backlash", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1], "deadzone"),
+    ("deadzone", "exact", [-0.5, 0.2, 0.4, 0.1, 0.1], "saturation"),
+    ("saturation", "exact", [-0.5, 0.2, 0.4, 0.1, 0.15], "none"),
+    ("none", "exact", [-0.5, 0.2, 0.4, 0.1], "none"),
+], ids=["backlash-exact", "backlash-paper", "backlash-phi0-deadzone", "deadzone-phi0-saturation",
+        "saturation", "none"])
+def test_compiled_kernel_equals_uncompiled_py_func(rng, nl, gradient, theta, phi0):
     x = 0.2 * rng.standard_normal(300)
+    output = OutputFilter(*_OUTPUT, NL_CODE[phi0], 0.1)
     loop = LureLoop(x, np.array([0.8, -0.4]), np.array([1.0, -0.2]), ModelStructure(2, 2, nl),
-                    gradient)
+                    gradient, output)
     compiled = _loop_outputs(loop, theta)
-    monkeypatch.setattr(kernels, "lure_loop", kernels.lure_loop.py_func)
-    plain = _loop_outputs(loop, theta)
+    with kernels.uncompiled():
+        assert not hasattr(kernels.lure_loop, "py_func")
+        plain = _loop_outputs(loop, theta)
+    assert hasattr(kernels.lure_loop, "py_func")  # restored
     assert compiled["diverged_at"] is None and plain["diverged_at"] is None
     assert compiled["s_final"] == pytest.approx(plain["s_final"], rel=1e-13, abs=1e-15)
-    for key in ("z", "p", "y", "dz", "dy"):
+    for key in ("z", "p", "y", "dz", "dy", "beta", "dbeta"):
         np.testing.assert_allclose(compiled[key], plain[key], rtol=1e-12, atol=1e-14, err_msg=key)
     np.testing.assert_array_equal(compiled["mode"], plain["mode"])
     if nl != "none":
         assert set(np.unique(compiled["mode"])) == {-1, 0, 1}  # every branch was run
     assert np.all(np.any(compiled["dy"] != 0.0, axis=0))   # every sensitivity was exercised
+    assert np.all(np.any(compiled["dbeta"] != 0.0, axis=0))
+
+
+@pytest.mark.parametrize("phi0", ["none", "deadzone", "saturation"])
+def test_output_filter_is_the_recursion_of_beta_and_its_sensitivities(rng, phi0):
+    # ff β = fy y − fz φ0(z) run in the loop equals lfilter applied afterwards, and its
+    # sensitivities are fy/ff ∂y − fz/ff φ0'(z) ∂z: (5.3) and (5.5) with D_l = fy/ff, N_l = fz/ff.
+    from scipy.signal import lfilter
+
+    from hansen_core.nonlinear import static_nonlinearity
+    x = 0.2 * rng.standard_normal(400)
+    loop = LureLoop(x, np.array([0.8, -0.4]), np.array([1.0, -0.2]), ModelStructure(1, 1, "backlash"),
+                    "exact", OutputFilter(*_OUTPUT, NL_CODE[phi0], 0.1))
+    out = loop(np.array([0.3, 0.6, 0.08]), jacobian=True)
+    fy, fz, ff = _OUTPUT
+    if phi0 == "none":
+        v, slope = out.z, np.ones_like(out.z)
+    else:
+        v, slope = static_nonlinearity(phi0, 0.1, out.z)
+    if phi0 != "none":
+        assert 0 < slope.sum() < slope.size  # both pieces of φ0 are visited
+    np.testing.assert_allclose(out.beta, lfilter(fy, ff, out.y) - lfilter(fz, ff, v),
+                               rtol=1e-12, atol=1e-14)
+    ref = lfilter(fy, ff, out.dy, axis=-1) - lfilter(fz, ff, slope * out.dz, axis=-1)
+    np.testing.assert_allclose(out.dbeta, ref, rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("fun", [kernels.lure_loop, kernels.lure_loop.py_func],

@@ -24,6 +24,13 @@ def _scaled(f):
     return explicit_factors(f.N_l * UNIT, f.D_l * UNIT, f.U_l * UNIT.inverse(), f.V_l * UNIT.inverse())
 
 
+def _own_denominators(f):
+    """N_l written over a denominator of its own, (z + 0.5) times D_l's: β = D_l y − N_l z
+    then needs the product denominator (the general branch of ``beta_polynomials``)."""
+    same = TF((1.0, 0.5), (1.0, 0.5))
+    return explicit_factors(f.N_l * same, f.D_l, f.U_l, f.V_l)
+
+
 # name -> (controller used in the experiment, factors used by the predictor)
 FACTOR_CASES = {
     "paper-6.7": (None, lambda: coprime_factors()),
@@ -31,6 +38,7 @@ FACTOR_CASES = {
     "integrating-C": (C_INT, lambda: coprime_factors(C_INT)),
     "complex-only-padding": (C_COMPLEX, lambda: coprime_factors(C_COMPLEX)),
     "explicit-scaled-by-unit": (C_FIRST, lambda: _scaled(coprime_factors(C_FIRST))),
+    "explicit-own-denominators": (None, lambda: _own_denominators(coprime_factors())),
     "second-order-P0": (None, lambda: coprime_factors(1.0, TF((0.1, 0.05), (1.0, -1.2, 0.5)))),
     "unstable-P0": (None, lambda: coprime_factors(1.0, TF((0.6,), (1.0, -1.2)))),
 }
