@@ -20,6 +20,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 import pandas as pd
+from scipy.linalg import lapack as _lapack
 
 from . import _validate
 from .errors import HansenError
@@ -105,7 +106,19 @@ class HansenProblem:
         self.data_filter = _check_filter(data_filter)
         self.alpha, self.beta = alpha_beta(self.data, factors)
         self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
-        self._controller = factors.controller
+        # The closed-loop characteristic polynomial of C with the model's linear part,
+        # χ(θ) = B(θ) n_c + A(θ) d_c, is affine in θ: χ(θ) = χ(0) + M θ, built once here so that
+        # the stability check before every trial step is one small matrix product.
+        controller = factors.controller
+        nc, dc = np.asarray(controller.num, float), np.asarray(controller.den, float)
+
+        def chi(theta: np.ndarray) -> np.ndarray:
+            num, den = self.structure.linear_polynomials(theta)
+            return _poly_add(np.convolve(num, nc), np.convolve(den, dc))
+
+        zero = np.zeros(self.structure.n_params)
+        self._chi0 = chi(zero)
+        self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
 
     def _filtered(self, x: np.ndarray) -> np.ndarray:
         return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
@@ -116,20 +129,17 @@ class HansenProblem:
         return beta_hat, self._filtered(self.beta - beta_hat)
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
-        pred = self.predictor(theta, jacobian)
-        if pred.diverged_at is not None:
-            return Residual(pred.beta, None, pred.diverged_at)
-        jac = self._filtered(pred.psi) if jacobian else None
-        return Residual(self._filtered(self.beta - pred.beta), jac)
+        beta_hat, psi, diverged_at = self.predictor.beta_psi(theta, jacobian)
+        if diverged_at is not None:
+            return Residual(np.full_like(self.beta, np.nan), None, diverged_at)
+        jac = self._filtered(psi) if jacobian else None
+        return Residual(self._filtered(self.beta - beta_hat), jac)
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
         reason = self.structure.infeasibility(theta)
         if reason:
             return reason
-        num, den = self.structure.linear_polynomials(theta)
-        nc, dc = self._controller.num, self._controller.den
-        chi = _poly_add(np.convolve(num, nc), np.convolve(den, dc))
-        radius = poly_radius(chi)
+        radius = poly_radius(self._chi0 + self._chi_map @ theta)
         if not radius < STABILITY_RADIUS:
             return f"C does not stabilize the model's linear part (pole radius {radius:.4g})"
         return None
@@ -243,24 +253,33 @@ def _cost(eps: np.ndarray) -> float:
     return 0.5 * float(np.dot(eps, eps)) / eps.size
 
 
-def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """``H⁻¹ (−V_N')`` with H (5.10) from one matrix product; pseudo-inverse if singular."""
-    n = eps.size
-    H = jac.T @ jac / n
-    g = jac.T @ eps / n
-    try:  # the common, well-conditioned case: one Cholesky solve
-        chol = np.linalg.cholesky(H)
-        diag = np.diag(chol)
-        if diag.min() ** 2 > 1e-12 * np.max(np.diag(H)):
-            return np.linalg.solve(H, g), H, False
-    except np.linalg.LinAlgError:
-        pass
-    lam, vecs = np.linalg.eigh(H)
-    top = float(lam[-1]) if lam.size else 0.0
-    keep = lam > 1e-12 * top if top > 0 else np.zeros_like(lam, bool)
-    inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
-    d = vecs @ (inv * (vecs.T @ g))
-    return d, H, bool(not np.all(keep))
+def _gram(jac: np.ndarray) -> np.ndarray:
+    """``JᵀJ`` in one product (einsum: for n_theta ≪ N about twice as fast as BLAS gemm)."""
+    return np.einsum("ji,jk->ik", jac, jac)
+
+
+def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    """The Gauss–Newton step ``H⁻¹ (−V_N')`` (5.9)-(5.10), the decrease of V_N it predicts,
+    ``½ dᵀ H d``, and whether H was singular (then the minimum-norm step is taken).
+
+    With ``H = JᵀJ / N`` and ``−V_N' = Jᵀε / N`` the 1/N cancels in the step; and since
+    ``H d = −V_N'`` on the range of H, the predicted decrease is ``½ dᵀ(−V_N')``. The common,
+    well-conditioned case is one LAPACK Cholesky solve (``dposv``: factor and solution
+    in one call, the cheapest exact route for a small H); a singular or ill-conditioned H
+    gets the minimum-norm step from its eigen-decomposition.
+    """
+    H = _gram(jac)  # one matrix product
+    g = jac.T @ eps
+    chol, d, info = _lapack.dposv(H, g, lower=True)
+    singular = not (info == 0 and chol.diagonal().min() ** 2 > 1e-12 * H.diagonal().max())
+    if singular:
+        lam, vecs = np.linalg.eigh(H)
+        top = float(lam[-1]) if lam.size else 0.0
+        keep = lam > 1e-12 * top if top > 0 else np.zeros_like(lam, bool)
+        inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
+        d = vecs @ (inv * (vecs.T @ g))
+        singular = bool(not np.all(keep))
+    return d, 0.5 * float(d @ g) / eps.size, singular
 
 
 def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: float = 1.0,
@@ -325,7 +344,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     cost = _cost(res.eps)
     if not np.isfinite(cost):
         raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
-    history = [IterationRecord(0, tuple(theta), cost, 0.0, 0, nfev=nfev)]
+    history = [IterationRecord(0, tuple(theta.tolist()), cost, 0.0, 0, nfev=nfev)]
     status = "max_iterations"
     any_singular = False
     if callback is not None and callback(history[0]):
@@ -333,29 +352,37 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     elif not np.any(res.eps):
         status = "zero_cost"
     else:
+        all_free = bool(free.all())
+        bounded = np.flatnonzero(free & np.isfinite(lower)).tolist()  # free and with a bound
         for it in range(1, iterations + 1):
-            active = free.copy()
-            d, H, singular = _gn_direction(res.jac if active.all() else res.jac[:, active], res.eps)
+            active = free
+            d, predicted, singular = _gn_direction(res.jac if all_free else res.jac[:, free], res.eps)
             # Active set of the bound ŵ >= 0: a parameter on its bound whose step points out
             # of the model set is held there for this step, and the others are re-solved
             # (projected Gauss–Newton); clipping alone stalls when the minimum is on the bound.
-            blocked = (theta[active] <= lower[active]) & (d < 0)
-            if blocked.any():
-                active[np.flatnonzero(active)[blocked]] = False
-                if not active.any():
-                    status = "converged"
-                    break
-                d, H, singular = _gn_direction(res.jac[:, active], res.eps)
+            if any(theta[i] <= lower[i] for i in bounded):
+                blocked = (theta[free] <= lower[free]) & (d < 0)
+                if blocked.any():
+                    active = free.copy()
+                    active[np.flatnonzero(free)[blocked]] = False
+                    if not active.any():
+                        status = "converged"
+                        break
+                    d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
+            full = active is free and all_free
             any_singular |= singular
-            if 0.5 * float(d @ (H @ d)) <= ftol * cost:
+            if predicted <= ftol * cost:
                 status = "ftol"
                 break
             gamma = step
             accepted = None
             for h in range(max_halvings + 1):
-                cand = theta.copy()
-                cand[active] += gamma * d
-                cand = np.maximum(cand, lower)
+                if full:
+                    cand = np.maximum(theta + gamma * d, lower)
+                else:
+                    cand = theta.copy()
+                    cand[active] += gamma * d
+                    cand = np.maximum(cand, lower)
                 if problem.infeasibility(cand) is None:
                     trial = problem.residual(cand, jacobian=True)
                     nfev += 1
@@ -365,18 +392,18 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
                             accepted = (cand, trial, c, h)
                             break
                 gamma *= 0.5
-            scale = tol * (np.max(np.abs(theta)) + tol)
+            scale = tol * (float(abs(theta).max()) + tol)
             if accepted is None:
-                status = "converged" if np.max(np.abs(step * d)) <= scale else "stalled"
+                status = "converged" if float(abs(step * d).max()) <= scale else "stalled"
                 break
             cand, res, new_cost, h = accepted
-            delta = np.max(np.abs(cand - theta))
+            delta = float(abs(cand - theta).max())
             flat = cost - new_cost <= ftol * cost
             theta, cost = cand, new_cost
-            record = IterationRecord(it, tuple(theta), cost, gamma, h, singular, nfev)
+            record = IterationRecord(it, tuple(theta.tolist()), cost, gamma, h, singular, nfev)
             history.append(record)
             stop_requested = callback is not None and bool(callback(record))
-            if not np.any(res.eps):
+            if new_cost == 0.0 and not np.any(res.eps):  # (V_N can underflow to 0 first)
                 status = "zero_cost"
                 break
             if delta <= scale:
@@ -421,14 +448,14 @@ def _std_errors(res: Residual, free: np.ndarray, cost: float) -> np.ndarray:
     out = np.full(free.size, np.nan)
     if res.jac is None:
         return out
-    J = res.jac[:, free]
+    J = res.jac if free.all() else res.jac[:, free]
     n = res.eps.size
     dof = n - int(free.sum())
     try:
-        cov = np.linalg.inv(J.T @ J) * (2.0 * cost * n / max(dof, 1))
+        cov = np.linalg.inv(_gram(J)) * (2.0 * cost * n / max(dof, 1))
     except np.linalg.LinAlgError:
         return out
-    diag = np.diag(cov)
+    diag = cov.diagonal()
     out[free] = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
     return out
 
