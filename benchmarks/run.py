@@ -7,7 +7,6 @@ of whole-run figures measured in one process, so rows compare as ratios.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import platform
 import sys
@@ -26,17 +25,6 @@ from hansen_core.study import StudySettings, run_study  # noqa: E402
 
 THETA0 = (0.1, 0.4, 0.0)
 TRUTH = np.array([0.2, 0.5, 0.1])
-
-
-@contextlib.contextmanager
-def uncompiled():
-    """Run the very same kernel source as plain Python (``lure_loop.py_func``)."""
-    compiled = kernels.lure_loop
-    kernels.lure_loop = compiled.py_func
-    try:
-        yield
-    finally:
-        kernels.lure_loop = compiled
 
 
 def problem(n: int, sigma2: float = 5e-6, seed: int = 0) -> HansenProblem:
@@ -96,34 +84,46 @@ def peak_memory_mb(n: int) -> float:
     return int(out.stdout.strip()) / 1024
 
 
-def _median_time(run, repeats: int = 7):
-    """Median wall time of ``run()`` over ``repeats`` calls, and its last result."""
-    times, out = [], None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = run()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times)), out
-
-
-def peer_least_squares(prob: HansenProblem) -> tuple[float, int, int, np.ndarray]:
-    calls = [0]
-
+def _least_squares(prob: HansenProblem, calls: list[int]):
+    """The peer a user would pick: LM with a 2-point finite-difference Jacobian, on ε(θ)."""
     def fun(theta):
         calls[0] += 1
         return prob.residual(theta, jacobian=False).eps
 
-    def run():
+    return lambda: least_squares(fun, np.array(THETA0), method="lm", jac="2-point", xtol=1e-12,
+                                 ftol=1e-12, gtol=1e-12)
+
+
+def head_to_head(prob: HansenProblem, pairs: int, peer_prob: HansenProblem | None = None) -> dict:
+    """Our Gauss–Newton and ``least_squares``, run alternately ``pairs`` times.
+
+    Alternating pairs see the same load of a shared machine, so the median of the
+    per-pair time ratios is the robust figure; the 10 % and 90 % quantiles show the spread.
+    ``peer_prob`` gives the peer another residual (the plain-Python one).
+    """
+    calls = [0]
+    peer = _least_squares(peer_prob or prob, calls)
+    ours, peer_times, our_times = None, [], []
+    for i in range(pairs + 1):
+        t = time.perf_counter()
+        ours = gauss_newton(prob, THETA0, tol=1e-12)
+        dt_ours = time.perf_counter() - t
         calls[0] = 0
-        return least_squares(fun, np.array(THETA0), method="lm", jac="2-point", xtol=1e-12,
-                             ftol=1e-12, gtol=1e-12)
-    dt, sol = _median_time(run)
-    return dt, calls[0], int(sol.nfev), sol.x
+        t = time.perf_counter()
+        sol = peer()
+        dt_peer = time.perf_counter() - t
+        if i:  # the first pair warms caches and work arrays up
+            our_times.append(dt_ours)
+            peer_times.append(dt_peer)
+    ratios = np.array(peer_times) / np.array(our_times)
+    return dict(ours=float(np.median(our_times)), peer=float(np.median(peer_times)),
+                ratio=float(np.median(ratios)), q10=float(np.quantile(ratios, 0.1)),
+                q90=float(np.quantile(ratios, 0.9)), result=ours, sol=sol, calls=calls[0])
 
 
-def ours(prob: HansenProblem) -> tuple[float, int, int, np.ndarray]:
-    dt, res = _median_time(lambda: gauss_newton(prob, THETA0, tol=1e-12))
-    return dt, res.n_iter, res.nfev, res.theta
+def _theta(theta: np.ndarray) -> str:
+    err = np.max(np.abs(theta - TRUTH))
+    return f"θ = [{', '.join(f'{v:.6f}' for v in theta)}], error to the truth {err:.1e}"
 
 
 def main() -> None:
@@ -141,7 +141,7 @@ def main() -> None:
     rows.append((f"peak memory of that identification, N = {sizes[-1]:,}", f"{mem:.0f} MB",
                  f"{mem * 1e6 / sizes[-1] / 8:.0f} doubles per sample (3 parameters)"))
     compiled_ms = {n: gn_ms_per_iteration(n, 4)[0] for n in sizes[:2]}
-    with uncompiled():
+    with kernels.uncompiled():
         for n in sizes[:2]:
             ms, nfev = gn_ms_per_iteration(n, 2)
             rows.append((f"Gauss–Newton, plain Python kernel, N = {n:,}", f"{ms:.1f} ms/iter",
@@ -157,19 +157,28 @@ def main() -> None:
                  f"{1e3 * serial / runs:.1f} ms per identification"))
     rows.append((f"Monte Carlo, {runs} identifications, {cores} processes", f"{parallel:.2f} s",
                  f"{serial / parallel:.2f}× faster than serial"))
-    prob = problem(2000, 0.0)
-    t_ours, it, nfev, th = ours(prob)
-    rows.append(("ours: Gauss–Newton (5.9), analytic ψ, noise free (median of 7)", f"{1e3 * t_ours:.1f} ms",
-                 f"{it} iterations, {nfev} predictor runs, error to the truth {np.max(np.abs(th - TRUTH)):.1e}"))
-    t_ls, calls, nfev_ls, th_ls = peer_least_squares(prob)
-    rows.append(("scipy least_squares lm, 2-point Jacobian, same compiled residual", f"{1e3 * t_ls:.1f} ms",
-                 f"{nfev_ls} evaluations ({calls} residual runs), error to the truth "
-                 f"{np.max(np.abs(th_ls - TRUTH)):.1e}; ours is {t_ls / t_ours:.1f}× faster"))
-    with uncompiled():
-        t_lsp, calls_p, _, th_lsp = peer_least_squares(problem(2000, 0.0))
-    rows.append(("scipy least_squares lm, plain-Python residual", f"{1e3 * t_lsp:.0f} ms",
-                 f"{calls_p} residual runs, error to the truth {np.max(np.abs(th_lsp - TRUTH)):.1e}; "
-                 f"ours (compiled) is {t_lsp / t_ours:.0f}× faster"))
+    paper = problem(2000, 0.0)
+    for n, pairs in ((2000, 21), (sizes[1], 7)):
+        h = head_to_head(paper if n == 2000 else problem(n, 0.0), pairs)
+        res, sol = h["result"], h["sol"]
+        rows.append((f"ours: Gauss–Newton (5.9), analytic ψ, noise free, N = {n:,}",
+                     f"{1e3 * h['ours']:.2f} ms", f"{res.n_iter} iterations, {res.nfev} predictor "
+                     f"runs, {_theta(res.theta)}"))
+        rows.append((f"scipy least_squares lm, 2-point Jacobian, same compiled residual, N = {n:,}",
+                     f"{1e3 * h['peer']:.2f} ms",
+                     f"{sol.nfev} evaluations ({h['calls']} residual runs), {_theta(sol.x)}; "
+                     f"**ours is {h['ratio']:.2f}× faster** (median of {pairs} alternating pairs, "
+                     f"10–90 %: {h['q10']:.2f}–{h['q90']:.2f}×)"))
+        if n == 2000:
+            compiled_ours = h["ours"]
+    calls = [0]
+    with kernels.uncompiled():  # the very same residual, its sample loop run as plain Python
+        t = time.perf_counter()
+        sol = _least_squares(paper, calls)()
+        t_plain = time.perf_counter() - t
+    rows.append(("scipy least_squares lm, plain-Python residual, N = 2,000", f"{1e3 * t_plain:.0f} ms",
+                 f"{calls[0]} residual runs, {_theta(sol.x)}; ours (compiled) is "
+                 f"{t_plain / compiled_ours:.0f}× faster"))
     print(f"machine: {platform.machine()}, {cores} cores, Python {platform.python_version()}, "
           f"numpy {np.__version__}")
     w = max(len(r[0]) for r in rows)

@@ -18,7 +18,7 @@ from hansen_core.errors import HansenError
 from hansen_core.identify import HansenProblem, IdentificationResult, gauss_newton, result_from_history
 from hansen_core.io import write_history_csv
 
-from . import figures, state
+from . import compute, figures, state
 from . import spec as S
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
@@ -121,6 +121,7 @@ def run(store: str, problem: HansenProblem, spec: Mapping[str, Any], truth: Mapp
                 time.sleep(pause)
             return False
 
+        compute.ensure_compiled(problem, S.theta0(spec))
         result = gauss_newton(problem, S.theta0(spec), callback=show, **options)
         st.session_state.pop(live_key, None)
         st.session_state[store] = {**live, "result": result}

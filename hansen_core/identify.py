@@ -271,7 +271,7 @@ def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, float, 
     H = _gram(jac)  # one matrix product
     g = jac.T @ eps
     chol, d, info = _lapack.dposv(H, g, lower=True)
-    singular = not (info == 0 and chol.diagonal().min() ** 2 > 1e-12 * H.diagonal().max())
+    singular = not (info == 0 and min(chol.diagonal().tolist()) ** 2 > 1e-12 * max(H.diagonal().tolist()))
     if singular:
         lam, vecs = np.linalg.eigh(H)
         top = float(lam[-1]) if lam.size else 0.0

@@ -73,9 +73,9 @@ def _static(kind, par, q):  # pragma: no cover - compiled; py_func is tested
 
 
 @njit(cache=True, nogil=True)
-def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,
-              z, p, y, dz, dp, dy, mode,
-              has_out, fy, fz, ff, out_kind, out_par, beta, dbeta):  # pragma: no cover - compiled; py_func is tested
+def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,  # pragma: no cover
+              z, p, y, dz, dp, dy, mode,  # (compiled; its py_func is what the tests cover)
+              has_out, fy, fz, ff, out_kind, out_par, beta, dbeta):
     """Run the Lur'e loop and, when ``dz.shape[0] > 0``, its sensitivities.
 
     Parameters

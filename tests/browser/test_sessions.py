@@ -129,22 +129,25 @@ def test_two_sessions_at_once_see_only_their_own_settings_and_results(page, othe
     b.goto(streamlit_server)  # B loads while A is set up
     open_app(a, streamlit_server)
 
-    # Session A: plant a = 0.3 on the Experiment page, then Identification, no pause.
+    # Session A: plant a = 0.3 on the Experiment page, then Identification, with the longest
+    # pause (1 s per iteration), so that its run is still going when B's starts even on a
+    # loaded machine (the identification itself takes milliseconds).
     go_to_page(a, "Experiment", expect_selector=PLOTLY_SELECTOR)
     field = fill_number(a, "pole at z", 0.3, expect_query={"a": "0.3"})
     assert field.input_value() == "0.3000"
     assert query_params(a) == {"a": "0.3"}, a.url
     go_to_page(a, "Identification", expect_selector=IDENT_READY)
-    set_slider_to_min(a, PAUSE)
+    set_slider_to_max(a, PAUSE)
     # Session B: all defaults (pause 0.15 s per iteration).
     wait_for_app_idle(b, 60_000, expect_selector=SIDEBAR_LINK_SELECTOR)
     go_to_page(b, "Identification", expect_selector=IDENT_READY)
 
-    # Interleaved: A's run is under way on the server when B's starts.
+    # Interleaved: A's run is under way on the server (its live chart at iteration 1 or
+    # later, of about 7) when B's starts.
     track_script_runs(a)
     track_script_runs(b)
     main_button(a, "Run").click()
-    a.wait_for_selector('[data-testid="stApp"][data-test-script-state="running"]', state="attached")
+    _wait_for_live_iteration(a, 1)
     main_button(b, "Run").click()
     alert_a = _termination(a, "predictor runs")
     alert_b = _termination(b, "predictor runs")
