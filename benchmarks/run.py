@@ -166,7 +166,8 @@ def main() -> None:
                      f"runs, {_theta(res.theta)}"))
         rows.append((f"scipy least_squares lm, 2-point Jacobian, same compiled residual, N = {n:,}",
                      f"{1e3 * h['peer']:.2f} ms",
-                     f"{sol.nfev} evaluations ({h['calls']} residual runs), {_theta(sol.x)}; "
+                     f"nfev = {sol.nfev}, {h['calls']} residual runs in all (with its finite-difference "
+                     f"Jacobians), {_theta(sol.x)}; "
                      f"**ours is {h['ratio']:.2f}× faster** (median of {pairs} alternating pairs, "
                      f"10–90 %: {h['q10']:.2f}–{h['q90']:.2f}×)"))
         if n == 2000:

@@ -369,7 +369,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
                         status = "converged"
                         break
                     d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
-            full = active is free and all_free
+            full = all_free and active is free  # every parameter moves this step
             any_singular |= singular
             if predicted <= ftol * cost:
                 status = "ftol"

@@ -216,6 +216,23 @@ def test_callback_sees_every_iterate_of_a_converged_run(paper_data):
     assert seen == list(result.history)
 
 
+@pytest.mark.parametrize("rank", [3, 2], ids=["full-rank", "rank-deficient"])
+def test_gauss_newton_step_is_the_minimum_norm_least_squares_solution(rng, rank):
+    # The step of (5.9)-(5.10) solves min ‖J d − ε‖ (minimum norm when J is rank deficient),
+    # and the decrease of V_N it predicts is ½ dᵀ H d with H = JᵀJ / N.
+    from hansen_core.identify import _gn_direction
+    n = 500
+    J = rng.standard_normal((n, 3))
+    if rank == 2:
+        J[:, 2] = J[:, 0] - 0.5 * J[:, 1]
+    eps = rng.standard_normal(n)
+    d, predicted, singular = _gn_direction(np.asfortranarray(J), eps)
+    expected = np.linalg.lstsq(J, eps, rcond=None)[0]
+    np.testing.assert_allclose(d, expected, rtol=1e-9, atol=1e-12)
+    assert predicted == pytest.approx(0.5 * d @ (J.T @ J / n) @ d, rel=1e-10)
+    assert singular == (rank < 3)
+
+
 def test_singular_hessian_is_handled(paper_data):
     # b̂ = 0 makes ψ_a = ψ_w = 0 at θ0 (no model output), so H (5.10) is singular; a
     # minimum-norm step is taken and the run still reaches the truth.
