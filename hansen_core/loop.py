@@ -60,7 +60,9 @@ class LoopOutput:
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
     beta, dbeta : the output of the :class:`OutputFilter` and its (n_theta, N)
-        sensitivities, or None (no output filter, or no sensitivities requested).
+        sensitivities, or None (no output filter, or no sensitivities requested). ``dbeta``
+        is a new array on every call, not a work array: it becomes the Jacobian that an
+        optimizer keeps while it tries its next step, so it needs no copy.
     """
 
     z: np.ndarray
@@ -105,14 +107,13 @@ class LureLoop:
         self._mode = np.empty(n, np.int8)
         self._beta = np.empty(n if self._has_output else 0)
         self._none = np.empty((0, n))
-        self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy, dbeta: allocated when first asked
+        self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy: allocated when first asked
 
     def _sensitivities(self) -> tuple[np.ndarray, ...]:
+        shape = (self.structure.n_params, self.x.size)
         if self._sens is None:
-            shape = (self.structure.n_params, self.x.size)
-            out_shape = shape if self._has_output else (0, self.x.size)
-            self._sens = (np.empty(shape), np.empty(shape), np.empty(shape), np.empty(out_shape))
-        return self._sens
+            self._sens = (np.empty(shape), np.empty(shape), np.empty(shape))
+        return (*self._sens, np.empty(shape) if self._has_output else self._none)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = False,
                  s0: float | None = None) -> LoopOutput:

@@ -100,8 +100,9 @@ class HansenPredictor:
         if out.diverged_at is not None:
             return Prediction(np.full_like(out.y, np.nan), out.z.copy(), out.y.copy(), None,
                               out.mode.copy(), out.diverged_at)
-        # The loop's work arrays are reused by the next call: the prediction keeps copies.
-        psi = out.dbeta.copy().T if jacobian else None  # (N, n_theta), column-major
+        # The loop's work arrays are reused by the next call: the prediction keeps copies
+        # (dbeta is new on every call).
+        psi = out.dbeta.T if jacobian else None  # (N, n_theta), column-major
         return Prediction(out.beta.copy(), out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
 
     def beta_psi(self, theta: np.ndarray, jacobian: bool = True
@@ -109,11 +110,11 @@ class HansenPredictor:
         """``(β(θ), ψ, diverged_at)`` only: the residual's path, without the copies of the
         model's signals that a :class:`Prediction` keeps.
 
-        β(θ) is a view of a work array, valid until the next call; ψ is a copy (an
+        β(θ) is a view of a work array, valid until the next call; ψ is a new array (an
         optimizer keeps the Jacobian of its current iterate while it tries a step).
         Both are None when the model loop diverged.
         """
         out = self._loop(theta, jacobian=jacobian)
         if out.diverged_at is not None:
             return None, None, out.diverged_at
-        return out.beta, (out.dbeta.copy().T if jacobian else None), None
+        return out.beta, (out.dbeta.T if jacobian else None), None

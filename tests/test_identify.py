@@ -216,6 +216,20 @@ def test_callback_sees_every_iterate_of_a_converged_run(paper_data):
     assert seen == list(result.history)
 
 
+@pytest.mark.parametrize("method", ["hansen", "direct"])
+def test_residuals_do_not_alias_each_other(paper_data, paper_factors, method):
+    # Gauss–Newton keeps the accepted iterate's residual while it evaluates trial steps:
+    # a later call must not change an earlier result (the loop reuses its work arrays).
+    from hansen_core.identify import DirectProblem
+    problem = (HansenProblem(paper_data, paper_factors) if method == "hansen"
+               else DirectProblem(paper_data))
+    first = problem.residual(TRUTH)
+    kept = first.eps.copy(), first.jac.copy()
+    problem.residual(np.array(THETA0))
+    np.testing.assert_array_equal(first.eps, kept[0])
+    np.testing.assert_array_equal(first.jac, kept[1])
+
+
 @pytest.mark.parametrize("rank", [3, 2], ids=["full-rank", "rank-deficient"])
 def test_gauss_newton_step_is_the_minimum_norm_least_squares_solution(rng, rank):
     # The step of (5.9)-(5.10) solves min ‖J d − ε‖ (minimum norm when J is rank deficient),
