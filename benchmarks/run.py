@@ -31,18 +31,21 @@ def problem(n: int, sigma2: float = 5e-6, seed: int = 0) -> HansenProblem:
     return HansenProblem(simulate(ExperimentSettings(n=n, sigma2=sigma2, seed=seed)), coprime_factors())
 
 
-def gn_ms_per_iteration(n: int, iterations: int) -> tuple[float, int]:
-    """Whole Gauss–Newton run from θ0 with no early stop: ms per iteration, predictor runs.
+def gn_ms_per_iteration(n: int, iterations: int, repeats: int = 1) -> tuple[float, int]:
+    """Whole Gauss–Newton run from θ0 with no early stop: ms per iteration (the median over
+    ``repeats`` runs), predictor runs.
 
     The problem has run once before, so its work arrays exist (a Monte Carlo or a dashboard
     session reuses them too); the first run in a process pays their allocation as well.
     """
     prob = problem(n)
     gauss_newton(prob, THETA0, iterations=1)  # allocates the work arrays, as any earlier run would
-    t = time.perf_counter()
-    res = gauss_newton(prob, THETA0, iterations=iterations, tol=0.0, ftol=0.0)
-    dt = time.perf_counter() - t
-    return 1e3 * dt / max(res.n_iter, 1), res.nfev
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        res = gauss_newton(prob, THETA0, iterations=iterations, tol=0.0, ftol=0.0)
+        times.append((time.perf_counter() - t) / max(res.n_iter, 1))
+    return 1e3 * float(np.median(times)), res.nfev
 
 
 def monte_carlo(runs: int, executor) -> float:
@@ -133,14 +136,15 @@ def main() -> None:
     kernels.warm_up()
     rows: list[tuple[str, str, str]] = []
     sizes = (2_000, 20_000) if args.quick else (2_000, 100_000, 1_000_000)
+    compiled_ms = {}
     for n in sizes:
-        ms, nfev = gn_ms_per_iteration(n, 4)
+        ms, nfev = gn_ms_per_iteration(n, 4, repeats=7 if n <= 100_000 else 3)
+        compiled_ms[n] = ms
         rows.append((f"Gauss–Newton, compiled, N = {n:,}", f"{ms:.2f} ms/iter",
                      f"{ms * 1e3 / n:.3f} µs/sample/iter ({nfev} predictor runs)"))
     mem = peak_memory_mb(sizes[-1])
     rows.append((f"peak memory of that identification, N = {sizes[-1]:,}", f"{mem:.0f} MB",
                  f"{mem * 1e6 / sizes[-1] / 8:.0f} doubles per sample (3 parameters)"))
-    compiled_ms = {n: gn_ms_per_iteration(n, 4)[0] for n in sizes[:2]}
     with kernels.uncompiled():
         for n in sizes[:2]:
             ms, nfev = gn_ms_per_iteration(n, 2)
@@ -158,7 +162,7 @@ def main() -> None:
     rows.append((f"Monte Carlo, {runs} identifications, {cores} processes", f"{parallel:.2f} s",
                  f"{serial / parallel:.2f}× faster than serial"))
     paper = problem(2000, 0.0)
-    for n, pairs in ((2000, 21), (sizes[1], 7)):
+    for n, pairs in ((2000, 41), (sizes[1], 15)):
         h = head_to_head(paper if n == 2000 else problem(n, 0.0), pairs)
         res, sol = h["result"], h["sol"]
         rows.append((f"ours: Gauss–Newton (5.9), analytic ψ, noise free, N = {n:,}",
