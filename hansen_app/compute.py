@@ -63,15 +63,15 @@ def identify_cached(exp_key: str, ident_key: str) -> IdentificationResult:
 def ensure_compiled(problem: HansenProblem, theta0: Any) -> None:
     """Compile the sample loop for this problem's orders before a live run starts, under a
     spinner: the kernel is specialised per model and factor order (hansen_core.kernels),
-    and a new combination takes about a second on first use (then it is cached on disk)."""
+    and a new combination takes one to two seconds on first use (then it is cached on disk)."""
     f = problem.factors
     orders = (problem.structure.na, problem.structure.nb, f.loop_polynomials()[1].size,
               f.beta_polynomials()[2].size)
     _compiled(orders, problem, tuple(theta0))
 
 
-@st.cache_resource(show_spinner="Compiling the sample loop for this model structure (once, about a "
-                                "second) …", max_entries=64)
+@st.cache_resource(show_spinner="Compiling the sample loop for this model structure (once, a second "
+                                "or two) …", max_entries=64)
 def _compiled(orders: tuple[int, ...], _problem: HansenProblem, _theta0: tuple[float, ...]) -> bool:
     theta = np.asarray(_theta0, dtype=float)
     _problem.residual(theta, jacobian=True)

@@ -108,8 +108,10 @@ class CoprimeFactors:
         otherwise the denominator is the product of the two.
         """
         (dn, dd), (nn, nd) = self.D_l.aligned(), self.N_l.aligned()
-        if dd.size != nd.size or not np.allclose(dd / dd[0], nd / nd[0], rtol=1e-14, atol=0):
-            dn, nn, dd = np.convolve(dn, nd), np.convolve(nn, dd), np.convolve(dd, nd)  # untrimmed
+        if dd.size == nd.size and np.allclose(dd / dd[0], nd / nd[0], rtol=1e-14, atol=0):
+            # proportional denominators: each numerator over its own leading coefficient
+            return dn / dd[0], nn / nd[0], dd / dd[0]
+        dn, nn, dd = np.convolve(dn, nd), np.convolve(nn, dd), np.convolve(dd, nd)  # untrimmed
         return dn / dd[0], nn / dd[0], dd / dd[0]
 
     def to_dict(self) -> dict[str, dict[str, list[float]]]:

@@ -18,8 +18,8 @@ and ``d = 1`` the loop is open (``z = x``), which gives the direct method and th
 plain backlash.
 
 For the predictor the same pass also runs the output filter
-``f β = d y − n φ0(z)``, i.e. β(θ) = D_l P(θ) z − N_l z (5.3) with ``D_l = d/f`` and
-``N_l = n/f`` (φ0 the nominal nonlinearity, the identity for a linear P0).
+``ff β = fy y − fz φ0(z)``, i.e. β(θ) = D_l P(θ) z − N_l z (5.3) with ``D_l = fy/ff`` and
+``N_l = fz/ff`` (φ0 the nominal nonlinearity, the identity for a linear P0).
 
 The same function carries the forward sensitivities (5.5)-(5.6) with respect to
 θ = [a_1..a_na, b_1..b_nb, nonlinearity parameter], and the gradient ψ of β(θ), see
@@ -145,7 +145,7 @@ def lure_loop(x, a, b, c, d, nl_kind, nl_par, s0, ds0, grad_mode, limit,  # prag
     compiled signature, so every short sum over past samples below has a constant trip
     count and is unrolled, and the coefficients stay in registers. That halves the time
     of a run with sensitivities (benchmarks/README.md). Each new combination of orders
-    compiles once, in about a second, and is cached on disk. Sums over past samples stop
+    compiles once, in one to two seconds, and is cached on disk. Sums over past samples stop
     at t = 0: the loop starts at rest.
     """
     n = x.shape[0]
@@ -289,7 +289,7 @@ def uncompiled() -> Iterator[None]:
     """
     global lure_loop, _static
     compiled = lure_loop, _static
-    lure_loop, _static = lure_loop.py_func, _static.py_func
+    lure_loop, _static = (getattr(f, "py_func", f) for f in compiled)  # nesting is harmless
     try:
         yield
     finally:

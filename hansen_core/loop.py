@@ -2,7 +2,8 @@
 
 One :class:`LureLoop` is built per (input signal, loop controller, model
 structure); calling it with a θ runs :func:`hansen_core.kernels.lure_loop` into
-work arrays that are allocated once and reused on every call.
+work arrays that are allocated once and reused on every call — all but the gradient of
+the output filter, which is new on every call (see :class:`LoopOutput`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def _coefficients(v: np.ndarray) -> tuple[float, ...]:
     return tuple(np.asarray(v, dtype=float).ravel().tolist())
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class OutputFilter:
     """The output ``ff β = fy y − fz φ0(z)`` that the loop also computes, in powers of z^-1.
 
@@ -38,6 +39,12 @@ class OutputFilter:
     ff: np.ndarray
     kind: int = kernels.NL_NONE
     par: float = 0.0
+
+    def __post_init__(self) -> None:
+        sizes = {np.size(self.fy), np.size(self.fz), np.size(self.ff)}
+        if len(sizes) != 1 or not np.size(self.ff) or np.ravel(self.ff)[0] == 0.0:
+            raise ValueError("the output filter needs fy, fz, ff of equal, nonzero length and "
+                             f"ff[0] != 0, got {self.fy!r}, {self.fz!r}, {self.ff!r}")
 
     def kernel_arguments(self) -> tuple:
         """``has_out, fy, fz, ff, out_kind, out_par`` of :func:`kernels.lure_loop`."""
@@ -60,9 +67,9 @@ class LoopOutput:
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
     beta, dbeta : the output of the :class:`OutputFilter` and its (n_theta, N)
-        sensitivities, or None (no output filter, or no sensitivities requested). ``dbeta``
-        is a new array on every call, not a work array: it becomes the Jacobian that an
-        optimizer keeps while it tries its next step, so it needs no copy.
+        sensitivities, or None (no output filter, no sensitivities requested, or a diverged
+        run). ``dbeta`` is a new array on every call, not a work array: it becomes the
+        Jacobian that an optimizer keeps while it tries its next step, so it needs no copy.
     """
 
     z: np.ndarray
@@ -84,8 +91,9 @@ class LureLoop:
     ----------
     x : (N,) array
         Exogenous input (already filtered).
-    c, d : arrays
-        Aligned loop controller polynomials (``c = 0``, ``d = 1``: open loop).
+    c, d : array_like
+        Aligned loop controller polynomials (``c = 0``, ``d = 1``: open loop); kept as
+        tuples of floats, the form the kernel takes.
     structure : ModelStructure
     gradient : {"exact", "paper"}
     output : OutputFilter, optional
@@ -132,8 +140,9 @@ class LureLoop:
             self.x, tuple(a.tolist()), tuple(b.tolist()), self.c, self.d, st.nl_code, par,
             s_init, ds0, self.grad_code, self.limit, self._z, self._p, self._y, dz, dp, dy,
             self._mode, *self._out_args, self._beta, dbeta)
+        diverged = status != kernels.OK
         return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
                           dy if jacobian else None, self._mode,
-                          None if status == kernels.OK else int(status), float(s_final),
+                          int(status) if diverged else None, float(s_final),
                           self._beta if self._has_output else None,
-                          dbeta if jacobian and self._has_output else None)
+                          dbeta if jacobian and self._has_output and not diverged else None)

@@ -23,7 +23,7 @@ from . import _validate, kernels
 from .errors import HansenError
 from .lti import STABILITY_RADIUS, TransferFunction
 
-__all__ = ["NONLINEARITIES", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT"]
+__all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT"]
 
 NONLINEARITIES = ("backlash", "deadzone", "saturation", "none")
 #: Kernel code of each nonlinearity name (:mod:`hansen_core.kernels`).
@@ -144,7 +144,7 @@ class ModelStructure:
                 return f"saturation level {self.param_names[i]} must be > 0"
             if theta[i] < 0:
                 return f"{self.param_names[i]} must be >= 0"
-        a = theta[: self.na]
+        a = np.asarray(theta[: self.na], dtype=float)
         radius = abs(float(a[0])) if a.size == 1 else poly_radius(np.concatenate([[1.0], a]))
         if not radius < STABILITY_RADIUS:
             return f"the model's linear part is unstable (pole radius {radius:.4g})"

@@ -105,7 +105,7 @@ class HansenPredictor:
         psi = out.dbeta.T if jacobian else None  # (N, n_theta), column-major
         return Prediction(out.beta.copy(), out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
 
-    def beta_psi(self, theta: np.ndarray, jacobian: bool = True
+    def _beta_psi(self, theta: np.ndarray, jacobian: bool = True
                  ) -> tuple[np.ndarray | None, np.ndarray | None, int | None]:
         """``(β(θ), ψ, diverged_at)`` only: the residual's path, without the copies of the
         model's signals that a :class:`Prediction` keeps.

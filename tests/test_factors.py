@@ -132,13 +132,16 @@ def test_explicit_factors_accept_factors_scaled_by_a_unit():
     assert f.bezout_residual <= 1e-12
 
 
-@pytest.mark.parametrize("own", [False, True], ids=["shared-denominator", "own-denominators"])
-def test_beta_polynomials_are_D_l_and_N_l_over_one_denominator(own):
+@pytest.mark.parametrize("case", ["shared", "proportional", "own"],
+                         ids=["shared-denominator", "proportional-denominators", "own-denominators"])
+def test_beta_polynomials_are_D_l_and_N_l_over_one_denominator(case):
     f = coprime_factors(*PAIRS["first-order-C"])
-    if own:  # N_l over (z + 0.5) f: the product of both denominators is needed
+    if case == "proportional":  # D_l = (0.5z + 0.05)/(0.5z + 0.35): the same f up to a scale
+        f = explicit_factors(TF((0.6,), (1.0, 0.7)), TF((0.5, 0.05), (0.5, 0.35)), 1.0, 1.0)
+    if case == "own":  # N_l over (z + 0.5) f: the product of both denominators is needed
         f = explicit_factors(f.N_l * TF((1.0, 0.5), (1.0, 0.5)), f.D_l, f.U_l, f.V_l)
     fy, fz, ff = f.beta_polynomials()
-    assert fy.size == fz.size == ff.size == (4 if own else 2) and ff[0] == 1.0
+    assert fy.size == fz.size == ff.size == (4 if case == "own" else 2) and ff[0] == 1.0
     assert TF(tuple(fy), tuple(ff)).same_response(f.D_l, rtol=1e-13)
     assert TF(tuple(fz), tuple(ff)).same_response(f.N_l, rtol=1e-13)
 

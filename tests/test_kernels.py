@@ -204,3 +204,27 @@ def test_lure_loop_reports_divergence_of_an_unstable_loop(rng):
 
 def test_warm_up_runs():
     kernels.warm_up()
+
+
+def test_uncompiled_nests_and_restores_the_compiled_kernel():
+    compiled = kernels.lure_loop
+    with kernels.uncompiled():
+        with kernels.uncompiled():
+            assert kernels.lure_loop is compiled.py_func
+        assert kernels.lure_loop is compiled.py_func
+    assert kernels.lure_loop is compiled
+
+
+def test_output_filter_refuses_unequal_lengths_and_a_zero_leading_coefficient():
+    with pytest.raises(ValueError, match="equal, nonzero length"):
+        OutputFilter(np.ones(2), np.ones(3), np.ones(2))
+    with pytest.raises(ValueError, match=r"ff\[0\] != 0"):
+        OutputFilter(np.ones(2), np.ones(2), np.array([0.0, 1.0]))
+
+
+def test_a_diverged_run_returns_no_output_gradient(rng):
+    x = 0.1 * rng.standard_normal(200)
+    loop = LureLoop(x, np.array([1.0]), np.array([1.0]), ModelStructure(), "exact",
+                    OutputFilter(*_OUTPUT))
+    out = loop(np.array([1.5, 0.5, 0.0]), jacobian=True)  # closed-loop pole at z = -2
+    assert out.diverged_at is not None and out.dbeta is None

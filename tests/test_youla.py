@@ -39,6 +39,8 @@ FACTOR_CASES = {
     "complex-only-padding": (C_COMPLEX, lambda: coprime_factors(C_COMPLEX)),
     "explicit-scaled-by-unit": (C_FIRST, lambda: _scaled(coprime_factors(C_FIRST))),
     "explicit-own-denominators": (None, lambda: _own_denominators(coprime_factors())),
+    "explicit-non-monic-D_l": (None, lambda: explicit_factors(TF((0.6,), (1.0, 0.7)),
+                                                              TF((0.5, 0.05), (0.5, 0.35)), 1.0, 1.0)),
     "second-order-P0": (None, lambda: coprime_factors(1.0, TF((0.1, 0.05), (1.0, -1.2, 0.5)))),
     "unstable-P0": (None, lambda: coprime_factors(1.0, TF((0.6,), (1.0, -1.2)))),
 }
