@@ -73,9 +73,7 @@ def ensure_compiled(problem: HansenProblem, theta0: Any) -> None:
 @st.cache_resource(show_spinner="Compiling the sample loop for this model structure (once, a second "
                                 "or two) …", max_entries=64)
 def _compiled(orders: tuple[int, ...], _problem: HansenProblem, _theta0: tuple[float, ...]) -> bool:
-    theta = np.asarray(_theta0, dtype=float)
-    _problem.residual(theta, jacobian=True)
-    _problem.residual(theta, jacobian=False)
+    _problem.residual(np.asarray(_theta0, dtype=float))  # without ψ: the same signature
     return True
 
 

@@ -276,8 +276,7 @@ def warm_up() -> None:
     data = simulate(ExperimentSettings(n=16))
     theta = np.array([0.2, 0.5, 0.1])
     for problem in (HansenProblem(data, coprime_factors()), DirectProblem(data)):
-        problem.residual(theta, jacobian=True)
-        problem.residual(theta, jacobian=False)
+        problem.residual(theta)  # a run without the gradient has the same signature
 
 
 @contextlib.contextmanager
