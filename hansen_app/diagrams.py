@@ -1,11 +1,14 @@
 """Block diagrams of the paper (Figures 1.1 and 4.1) as Graphviz DOT text."""
 
-CLOSED_LOOP = r"""
+#: The opening both diagrams share: left to right, one node and edge style.
+_HEADER = r"""
 digraph G {
   rankdir=LR; bgcolor="transparent";
   node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=16];
   edge [fontname="Helvetica", fontsize=14];
-  r1 [shape=plaintext, fillcolor=none, label="r1"];
+"""
+
+CLOSED_LOOP = _HEADER + r"""  r1 [shape=plaintext, fillcolor=none, label="r1"];
   r2 [shape=plaintext, fillcolor=none, label="r2"];
   e  [shape=plaintext, fillcolor=none, label="e"];
   s1 [shape=circle, label="+\n−", width=0.35, fixedsize=true, fillcolor=white];
@@ -20,12 +23,7 @@ digraph G {
 }
 """
 
-YOULA = r"""
-digraph G {
-  rankdir=LR; bgcolor="transparent";
-  node [shape=box, style="rounded,filled", fillcolor="#eef3fb", fontname="Helvetica", fontsize=16];
-  edge [fontname="Helvetica", fontsize=14];
-  u [shape=plaintext, fillcolor=none, label="u"];
+YOULA = _HEADER + r"""  u [shape=plaintext, fillcolor=none, label="u"];
   y [shape=plaintext, fillcolor=none, label="y"];
   Ul [label="U_l"]; Vl [label="V_l"];
   sa [shape=circle, label="+", width=0.3, fixedsize=true, fillcolor=white];
