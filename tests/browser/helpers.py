@@ -12,6 +12,8 @@ traces and ``st.dataframe`` cells).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 #: Debian's chromium (apt-get install chromium), never a `playwright install` download.
 CHROMIUM = "/usr/bin/chromium"
 #: Quiet on a closed network: no QUIC, no component updates, no sync, no first-run UI.
@@ -259,3 +261,13 @@ def record_server_texts(page) -> list[str]:
             payload.decode("utf-8", "replace") if isinstance(payload, bytes) else payload))
     page.on("websocket", on_ws)
     return frames
+
+
+def download(page, button: str, directory, name: str | None = None):
+    """Click the download button named ``button`` and save the file in ``directory``, under
+    ``name`` or the name the app suggests; returns ``(suggested filename, saved path)``."""
+    with page.expect_download() as info:
+        page.get_by_role("button", name=button).click()
+    path = Path(directory) / (name or info.value.suggested_filename)
+    info.value.save_as(path)
+    return info.value.suggested_filename, path

@@ -10,8 +10,8 @@ import unicodedata
 
 import pytest
 from helpers import (ALERT_CONTENT, ALERT_SELECTOR, DATAFRAME_SELECTOR, PLOTLY_SELECTOR,
-                     assert_no_streamlit_exception, dataframe_rows, drawn_traces, go_to_page, open_app,
-                     plotly_chart, run_identification, set_slider_to_min, wait_for_app_idle)
+                     assert_no_streamlit_exception, dataframe_rows, download, drawn_traces, go_to_page,
+                     open_app, plotly_chart, run_identification, set_slider_to_min, wait_for_app_idle)
 
 #: The paper's example (section 6): the true θ the identification must recover.
 TRUTH = {"a": 0.2, "b": 0.5, "w": 0.1}
@@ -57,12 +57,8 @@ def test_identification_runs_the_paper_example_and_exports_history(page, streaml
     for name, true in TRUTH.items():
         assert estimates[name] == pytest.approx(true, abs=1e-8), (name, rows)
 
-    with page.expect_download() as download_info:
-        page.get_by_role("button", name="Iteration history CSV").click()
-    download = download_info.value
-    assert download.suggested_filename == "hansen_history.csv"
-    path = tmp_path / download.suggested_filename
-    download.save_as(path)
+    suggested, path = download(page, "Iteration history CSV", tmp_path)
+    assert suggested == "hansen_history.csv"
     lines = path.read_text().splitlines()
     assert lines[0] == HISTORY_HEADER
     assert len(lines) == 1 + traces[0]["points"], lines  # one row per iteration drawn

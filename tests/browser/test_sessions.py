@@ -16,7 +16,7 @@ import unicodedata
 
 import pytest
 from helpers import (ALERT_CONTENT, ALERT_SELECTOR, DATAFRAME_SELECTOR, PLOTLY_SELECTOR,
-                     SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, dataframe_rows,
+                     SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, dataframe_rows, download,
                      drawn_traces, fill_number, go_to_page, main_button, new_session_page, open_app,
                      plotly_chart, query_params, script_runs, set_slider_to_max, set_slider_to_min,
                      track_script_runs, wait_for_app_idle)
@@ -92,10 +92,7 @@ def _assert_stopped_result(page, alert, tmp_path, name: str) -> int:
     assert all(math.isfinite(v) for v in est.values()), est
     # moved from θ[0] = (0.1, 0.4, 0) towards the truth, but not (exactly) there
     assert abs(est["a"] - TRUTH["a"]) < 0.1 and est != TRUTH, est
-    with page.expect_download() as info:
-        page.get_by_role("button", name="Iteration history CSV").click()
-    path = tmp_path / f"{name}_history.csv"
-    info.value.save_as(path)
+    _, path = download(page, "Iteration history CSV", tmp_path, f"{name}_history.csv")
     lines = path.read_text().splitlines()
     assert lines[0] == "iteration,a,b,w,cost" and len(lines) == 1 + n_iter + 1, lines
     wait_for_app_idle(page)

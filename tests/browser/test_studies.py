@@ -12,7 +12,7 @@ import math
 import re
 
 from helpers import (DATAFRAME_SELECTOR, PLOTLY_SELECTOR, PROGRESS_SELECTOR,
-                     assert_no_streamlit_exception, dataframe_rows, fill_number, go_to_page,
+                     assert_no_streamlit_exception, dataframe_rows, download, fill_number, go_to_page,
                      main_button, open_app, record_server_texts, wait_for_app_idle)
 
 K = 4
@@ -69,12 +69,8 @@ def test_monte_carlo_study_draws_boxes_summary_and_exports_runs(page, streamlit_
         assert all(math.isfinite(float(row[c])) for c in ("bias", "std", "rmse")), row
         assert row["n"] == str(K), row
 
-    with page.expect_download() as info:
-        page.get_by_role("button", name="Runs CSV (one row per run)").click()
-    download = info.value
-    assert download.suggested_filename == "hansen_mc_runs.csv"
-    path = tmp_path / download.suggested_filename
-    download.save_as(path)
+    suggested, path = download(page, "Runs CSV (one row per run)", tmp_path)
+    assert suggested == "hansen_mc_runs.csv"
     text = path.read_text()
     assert text.splitlines()[0].startswith(RUNS_HEADER), text.splitlines()[0]
     runs = list(csv.DictReader(text.splitlines()))
