@@ -10,14 +10,20 @@ signals α and β (4.2), the model-based predictor of the Youla–Kučera parame
 {'a': 0.2, 'b': 0.5, 'w': 0.1}
 """
 
+from .data import DataSet
 from .errors import DataError, HansenError, StabilityError
-from .experiment import DataSet, ExperimentData, ExperimentSettings, simulate
+from .experiment import ExperimentData, ExperimentSettings, simulate
 from .factors import CoprimeFactors, coprime_factors, explicit_factors
-from .identify import (DirectProblem, HansenProblem, IdentificationResult, IterationRecord,
-                       gauss_newton, identify)
+from .identify import identify
+from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
-from .model import ModelStructure, Plant
-from .nonlinear import backlash, deadzone, saturation
+from .model import ModelStructure, Plant, hat
+from .nonlinear import NONLINEARITIES, backlash, deadzone, saturation
+from .optimizer import (STATUS_MESSAGES, IdentificationResult, IterationRecord, gauss_newton,
+                        result_from_history)
+from .problems import METHOD_LABELS, METHODS, DirectProblem, HansenProblem, make_problem
+from .study import StudyResult, StudySettings, run_study, sigma2_for_snr
+from .warmup import warm_up
 from .youla import HansenPredictor, alpha_beta
 
 __version__ = "0.1.0"
@@ -26,9 +32,12 @@ __all__ = [
     "DataError", "HansenError", "StabilityError",
     "DataSet", "ExperimentData", "ExperimentSettings", "simulate",
     "CoprimeFactors", "coprime_factors", "explicit_factors",
-    "DirectProblem", "HansenProblem", "IdentificationResult", "IterationRecord",
-    "gauss_newton", "identify",
-    "TransferFunction", "ModelStructure", "Plant",
-    "backlash", "deadzone", "saturation",
+    "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "make_problem",
+    "IdentificationResult", "IterationRecord", "STATUS_MESSAGES", "gauss_newton",
+    "result_from_history", "identify",
+    "TransferFunction", "ModelStructure", "Plant", "hat",
+    "NONLINEARITIES", "backlash", "deadzone", "saturation",
     "HansenPredictor", "alpha_beta",
+    "StudySettings", "StudyResult", "run_study", "sigma2_for_snr",
+    "read_data_csv", "write_data_csv", "write_history_csv", "warm_up",
 ]

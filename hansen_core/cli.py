@@ -18,11 +18,12 @@ import numpy as np
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import coprime_factors
-from .identify import PAPER_THETA0, DirectProblem, HansenProblem, default_theta0, gauss_newton
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
-from .model import NONLINEARITIES, ModelStructure, Plant
-from .study import METHODS, StudySettings, run_study, sigma2_for_snr
+from .model import NONLINEARITIES, PAPER_THETA0, ModelStructure, Plant
+from .optimizer import gauss_newton
+from .problems import METHODS, make_problem
+from .study import StudySettings, run_study, sigma2_for_snr
 
 __all__ = ["main", "build_parser"]
 
@@ -261,13 +262,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     else:
         settings = _settings(args)
         data = simulate(settings)
-        truth = settings.plant.as_dict() if settings.plant.structure == structure else None
+        truth = settings.true_theta(structure) or None
     data_filter = TransferFunction(tuple(args.filter_num), tuple(args.filter_den), "L")
-    if args.method == "hansen":
-        problem = HansenProblem(data, factors, structure, args.gradient, data_filter)
-    else:
-        problem = DirectProblem(data, structure, args.gradient, data_filter)
-    theta0 = args.theta0 if args.theta0 is not None else default_theta0(structure)
+    problem = make_problem(data, args.method, factors=factors, structure=structure,
+                           gradient=args.gradient, data_filter=data_filter)
+    theta0 = args.theta0 if args.theta0 is not None else structure.default_theta0()
     result = gauss_newton(problem, theta0, iterations=args.iterations, step=args.step,
                           tol=args.tol, fixed=args.fix)
     if args.out:
@@ -296,8 +295,10 @@ def _report(result, truth: dict[str, float] | None, residual: float) -> str:
              f"{'param':>6} {'estimate':>14} {'std.err':>10}" + (f" {'true':>10} {'error':>11}" if truth else "")]
     for k, v, s in zip(result.param_names, result.theta, result.std_errors):
         row = f"{k:>6} {v:>14.8f} {s:>10.2g}"
-        if truth:
+        if truth and k in truth:
             row += f" {truth[k]:>10.6g} {v - truth[k]:>11.3e}"
+        elif truth:
+            row += f" {'—':>10} {'—':>11}"
         lines.append(row)
     return "\n".join(lines) + "\n"
 

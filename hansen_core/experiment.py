@@ -15,53 +15,16 @@ import numpy as np
 import pandas as pd
 
 from . import _validate
-from .errors import DataError, HansenError, StabilityError
-from .factors import PAPER_CONTROLLER, characteristic_polynomial, _require_stabilizing
-from .lti import ONE, TransferFunction, as_tf
+from .data import MIN_SAMPLES, DataSet, as_dataset
+from .errors import HansenError, StabilityError
+from .factors import PAPER_CONTROLLER
+from .lti import ONE, TransferFunction, as_tf, require_stabilizing
 from .loop import LureLoop
-from .model import PAPER_PLANT, Plant
+from .model import PAPER_PLANT, ModelStructure, Plant
 
-__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES"]
-
-#: Fewest samples accepted for identification data.
-MIN_SAMPLES = 10
-
-
-@dataclass(frozen=True, eq=False)
-class DataSet:
-    """Measured closed-loop signals, one value per sample.
-
-    Attributes
-    ----------
-    r1, r2 : references entering before and after the controller (Figure 1.1).
-    u : plant input.  y : measured plant output.
-    """
-
-    r1: np.ndarray
-    r2: np.ndarray
-    u: np.ndarray
-    y: np.ndarray
-
-    def __post_init__(self) -> None:
-        r1 = _validate.signal("r1", self.r1, min_length=MIN_SAMPLES)
-        for name in ("r1", "r2", "u", "y"):
-            arr = _validate.signal(name, getattr(self, name), length=r1.size)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-    @property
-    def n(self) -> int:
-        return self.r1.size
-
-    def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
-        """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
-        cols = {"t": np.arange(self.n), "r1": self.r1, "r2": self.r2, "u": self.u, "y": self.y}
-        if alpha is not None:
-            cols["alpha"] = alpha
-        if beta is not None:
-            cols["beta"] = beta
-        return pd.DataFrame(cols)
-
+# DataSet, as_dataset and MIN_SAMPLES live in :mod:`hansen_core.data`; re-exported here,
+# where earlier versions defined them.
+__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES", "as_dataset"]
 
 @dataclass(frozen=True)
 class ExperimentSettings:
@@ -115,8 +78,11 @@ class ExperimentSettings:
         noise = as_tf(self.noise, "H").renamed("H").require_stable("(it filters the noise)")
         object.__setattr__(self, "noise", noise)
         lin = self.plant.structure.linear_part(self.plant.theta).renamed("P")
-        _require_stabilizing(characteristic_polynomial(self.controller, lin), self.controller,
-                             lin, "the plant's linear part")
+        require_stabilizing(self.controller, lin, "the plant's linear part")
+
+    def true_theta(self, structure: ModelStructure) -> dict[str, float]:
+        """The true θ of this experiment for a model of ``structure`` (:meth:`Plant.true_theta`)."""
+        return self.plant.true_theta(structure)
 
     def to_dict(self) -> dict[str, Any]:
         return {"plant": {"structure": self.plant.structure.to_dict(), "theta": self.plant.as_dict()},
@@ -204,13 +170,3 @@ def simulate(settings: ExperimentSettings | None = None) -> ExperimentData:
     y = out.y + v
     return ExperimentData(r1=r1, r2=r2, u=out.z.copy(), y=y, settings=s, r=r, e=e, v=v,
                           p=out.p.copy(), mode=out.mode.copy())
-
-
-def as_dataset(data: Any) -> DataSet:
-    """Accept a :class:`DataSet` or a mapping/DataFrame with columns r1, r2, u, y."""
-    if isinstance(data, DataSet):
-        return data
-    try:
-        return DataSet(*(np.asarray(data[k]) for k in ("r1", "r2", "u", "y")))
-    except KeyError as exc:
-        raise DataError(f"data must have columns r1, r2, u, y; missing {exc}") from None

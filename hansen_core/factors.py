@@ -6,15 +6,17 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import HansenError, StabilityError
-from .lti import STABILITY_RADIUS, TransferFunction, as_tf, poly_trim
+from .errors import HansenError
+from . import _validate
+from .lti import TransferFunction, as_tf, characteristic_polynomial, require_stabilizing
+from .nonlinear import STATIC_NONLINEARITIES, static_nonlinearity
 
 __all__ = ["CoprimeFactors", "coprime_factors", "explicit_factors", "characteristic_polynomial",
-           "PAPER_CONTROLLER", "PAPER_NOMINAL"]
+           "bezout_residual", "PAPER_CONTROLLER", "PAPER_NOMINAL", "BEZOUT_TOLERANCE"]
 
 PAPER_CONTROLLER = TransferFunction((1.0,), (1.0,), "C")
 PAPER_NOMINAL = TransferFunction((0.6,), (1.0, 0.1), "P0")
@@ -49,19 +51,19 @@ class CoprimeFactors:
     bezout_residual: float
     nominal_nonlinearity: tuple[str, float] | None = None
 
+    @property
+    def satisfies_bezout(self) -> bool:
+        """Whether ``N_l U_l + D_l V_l = 1`` holds within :data:`BEZOUT_TOLERANCE`."""
+        return self.bezout_residual <= BEZOUT_TOLERANCE
+
     def apply_N_l(self, u: np.ndarray) -> np.ndarray:
         """``N_l u``: the linear factor after φ0 when the nominal model is nonlinear."""
         if self.nominal_nonlinearity is None:
             return self.N_l.filter(u)
-        from .nonlinear import static_nonlinearity
         return self.N_l.filter(static_nonlinearity(*self.nominal_nonlinearity, u)[0])
 
     def with_nominal_nonlinearity(self, kind: str, parameter: float) -> "CoprimeFactors":
         """The same factors for ``P0 = (n/d) ∘ φ0`` with φ0 a dead-zone or saturation."""
-        from dataclasses import replace
-
-        from . import _validate
-        from .nonlinear import STATIC_NONLINEARITIES
         _validate.choice("nominal nonlinearity", kind, STATIC_NONLINEARITIES)
         par = _validate.real("nominal nonlinearity parameter", parameter, lo=0.0,
                              lo_open=kind == "saturation")
@@ -121,31 +123,6 @@ class CoprimeFactors:
         return "\n".join(f"{k} = {getattr(self, k)}" for k in ("N_l", "D_l", "U_l", "V_l"))
 
 
-def characteristic_polynomial(controller: TransferFunction, plant: TransferFunction) -> np.ndarray:
-    """``χ = n·nc + d·dc``, the closed-loop characteristic polynomial of (C, P)."""
-    return poly_trim(np.polyadd(np.polymul(plant.num, controller.num),
-                                np.polymul(plant.den, controller.den)))
-
-
-def _require_stabilizing(chi: np.ndarray, controller: TransferFunction,
-                         plant: TransferFunction, plant_name: str) -> np.ndarray:
-    if not np.all(np.isfinite(chi)):
-        raise HansenError(f"the characteristic polynomial of C and {plant_name} is not finite: "
-                          "their coefficients are too large; rescale them")
-    expected = plant.order + controller.order
-    if chi.size - 1 != expected:
-        raise HansenError(
-            f"the loop of C and {plant_name} is not well posed: the characteristic polynomial "
-            f"has degree {chi.size - 1} instead of {expected} (C·{plant_name} is -1 at z = ∞)")
-    roots = np.roots(chi) if chi.size > 1 else np.zeros(0, complex)
-    if roots.size and np.max(np.abs(roots)) >= STABILITY_RADIUS:
-        worst = roots[np.argmax(np.abs(roots))]
-        raise StabilityError(
-            f"C = {controller} does not stabilize {plant_name} = {plant}: closed-loop pole at "
-            f"z = {complex(worst).real:.4g}{complex(worst).imag:+.4g}j (|z| = {abs(worst):.4g} >= 1)")
-    return roots
-
-
 def _split_roots(roots: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
     """Pick ``degree`` roots (conjugate pairs kept together, slowest first) for f.
 
@@ -184,7 +161,7 @@ def coprime_factors(controller=PAPER_CONTROLLER, nominal=PAPER_NOMINAL) -> Copri
     C = as_tf(controller, "C").renamed("C")
     P0 = as_tf(nominal, "P0").renamed("P0")
     chi = characteristic_polynomial(C, P0)
-    roots_f, n_zero = _split_roots(_require_stabilizing(chi, C, P0, "P0"), P0.order)
+    roots_f, n_zero = _split_roots(require_stabilizing(C, P0, "P0"), P0.order)
     f_roots = np.real(np.poly(roots_f)) if roots_f.size else np.ones(1)
     g, rem = np.polydiv(chi, f_roots)
     if rem.size and np.max(np.abs(rem)) > 1e-9 * np.max(np.abs(chi)):
@@ -233,5 +210,5 @@ def explicit_factors(N_l, D_l, U_l, V_l, *, tolerance: float = BEZOUT_TOLERANCE)
                           f"residual {res:.3g} > {tolerance:g}")
     factors = CoprimeFactors(tfs["N_l"], tfs["D_l"], tfs["U_l"], tfs["V_l"], res)
     C, P0 = factors.controller, factors.nominal
-    _require_stabilizing(characteristic_polynomial(C, P0), C, P0, "P0")
+    require_stabilizing(C, P0, "P0")
     return factors

@@ -1,481 +1,51 @@
-"""Prediction-error identification by Gauss–Newton (5.7)-(5.10).
+"""The facade users call: :func:`identify` data with the Hansen scheme or the direct method.
 
-The criterion is ``V_N(θ) = (1/2N) Σ ε_t²`` (5.7) with ``ε = L[β − β(θ)]`` and a
-stable data filter L (default 1). Each iteration takes the step (5.9)
-
-    θ[i+1] = θ[i] − γ H_i⁻¹ V_N'(θ[i]),   V_N' = −(1/N) Σ ε ψ  (5.8),
-    H_i = (1/N) Σ ψ ψᵀ                                        (5.10),
-
-with ψ = L ∂β(θ)/∂θ. Safeguards: the nonlinearity parameter is projected onto
-its bound (ŵ ≥ 0); a step that leaves the model set (unstable linear part, a
-model loop with C that is unstable or diverges) or raises V_N is halved until
-it does not; a singular H is pseudo-inverted. Not converging is a status of the
-result, never an exception or a NaN.
+It picks the problem (:func:`hansen_core.problems.make_problem`), the initial θ
+(:meth:`ModelStructure.default_theta0`, the paper's (6.12) for its model) and runs
+Gauss–Newton (:func:`hansen_core.optimizer.gauss_newton`). The names of those modules are
+re-exported here, where earlier versions defined them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any
 
-import numpy as np
-import pandas as pd
-from scipy.linalg import lapack as _lapack
+from .factors import CoprimeFactors
+from .model import PAPER_THETA0, ModelStructure
+from .optimizer import (STATUS_MESSAGES, IdentificationResult, IterationRecord, gauss_newton,
+                        result_from_history)
+from .problems import DirectProblem, HansenProblem, Problem, Residual, make_problem
 
-from . import _validate
-from .errors import HansenError
-from .experiment import DataSet, as_dataset
-from .factors import CoprimeFactors, coprime_factors
-from .lti import STABILITY_RADIUS, TransferFunction, as_tf
-from .loop import GRADIENTS, LureLoop
-from .model import ModelStructure, poly_radius
-from .youla import HansenPredictor, alpha_beta
-
-__all__ = ["Residual", "HansenProblem", "DirectProblem", "IterationRecord",
-           "IdentificationResult", "gauss_newton", "identify", "result_from_history", "default_theta0", "STATUS_MESSAGES",
-           "PAPER_THETA0"]
-
-PAPER_THETA0 = (0.1, 0.4, 0.0)
-
-STATUS_MESSAGES = {
-    "converged": "converged: the relative change of θ fell below the tolerance",
-    "ftol": "converged: V_N stopped decreasing (by less than ftol = 1e-8 of itself per step); "
-            "with noise this is the floor the data allow",
-    "zero_cost": "converged: the prediction error is zero",
-    "max_iterations": "stopped: the iteration limit was reached before convergence",
-    "stalled": "stalled: no step along the Gauss–Newton direction lowers V_N",
-    "stopped": "stopped by the user",
-}
-
-
-_SUCCESS = ("converged", "ftol", "zero_cost")
-
-
-@dataclass(frozen=True)
-class Residual:
-    """``eps = target − prediction`` (filtered by L) and ``jac = ∂prediction/∂θ``."""
-
-    eps: np.ndarray
-    jac: np.ndarray | None
-    diverged_at: int | None = None
-
-
-class Problem(Protocol):
-    structure: ModelStructure
-
-    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual: ...
-
-    def infeasibility(self, theta: np.ndarray) -> str | None: ...
-
-
-def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    if p.size < q.size:
-        p, q = q, p
-    out = p.copy()
-    out[p.size - q.size:] += q
-    return out
-
-
-def _check_filter(data_filter: Any) -> TransferFunction | None:
-    if data_filter is None:
-        return None
-    L = as_tf(data_filter, "L").renamed("L").require_stable("(the data filter of (5.7))")
-    return None if (L.order == 0 and L.num[0] / L.den[0] == 1.0) else L
-
-
-class HansenProblem:
-    """The Hansen scheme's open-loop problem: fit β(θ) to β (5.2)-(5.7).
-
-    Parameters
-    ----------
-    data : DataSet
-    factors : CoprimeFactors
-    structure : ModelStructure
-    gradient : {"exact", "paper"}
-    data_filter : TransferFunction, optional
-        The stable data filter L of (5.7).
-    """
-
-    def __init__(self, data: DataSet, factors: CoprimeFactors,
-                 structure: ModelStructure | None = None, gradient: str = "exact",
-                 data_filter: Any = None) -> None:
-        self.data = as_dataset(data)
-        self.factors = factors
-        self.structure = structure or ModelStructure()
-        self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
-        self.data_filter = _check_filter(data_filter)
-        self.alpha, self.beta = alpha_beta(self.data, factors)
-        self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
-        # The closed-loop characteristic polynomial of C with the model's linear part,
-        # χ(θ) = B(θ) n_c + A(θ) d_c, is affine in θ: χ(θ) = χ(0) + M θ, built once here so that
-        # the stability check before every trial step is one small matrix product.
-        controller = factors.controller
-        nc, dc = np.asarray(controller.num, float), np.asarray(controller.den, float)
-
-        def chi(theta: np.ndarray) -> np.ndarray:
-            num, den = self.structure.linear_polynomials(theta)
-            return _poly_add(np.convolve(num, nc), np.convolve(den, dc))
-
-        zero = np.zeros(self.structure.n_params)
-        self._chi0 = chi(zero)
-        self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
-
-    def _filtered(self, x: np.ndarray) -> np.ndarray:
-        return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
-
-    def prediction(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """β(θ) (5.3) and the prediction error ε = L[β − β(θ)] (5.7), from one predictor run."""
-        beta_hat = self.predictor(theta, jacobian=False).beta
-        return beta_hat, self._filtered(self.beta - beta_hat)
-
-    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
-        beta_hat, psi, diverged_at = self.predictor._beta_psi(theta, jacobian)  # the fast path, no copies
-        if diverged_at is not None:
-            return Residual(np.full_like(self.beta, np.nan), None, diverged_at)
-        jac = self._filtered(psi) if jacobian else None
-        return Residual(self._filtered(self.beta - beta_hat), jac)
-
-    def infeasibility(self, theta: np.ndarray) -> str | None:
-        reason = self.structure.infeasibility(theta)
-        if reason:
-            return reason
-        radius = poly_radius(self._chi0 + self._chi_map @ theta)
-        if not radius < STABILITY_RADIUS:
-            return f"C does not stabilize the model's linear part (pole radius {radius:.4g})"
-        return None
-
-
-class DirectProblem:
-    """The direct method: fit ``P(θ) u`` to ``y`` by output error, ignoring the feedback.
-
-    The baseline a user tries first; under feedback with coloured noise it is biased,
-    because u is correlated with the noise.
-    """
-
-    def __init__(self, data: DataSet, structure: ModelStructure | None = None,
-                 gradient: str = "exact", data_filter: Any = None) -> None:
-        self.data = as_dataset(data)
-        self.structure = structure or ModelStructure()
-        self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
-        self.data_filter = _check_filter(data_filter)
-        self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
-
-    def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
-        out = self._loop(theta, jacobian)
-        if out.diverged_at is not None:
-            return Residual(np.full(self.data.n, np.nan), None, out.diverged_at)
-        L = self.data_filter
-        eps = self.data.y - out.y
-        jac = None
-        if jacobian:  # the loop's work arrays are reused: the Jacobian must be a copy
-            jac = (out.dy.copy() if L is None else L.filter(out.dy, axis=-1)).T
-        return Residual(eps if L is None else L.filter(eps), jac)
-
-    def infeasibility(self, theta: np.ndarray) -> str | None:
-        return self.structure.infeasibility(theta)
-
-
-@dataclass(frozen=True)
-class IterationRecord:
-    """One Gauss–Newton iterate: θ[i], V_N(θ[i]), the step size used, how often it was
-    halved, whether H was singular, and the predictor runs so far (``nfev``)."""
-
-    iteration: int
-    theta: tuple[float, ...]
-    cost: float
-    step: float
-    halvings: int
-    singular: bool = False
-    nfev: int = 0
-
-
-@dataclass(frozen=True)
-class IdentificationResult:
-    """The outcome of :func:`gauss_newton`.
-
-    Attributes
-    ----------
-    theta : final estimate (the best θ found).  param_names : names in θ order.
-    cost : V_N(theta) (5.7).  history : one :class:`IterationRecord` per iteration (0 = θ0).
-    status : one of :data:`STATUS_MESSAGES`.  message : a sentence for people.
-    success : converged (``status`` is "converged", "ftol" or "zero_cost").
-    n_iter : Gauss–Newton steps taken.  nfev : predictor runs.
-    fixed : names held at their initial value.
-    std_errors : approximate standard errors ``sqrt(diag(λ̂ (ΣψψᵀT)⁻¹))`` of the free
-        parameters (NaN for fixed ones), with ``λ̂ = Σε²/(N − n_free)``. They assume white
-        ε, which β's filtered noise is not exactly: read them as an order of magnitude.
-    """
-
-    theta: np.ndarray
-    param_names: tuple[str, ...]
-    cost: float
-    history: tuple[IterationRecord, ...]
-    status: str
-    message: str
-    success: bool
-    n_iter: int
-    nfev: int
-    fixed: tuple[str, ...] = ()
-    std_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    @property
-    def converged(self) -> bool:
-        return self.success
-
-    def theta_dict(self) -> dict[str, float]:
-        return {k: float(v) for k, v in zip(self.param_names, self.theta)}
-
-    def to_frame(self) -> pd.DataFrame:
-        """The iteration history: columns ``iteration, <parameters>, cost``."""
-        rows = [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)), "cost": r.cost}
-                for r in self.history]
-        return pd.DataFrame(rows, columns=["iteration", *self.param_names, "cost"])
-
-    def to_json_dict(self) -> dict[str, Any]:
-        """The CLI's JSON object: theta, history, status, converged, and more."""
-        return {
-            "theta": self.theta_dict(),
-            "history": [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)),
-                         "cost": r.cost} for r in self.history],
-            "status": self.status,
-            "converged": bool(self.success),
-            "message": self.message,
-            "cost": self.cost,
-            "n_iter": self.n_iter,
-            "nfev": self.nfev,
-            "fixed": list(self.fixed),
-            "std_errors": {k: (None if not np.isfinite(s) else float(s))
-                           for k, s in zip(self.param_names, self.std_errors)},
-        }
-
-
-def _cost(eps: np.ndarray) -> float:
-    return 0.5 * float(np.dot(eps, eps)) / eps.size
-
-
-def _gram(jac: np.ndarray) -> np.ndarray:
-    """``JᵀJ`` in one product: einsum for up to four columns (1.4-1.8× faster than BLAS gemm
-    for the paper's three at N = 2000), gemm for more, where it wins."""
-    return np.einsum("ji,jk->ik", jac, jac) if jac.shape[1] <= 4 else jac.T @ jac
-
-
-def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, float, bool]:
-    """The Gauss–Newton step ``H⁻¹ (−V_N')`` (5.9)-(5.10), the decrease of V_N it predicts,
-    ``½ dᵀ H d``, and whether H was singular (then the minimum-norm step is taken).
-
-    With ``H = JᵀJ / N`` and ``−V_N' = Jᵀε / N`` the 1/N cancels in the step; and since
-    ``H d = −V_N'`` on the range of H, the predicted decrease is ``½ dᵀ(−V_N')``. The common,
-    well-conditioned case is one LAPACK Cholesky solve (``dposv``: factor and solution
-    in one call, the cheapest exact route for a small H); a singular or ill-conditioned H
-    gets the minimum-norm step from its eigen-decomposition.
-    """
-    H = _gram(jac)  # one matrix product
-    g = jac.T @ eps
-    chol, d, info = _lapack.dposv(H, g, lower=True)
-    singular = not (info == 0 and min(chol.diagonal().tolist()) ** 2 > 1e-12 * max(H.diagonal().tolist()))
-    if singular:
-        lam, vecs = np.linalg.eigh(H)
-        top = float(lam[-1]) if lam.size else 0.0
-        keep = lam > 1e-12 * top if top > 0 else np.zeros_like(lam, bool)
-        inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
-        d = vecs @ (inv * (vecs.T @ g))
-        singular = bool(not np.all(keep))
-    return d, 0.5 * float(d @ g) / eps.size, singular
-
-
-def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: float = 1.0,
-                 tol: float = 1e-9, ftol: float = 1e-8, fixed: Sequence[str] = (),
-                 max_halvings: int = 30,
-                 callback: Callable[[IterationRecord], bool | None] | None = None,
-                 ) -> IdentificationResult:
-    """Minimize V_N (5.7) by damped Gauss–Newton steps (5.9)-(5.10).
-
-    Parameters
-    ----------
-    problem : HansenProblem or DirectProblem
-    theta0 : sequence or mapping
-        Initial θ (paper: [0.1, 0.4, 0] (6.12)); must be inside the model set.
-    iterations : int
-        Most Gauss–Newton steps, ``>= 1``.
-    step : float
-        Step size γ in (0, 1] of (5.9).
-    tol : float
-        Stop when ``‖Δθ‖∞ <= tol (‖θ‖∞ + tol)``.
-    ftol : float
-        Stop when the decrease of V_N that the full Gauss–Newton step predicts,
-        ``½ dᵀ H d``, or the decrease an accepted step achieved, is at most
-        ``ftol · V_N``: with noise V_N has reached its floor, and smaller steps only
-        chase rounding and the kinks that backlash mode switches put into V_N.
-    fixed : names of parameters held at their value in ``theta0``.
-    max_halvings : how often a step may be halved before the run is declared stalled.
-    callback : called with each :class:`IterationRecord` (iteration 0 included);
-        returning True stops the run (status "stopped") and keeps what was done.
-
-    Returns
-    -------
-    IdentificationResult
-    """
-    st = problem.structure
-    theta = st.theta(theta0, "theta0")
-    iterations = _validate.integer("iterations", iterations, lo=1, hi=100_000)
-    step = _validate.real("step", step, lo=0.0, hi=1.0, lo_open=True)
-    tol = _validate.real("tol", tol, lo=0.0)
-    ftol = _validate.real("ftol", ftol, lo=0.0)
-    max_halvings = _validate.integer("max_halvings", max_halvings, lo=0, hi=200)
-    if isinstance(fixed, str):
-        fixed = (fixed,)
-    unknown = [name for name in fixed if name not in st.param_names]
-    if unknown:
-        raise HansenError(f"`fixed` names unknown parameter(s) {', '.join(map(str, unknown))}; "
-                          f"the parameters are {', '.join(st.param_names)}")
-    free = np.array([name not in fixed for name in st.param_names])
-    if not free.any():
-        raise HansenError("`fixed` holds every parameter: nothing left to identify")
-    reason = problem.infeasibility(theta)
-    if reason:
-        raise HansenError(f"`theta0` is outside the model set: {reason}")
-    res = problem.residual(theta, jacobian=True)
-    nfev = 1
-    if res.diverged_at is not None:
-        raise HansenError(f"`theta0`: the model loop diverges at sample {res.diverged_at}")
-    n = res.eps.size
-    if n < free.sum() + 1:
-        raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
-    lower = st.lower_bounds()
-    cost = _cost(res.eps)
-    if not np.isfinite(cost):
-        raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
-    history = [IterationRecord(0, tuple(theta.tolist()), cost, 0.0, 0, nfev=nfev)]
-    status = "max_iterations"
-    any_singular = False
-    if callback is not None and callback(history[0]):
-        status = "stopped"
-    elif not np.any(res.eps):
-        status = "zero_cost"
-    else:
-        all_free = bool(free.all())
-        bounded = np.flatnonzero(free & np.isfinite(lower)).tolist()  # free and with a bound
-        for it in range(1, iterations + 1):
-            active = free
-            d, predicted, singular = _gn_direction(res.jac if all_free else res.jac[:, free], res.eps)
-            # Active set of the bound ŵ >= 0: a parameter on its bound whose step points out
-            # of the model set is held there for this step, and the others are re-solved
-            # (projected Gauss–Newton); clipping alone stalls when the minimum is on the bound.
-            if any(theta[i] <= lower[i] for i in bounded):
-                blocked = (theta[free] <= lower[free]) & (d < 0)
-                if blocked.any():
-                    active = free.copy()
-                    active[np.flatnonzero(free)[blocked]] = False
-                    if not active.any():
-                        status = "converged"
-                        break
-                    d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
-            full = all_free and active is free  # every parameter moves this step
-            any_singular |= singular
-            if predicted <= ftol * cost:
-                status = "ftol"
-                break
-            gamma = step
-            accepted = None
-            for h in range(max_halvings + 1):
-                if full:
-                    cand = np.maximum(theta + gamma * d, lower)
-                else:
-                    cand = theta.copy()
-                    cand[active] += gamma * d
-                    cand = np.maximum(cand, lower)
-                if problem.infeasibility(cand) is None:
-                    trial = problem.residual(cand, jacobian=True)
-                    nfev += 1
-                    if trial.diverged_at is None:
-                        c = _cost(trial.eps)
-                        if c <= cost:
-                            accepted = (cand, trial, c, h)
-                            break
-                gamma *= 0.5
-            scale = tol * (float(abs(theta).max()) + tol)
-            if accepted is None:
-                status = "converged" if float(abs(step * d).max()) <= scale else "stalled"
-                break
-            cand, res, new_cost, h = accepted
-            delta = float(abs(cand - theta).max())
-            flat = cost - new_cost <= ftol * cost
-            theta, cost = cand, new_cost
-            record = IterationRecord(it, tuple(theta.tolist()), cost, gamma, h, singular, nfev)
-            history.append(record)
-            stop_requested = callback is not None and bool(callback(record))
-            if new_cost == 0.0 and not np.any(res.eps):  # (V_N can underflow to 0 first)
-                status = "zero_cost"
-                break
-            if delta <= scale:
-                status = "converged"
-                break
-            if flat:
-                status = "ftol"
-                break
-            if stop_requested:
-                status = "stopped"
-                break
-    message = STATUS_MESSAGES[status]
-    if status == "stalled" and getattr(problem, "gradient", "exact") == "paper":
-        message += (" — with the paper's memoryless gradient (6.11) the step is not always a "
-                    "descent direction near the minimum; the exact gradient does not have this issue")
-    if any_singular:
-        message += " (H was singular at some iteration: a minimum-norm step was used)"
-    return IdentificationResult(
-        theta=theta, param_names=st.param_names, cost=cost, history=tuple(history),
-        status=status, message=message, success=status in _SUCCESS,
-        n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
-        std_errors=_std_errors(res, free, cost))
-
-
-def result_from_history(param_names: Sequence[str], history: Sequence[IterationRecord], *,
-                        status: str = "stopped", fixed: Sequence[str] = ()) -> IdentificationResult:
-    """The result of a run that was interrupted (e.g. a dashboard run stopped mid-way).
-
-    The estimate is the last iterate, which has the lowest cost (costs never increase).
-    """
-    if not history:
-        raise HansenError("`history` must contain at least the initial iterate")
-    last = history[-1]
-    return IdentificationResult(
-        theta=np.array(last.theta), param_names=tuple(param_names), cost=last.cost,
-        history=tuple(history), status=status, message=STATUS_MESSAGES[status], success=False,
-        n_iter=len(history) - 1, nfev=last.nfev, fixed=tuple(fixed),
-        std_errors=np.full(len(param_names), np.nan))
-
-
-def _std_errors(res: Residual, free: np.ndarray, cost: float) -> np.ndarray:
-    out = np.full(free.size, np.nan)
-    if res.jac is None:
-        return out
-    J = res.jac if free.all() else res.jac[:, free]
-    n = res.eps.size
-    dof = n - int(free.sum())
-    try:
-        cov = np.linalg.inv(_gram(J)) * (2.0 * cost * n / max(dof, 1))
-    except np.linalg.LinAlgError:
-        return out
-    diag = cov.diagonal()
-    out[free] = np.where(diag >= 0, np.sqrt(np.abs(diag)), np.nan)
-    return out
+__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "IterationRecord",
+           "IdentificationResult", "gauss_newton", "identify", "result_from_history", "default_theta0",
+           "STATUS_MESSAGES", "PAPER_THETA0", "make_problem"]
 
 
 def default_theta0(structure: ModelStructure) -> tuple[float, ...]:
-    """The paper's θ[0] (6.12) for its model; for others 0.1 per a, 0.4 per b, 0 (width) or 1 (level)."""
-    if structure == ModelStructure():
-        return PAPER_THETA0
-    nl = {"backlash": (0.0,), "deadzone": (0.0,), "saturation": (1.0,), "none": ()}[structure.nonlinearity]
-    return (0.1,) * structure.na + (0.4,) * structure.nb + nl
+    """The initial θ of a model structure when none is given (:meth:`ModelStructure.default_theta0`)."""
+    return structure.default_theta0()
 
 
 def identify(data: Any, factors: CoprimeFactors | None = None, *,
-             structure: ModelStructure | None = None, theta0: Any = PAPER_THETA0,
+             structure: ModelStructure | None = None, theta0: Any = None,
              method: str = "hansen", gradient: str = "exact", data_filter: Any = None,
              **options: Any) -> IdentificationResult:
     """Identify P(θ) from closed-loop data: the Hansen scheme (default) or the direct method.
 
-    ``factors`` defaults to the paper's (6.5)-(6.7); ``options`` go to :func:`gauss_newton`.
+    Parameters
+    ----------
+    data : DataSet or a mapping / DataFrame with columns r1, r2, u, y
+    factors : CoprimeFactors, optional
+        Default: the paper's (6.5)-(6.7). Unused by the direct method.
+    structure : ModelStructure, optional
+        The model P(θ); default the paper's (6.10).
+    theta0 : sequence or mapping, optional
+        Initial θ; default ``structure.default_theta0()`` (the paper's (6.12) for its model).
+    method : {"hansen", "direct", "hansen-exact", "hansen-paper"}
+    gradient : {"exact", "paper"}
+        ψ by exact sensitivities (5.5)-(5.6) or the paper's (6.11), for ``"hansen"``.
+    data_filter : the stable data filter L of (5.7), optional.
+    **options : passed to :func:`~hansen_core.optimizer.gauss_newton`.
 
     Examples
     --------
@@ -484,10 +54,8 @@ def identify(data: Any, factors: CoprimeFactors | None = None, *,
     >>> result.status, [round(v, 6) for v in result.theta.tolist()]
     ('converged', [0.2, 0.5, 0.1])
     """
-    _validate.choice("method", method, ("hansen", "direct"))
-    if method == "hansen":
-        problem: Problem = HansenProblem(data, factors if factors is not None else coprime_factors(),
-                                         structure, gradient, data_filter)
-    else:
-        problem = DirectProblem(data, structure, gradient, data_filter)
+    problem = make_problem(data, method, factors=factors, structure=structure, gradient=gradient,
+                           data_filter=data_filter)
+    if theta0 is None:
+        theta0 = problem.structure.default_theta0()
     return gauss_newton(problem, theta0, **options)

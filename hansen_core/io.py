@@ -28,8 +28,8 @@ import pandas as pd
 
 from .errors import DataError
 from ._validate import MAX_MAGNITUDE
-from .experiment import MIN_SAMPLES, DataSet
-from .identify import IdentificationResult
+from .data import MIN_SAMPLES, DataSet
+from .optimizer import IdentificationResult
 
 __all__ = ["read_data_csv", "write_data_csv", "data_frame", "history_frame", "write_history_csv",
            "DATA_COLUMNS", "MAX_BYTES"]

@@ -14,11 +14,12 @@ import numpy as np
 
 from . import kernels
 from .model import ModelStructure
+from .nonlinear import NL_NONE
 
 __all__ = ["LureLoop", "LoopOutput", "OutputFilter", "GRADIENTS"]
 
+#: The two gradients of DESIGN.md: exact sensitivities, or the paper's memoryless (6.11).
 GRADIENTS = ("exact", "paper")
-_GRAD_CODE = {"exact": kernels.GRAD_EXACT, "paper": kernels.GRAD_PAPER}
 
 
 def _coefficients(v: np.ndarray) -> tuple[float, ...]:
@@ -31,13 +32,13 @@ class OutputFilter:
     """The output ``ff β = fy y − fz φ0(z)`` that the loop also computes, in powers of z^-1.
 
     For the predictor, ``D_l = fy/ff`` and ``N_l = fz/ff`` (one denominator) and φ0 is the
-    nominal nonlinearity (``kernels.NL_NONE`` for a linear nominal model).
+    nominal nonlinearity (``NL_NONE`` for a linear nominal model).
     """
 
     fy: np.ndarray
     fz: np.ndarray
     ff: np.ndarray
-    kind: int = kernels.NL_NONE
+    kind: int = NL_NONE
     par: float = 0.0
 
     def __post_init__(self) -> None:
@@ -46,13 +47,10 @@ class OutputFilter:
             raise ValueError("the output filter needs fy, fz, ff of equal, nonzero length and "
                              f"ff[0] != 0, got {self.fy!r}, {self.fz!r}, {self.ff!r}")
 
-    def kernel_arguments(self) -> tuple:
-        """``has_out, fy, fz, ff, out_kind, out_par`` of :func:`kernels.lure_loop`."""
-        return (True, _coefficients(self.fy), _coefficients(self.fz), _coefficients(self.ff),
-                int(self.kind), float(self.par))
-
-
-_NO_OUTPUT = (False, (0.0,), (0.0,), (1.0,), kernels.NL_NONE, 0.0)
+    def kernel_arguments(self) -> kernels.OutputRecursion:
+        """The :class:`kernels.OutputRecursion` of :func:`kernels.lure_loop`."""
+        return kernels.OutputRecursion(True, _coefficients(self.fy), _coefficients(self.fz),
+                                       _coefficients(self.ff), int(self.kind), float(self.par))
 
 
 @dataclass(frozen=True)
@@ -62,7 +60,7 @@ class LoopOutput:
     Attributes
     ----------
     z : loop signal (plant/model input), ``p`` : nonlinearity output, ``y`` : linear output.
-    dz, dy : (n_theta, N) sensitivities (one row per parameter), or None when not requested.
+    dz, dp, dy : (n_theta, N) sensitivities (one row per parameter), or None when not requested.
     mode : int8 array, +1/-1 moving up/down (or outside a dead band), 0 stuck/inside.
     diverged_at : first sample where the loop blew up, or None.
     s_final : backlash edge after the last sample.
@@ -82,6 +80,7 @@ class LoopOutput:
     s_final: float
     beta: np.ndarray | None = None
     dbeta: np.ndarray | None = None
+    dp: np.ndarray | None = None
 
 
 class LureLoop:
@@ -104,11 +103,12 @@ class LureLoop:
                  gradient: str = "exact", output: OutputFilter | None = None) -> None:
         self.x = np.ascontiguousarray(x, dtype=float)
         self.c, self.d = _coefficients(c), _coefficients(d)
+        self._loop = kernels.Loop(self.c, self.d)
         self.structure = structure
-        self.grad_code = _GRAD_CODE[gradient]
+        self.paper = gradient == "paper"
         self.output = output
         self._has_output = output is not None
-        self._out_args = output.kernel_arguments() if output is not None else _NO_OUTPUT
+        self._out_args = output.kernel_arguments() if output is not None else kernels.NO_OUTPUT
         n = self.x.size
         self.limit = 1e10 * (float(np.max(np.abs(self.x))) + 1.0) if n else 1.0
         self._z, self._p, self._y = np.empty(n), np.empty(n), np.empty(n)
@@ -137,12 +137,14 @@ class LureLoop:
             dz = dp = dy = dbeta = self._none
             ds0 = ds0[:0]
         status, s_final = kernels.lure_loop(
-            self.x, tuple(a.tolist()), tuple(b.tolist()), self.c, self.d, st.nl_code, par,
-            s_init, ds0, self.grad_code, self.limit, self._z, self._p, self._y, dz, dp, dy,
-            self._mode, *self._out_args, self._beta, dbeta)
+            self.x, kernels.Linear(tuple(a.tolist()), tuple(b.tolist())), self._loop,
+            kernels.Nonlinearity(st.nl_code, par, s_init, ds0, self.paper), self._out_args,
+            kernels.Signals(self._z, self._p, self._y, self._mode, self._beta),
+            kernels.Sensitivities(dz, dp, dy, dbeta), self.limit)
         diverged = status != kernels.OK
         return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
                           dy if jacobian else None, self._mode,
                           int(status) if diverged else None, float(s_final),
                           self._beta if self._has_output else None,
-                          dbeta if jacobian and self._has_output and not diverged else None)
+                          dbeta if jacobian and self._has_output and not diverged else None,
+                          dp if jacobian else None)

@@ -16,10 +16,20 @@ from scipy import signal as _signal
 from . import _validate
 from .errors import HansenError, StabilityError
 
-__all__ = ["TransferFunction", "as_tf", "poly_trim", "ONE"]
+__all__ = ["TransferFunction", "as_tf", "poly_trim", "poly_radius", "characteristic_polynomial",
+           "require_stabilizing", "ONE", "STABILITY_RADIUS"]
 
 #: Poles with magnitude at or above this bound count as unstable.
 STABILITY_RADIUS = 1.0 - 1e-9
+
+
+def poly_radius(poly: np.ndarray) -> float:
+    """Largest root magnitude of a polynomial (descending powers; leading coefficient != 0)."""
+    if poly.size <= 1:
+        return 0.0
+    if poly.size == 2:  # the paper's first-order case, on the hot path of the line search
+        return abs(float(poly[1]) / float(poly[0]))
+    return float(np.max(np.abs(np.roots(poly))))
 
 
 def poly_trim(c: Any) -> np.ndarray:
@@ -229,3 +239,34 @@ def _poly_str(c: Any, var: str = "z") -> str:
 
 
 ONE = TransferFunction((1.0,), (1.0,), "1")
+
+
+def characteristic_polynomial(controller: TransferFunction, plant: TransferFunction) -> np.ndarray:
+    """``χ = n·nc + d·dc``, the closed-loop characteristic polynomial of C = nc/dc and P = n/d."""
+    return poly_trim(np.polyadd(np.polymul(plant.num, controller.num),
+                                np.polymul(plant.den, controller.den)))
+
+
+def require_stabilizing(controller: TransferFunction, plant: TransferFunction,
+                        plant_name: str) -> np.ndarray:
+    """The closed-loop poles of (C, P) — the roots of χ — or raise if C does not stabilise P.
+
+    Raises :class:`HansenError` when the loop is not well posed (χ loses degree: C·P = −1 at
+    z = ∞) or χ is not finite, and :class:`StabilityError` naming the worst closed-loop pole.
+    """
+    chi = characteristic_polynomial(controller, plant)
+    if not np.all(np.isfinite(chi)):
+        raise HansenError(f"the characteristic polynomial of C and {plant_name} is not finite: "
+                          "their coefficients are too large; rescale them")
+    expected = plant.order + controller.order
+    if chi.size - 1 != expected:
+        raise HansenError(
+            f"the loop of C and {plant_name} is not well posed: the characteristic polynomial "
+            f"has degree {chi.size - 1} instead of {expected} (C·{plant_name} is -1 at z = ∞)")
+    roots = np.roots(chi) if chi.size > 1 else np.zeros(0, complex)
+    if roots.size and np.max(np.abs(roots)) >= STABILITY_RADIUS:
+        worst = roots[np.argmax(np.abs(roots))]
+        raise StabilityError(
+            f"C = {controller} does not stabilize {plant_name} = {plant}: closed-loop pole at "
+            f"z = {complex(worst).real:.4g}{complex(worst).imag:+.4g}j (|z| = {abs(worst):.4g} >= 1)")
+    return roots

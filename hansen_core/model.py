@@ -19,17 +19,23 @@ from typing import Any
 
 import numpy as np
 
-from . import _validate, kernels
+from . import _validate
 from .errors import HansenError
-from .lti import STABILITY_RADIUS, TransferFunction
+from .lti import STABILITY_RADIUS, TransferFunction, poly_radius
+from .nonlinear import NL_CODE, NL_PARAMETER, NONLINEARITIES
 
-__all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT"]
+__all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT", "hat",
+           "PAPER_THETA0"]
 
-NONLINEARITIES = ("backlash", "deadzone", "saturation", "none")
-#: Kernel code of each nonlinearity name (:mod:`hansen_core.kernels`).
-NL_CODE = {"none": kernels.NL_NONE, "backlash": kernels.NL_BACKLASH,
-           "deadzone": kernels.NL_DEADZONE, "saturation": kernels.NL_SATURATION}
-_NL_PARAM = {"backlash": "w", "deadzone": "w", "saturation": "c", "none": None}
+#: The paper's initial estimate θ[0] = [â, b̂, ŵ] (6.12).
+PAPER_THETA0 = (0.1, 0.4, 0.0)
+
+
+def hat(name: str) -> str:
+    """The label of an estimate: ``a1`` → ``â1`` (a combining circumflex on the first letter)."""
+    return name[:1] + "\u0302" + name[1:]
+
+_NL_PARAM = NL_PARAMETER
 
 
 @dataclass(frozen=True)
@@ -166,14 +172,18 @@ class ModelStructure:
     def to_dict(self) -> dict[str, Any]:
         return {"na": self.na, "nb": self.nb, "nonlinearity": self.nonlinearity}
 
+    def default_theta0(self) -> tuple[float, ...]:
+        """The initial θ[0] used when none is given: the paper's (6.12) for its model; for
+        others 0.1 per a, 0.4 per b, then 0 (a width) or 1 (a saturation level)."""
+        if self == ModelStructure():
+            return PAPER_THETA0
+        nl = {"backlash": (0.0,), "deadzone": (0.0,), "saturation": (1.0,), "none": ()}[self.nonlinearity]
+        return (0.1,) * self.na + (0.4,) * self.nb + nl
 
-def poly_radius(poly: np.ndarray) -> float:
-    """Largest root magnitude of a polynomial (descending powers; leading coefficient != 0)."""
-    if poly.size <= 1:
-        return 0.0
-    if poly.size == 2:  # the paper's first-order case, on the hot path of the line search
-        return abs(float(poly[1]) / float(poly[0]))
-    return float(np.max(np.abs(np.roots(poly))))
+    @property
+    def hat_names(self) -> tuple[str, ...]:
+        """Labels of the estimates, ``â, b̂, ŵ`` (see :func:`hat`)."""
+        return tuple(hat(n) for n in self.param_names)
 
 
 @dataclass(frozen=True)
@@ -203,6 +213,22 @@ class Plant:
 
     def as_dict(self) -> dict[str, float]:
         return dict(zip(self.structure.param_names, self.theta))
+
+    def true_theta(self, structure: "ModelStructure") -> dict[str, float]:
+        """The true values of the parameters a model of ``structure`` shares with this plant.
+
+        The one rule for "the truth" of a simulated experiment: the linear part counts when
+        the model has the plant's orders (na, nb), the nonlinearity parameter when the model
+        has the plant's kind of nonlinearity. A model of another family has no true θ
+        (an empty dict): there is nothing to compare its estimate with.
+        """
+        mine, theirs = self.structure, structure
+        if (mine.na, mine.nb) != (theirs.na, theirs.nb):
+            return {}
+        out = dict(zip(mine.param_names[: mine.na + mine.nb], self.theta[: mine.na + mine.nb]))
+        if mine.nonlinearity == theirs.nonlinearity and mine.nl_index is not None:
+            out[mine.param_names[mine.nl_index]] = self.theta[mine.nl_index]
+        return out
 
 
 PAPER_MODEL = ModelStructure()

@@ -1,10 +1,25 @@
-"""Static and hysteretic nonlinearities, as plain signal functions.
+"""The nonlinearities φ of the model family, each defined once.
 
-The backlash (6.2)-(6.3) has memory: it takes its initial edge ``s0`` and
-returns its final edge, so running a signal in two chunks equals running it
-whole. It is computed by the project's one sample loop
-(:func:`hansen_core.kernels.lure_loop`, open loop); dead-zone and saturation are
-memoryless and vectorised.
+Each nonlinearity is one small compiled *step* function (one sample of φ) and one
+*derivative* function (its sensitivity with respect to the input and to its own
+parameter). The sample loop of :mod:`hansen_core.kernels` inlines them, and the numpy
+paths below (:func:`backlash`, :func:`deadzone`, :func:`saturation`,
+:func:`static_nonlinearity`) run them over arrays, so every path computes the very same
+values, slopes and modes, also exactly at the breakpoints.
+
+Backlash of width ``w`` (6.2)-(6.3), with the edge ``s`` as its memory: moving up when
+``q_t > s_{t-1}`` (then ``s_t = q_t``), moving down when ``q_t < s_{t-1} − w`` (then
+``s_t = q_t + w``), otherwise stuck; always ``p_t = s_t − w/2``. On the boundaries
+(``q_t = s_{t-1}`` or ``q_t = s_{t-1} − w``) it counts as stuck, which gives the same
+output either way.
+
+Dead-zone of total width ``w``: ``q − w/2`` above ``w/2``, ``q + w/2`` below ``−w/2``,
+else 0 (at ``|q| = w/2`` inside: output 0, slope 0).
+
+Saturation at level ``c > 0``: ``clip(q, −c, c)`` (at ``|q| = c`` inside: slope 1).
+
+The mode of a sample is +1 (moving up / above the band), −1 (moving down / below), 0
+(stuck / inside the band). The slope ``∂p/∂q`` is a function of the mode only.
 """
 
 from __future__ import annotations
@@ -12,16 +27,118 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import _validate
-from .loop import LureLoop
-from .model import ModelStructure
 
-__all__ = ["BacklashOutput", "backlash", "deadzone", "saturation", "static_nonlinearity",
-           "STATIC_NONLINEARITIES"]
+__all__ = ["NL_NONE", "NL_BACKLASH", "NL_DEADZONE", "NL_SATURATION", "NL_CODE", "NONLINEARITIES",
+           "NL_PARAMETER", "STATIC_NONLINEARITIES", "step", "slope", "derivative",
+           "BacklashOutput", "backlash", "deadzone", "saturation", "static_nonlinearity"]
 
+NL_NONE, NL_BACKLASH, NL_DEADZONE, NL_SATURATION = 0, 1, 2, 3
+NONLINEARITIES = ("backlash", "deadzone", "saturation", "none")
+#: The integer code of each nonlinearity, as the compiled functions take it.
+NL_CODE = {"none": NL_NONE, "backlash": NL_BACKLASH, "deadzone": NL_DEADZONE,
+           "saturation": NL_SATURATION}
+#: The name of each nonlinearity's parameter in θ (None: no parameter).
+NL_PARAMETER = {"backlash": "w", "deadzone": "w", "saturation": "c", "none": None}
 #: Memoryless nonlinearities, usable in a nonlinear nominal model P0 = (n/d) ∘ φ0.
 STATIC_NONLINEARITIES = ("deadzone", "saturation")
+
+
+@njit(cache=True, nogil=True, inline="always")
+def step(kind, par, s, q):  # pragma: no cover - compiled; its py_func is tested
+    """One sample of φ: ``(p, s_new, mode)`` for input ``q`` and memory ``s``.
+
+    ``s`` is the backlash edge ``s_{t-1}`` (ignored, and returned unchanged, by the
+    memoryless kinds). ``kind`` is one of the ``NL_*`` codes, ``par`` the width or level.
+    """
+    if kind == NL_BACKLASH:  # (6.2)-(6.3); p = s − w/2 in every branch, so stuck repeats exactly
+        if q > s:
+            return q - 0.5 * par, q, 1
+        if q < s - par:
+            s = q + par
+            return s - 0.5 * par, s, -1
+        return s - 0.5 * par, s, 0
+    if kind == NL_DEADZONE:
+        half = 0.5 * par
+        if q > half:
+            return q - half, s, 1
+        if q < -half:
+            return q + half, s, -1
+        return 0.0, s, 0
+    if kind == NL_SATURATION:
+        if q > par:
+            return par, s, 1
+        if q < -par:
+            return -par, s, -1
+        return q, s, 0
+    return q, s, 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def slope(kind, mode):  # pragma: no cover - compiled; its py_func is tested
+    """``∂p/∂q`` of a sample in ``mode``: the linearization ΔX of (5.5) for a static φ.
+
+    1 where the output follows the input (backlash and dead-zone moving, saturation inside),
+    0 where it does not (stuck, in the dead band, saturated).
+    """
+    if kind == NL_SATURATION:
+        return 1.0 if mode == 0 else 0.0
+    if kind == NL_BACKLASH or kind == NL_DEADZONE:
+        return 0.0 if mode == 0 else 1.0
+    return 1.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def derivative(kind, mode, dq, ds, e, paper):  # pragma: no cover - compiled; its py_func is tested
+    """The sensitivity of one sample: ``(dp, ds_new)`` from the input's ``dq``.
+
+    ``ds`` is the edge's derivative ``∂s_{t-1}`` and ``e`` is 1 for the derivative with
+    respect to φ's own parameter (w or c), 0 otherwise. Backlash: moving up ``∂s = ∂q``,
+    moving down ``∂s = ∂q + e``, stuck ``∂s = ∂s_{t-1}`` (exact); ``∂p = ∂s − e/2``. With
+    ``paper`` the stuck derivative is the paper's memoryless (6.11): ``∂p = 0`` there,
+    which for ``e = 1`` gives its −0.5 / 0.5 / 0. Dead-zone: ``∂p = ∂q ∓ e/2`` outside, 0
+    inside; saturation: ``∂p = ∂q`` inside, ``±e`` outside.
+    """
+    if kind == NL_BACKLASH:
+        if mode == 1:
+            ds = dq
+        elif mode == -1:
+            ds = dq + e
+        if paper and mode == 0:
+            return 0.0, ds
+        return ds - 0.5 * e, ds
+    if kind == NL_DEADZONE:
+        if mode == 0:
+            return 0.0, ds
+        return dq - 0.5 * mode * e, ds
+    if kind == NL_SATURATION:
+        if mode == 0:
+            return dq, ds
+        return mode * e, ds
+    return dq, ds
+
+
+@njit(cache=True, nogil=True)
+def _run(kind, par, s0, q, p, dp, mode):  # pragma: no cover - compiled; its py_func is tested
+    """φ over a whole signal, open loop: ``p``, the slope ``∂p/∂q`` and the mode per sample.
+    Returns the final edge."""
+    s = s0
+    for t in range(q.shape[0]):
+        pt, s, mt = step(kind, par, s, q[t])
+        p[t] = pt
+        dp[t] = slope(kind, mt)
+        mode[t] = mt
+    return s
+
+
+def _apply(kind: int, par: float, s0: float, q: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray, float]:
+    q = np.ascontiguousarray(q, dtype=float)
+    p, dp, mode = np.empty(q.size), np.empty(q.size), np.empty(q.size, np.int8)
+    s = _run(kind, float(par), float(s0), q, p, dp, mode)
+    return p, dp, mode, float(s)
 
 
 @dataclass(frozen=True)
@@ -34,15 +151,8 @@ class BacklashOutput:
     mode: np.ndarray
 
 
-_OPEN = (np.zeros(1), np.ones(1))
-
-
 def backlash(q, w: float, s0: float | None = None) -> BacklashOutput:
-    """Backlash of width ``w`` (6.2)-(6.3).
-
-    Moving up when ``q_t > s_{t-1}`` (then ``s_t = q_t``), moving down when
-    ``q_t < s_{t-1} − w`` (then ``s_t = q_t + w``), otherwise stuck; always
-    ``p_t = s_t − w/2``.
+    """Backlash of width ``w`` (6.2)-(6.3), see the module docstring.
 
     Parameters
     ----------
@@ -52,6 +162,7 @@ def backlash(q, w: float, s0: float | None = None) -> BacklashOutput:
         Width of the dead band, ``>= 0`` (``w = 0`` is the identity).
     s0 : float, optional
         Edge before the first sample; default ``w/2`` (centred, so ``p = 0`` at rest).
+        The final edge is returned, so running a signal in two chunks equals running it whole.
 
     Examples
     --------
@@ -60,33 +171,30 @@ def backlash(q, w: float, s0: float | None = None) -> BacklashOutput:
     """
     q = _validate.signal("q", q, min_length=0)
     w = _validate.real("w", w, lo=0.0)
-    structure = ModelStructure(1, 1, "backlash")
-    loop = LureLoop(q, *_OPEN, structure)
-    out = loop(np.array([0.0, 0.0, w]), s0=None if s0 is None else _validate.real("s0", s0))
-    return BacklashOutput(out.p.copy(), out.s_final, out.mode.copy())
+    s_init = 0.5 * w if s0 is None else _validate.real("s0", s0)
+    p, _, mode, s_final = _apply(NL_BACKLASH, w, s_init, q)
+    return BacklashOutput(p, s_final, mode)
 
 
 def deadzone(q, w: float) -> np.ndarray:
     """Dead-zone of total width ``w``: ``q − w/2`` above ``w/2``, ``q + w/2`` below ``−w/2``, else 0."""
     q = _validate.signal("q", q, min_length=0)
-    half = 0.5 * _validate.real("w", w, lo=0.0)
-    return np.where(q > half, q - half, np.where(q < -half, q + half, 0.0))
+    return _apply(NL_DEADZONE, _validate.real("w", w, lo=0.0), 0.0, q)[0]
 
 
 def saturation(q, c: float) -> np.ndarray:
     """Saturation at level ``c > 0``: ``clip(q, −c, c)``."""
     q = _validate.signal("q", q, min_length=0)
-    return np.clip(q, -(c := _validate.real("c", c, lo=0.0, lo_open=True)), c)
+    return _apply(NL_SATURATION, _validate.real("c", c, lo=0.0, lo_open=True), 0.0, q)[0]
 
 
 def static_nonlinearity(kind: str, par: float, q) -> tuple[np.ndarray, np.ndarray]:
     """``φ0(q)`` and its derivative ``φ0'(q)`` for a dead-zone (width) or saturation (level).
 
-    The derivative is the linearization ΔX of (5.5) for a static φ0: 1 where the output
-    follows the input, 0 in the dead band or in saturation (taken as 0 on the corners).
+    The derivative is the linearization ΔX of (5.5) for a static φ0 (:func:`slope`): 1
+    where the output follows the input, 0 in the dead band or in saturation.
     """
     _validate.choice("nominal nonlinearity", kind, STATIC_NONLINEARITIES)
-    q = np.asarray(q, dtype=float)
-    if kind == "deadzone":
-        return deadzone(q, par), (np.abs(q) > 0.5 * par).astype(float)
-    return saturation(q, par), (np.abs(q) < par).astype(float)
+    p, dp, _, _ = _apply(NL_CODE[kind], float(par), 0.0, np.asarray(q, dtype=float).ravel())
+    shape = np.shape(q)
+    return p.reshape(shape), dp.reshape(shape)

@@ -30,13 +30,12 @@ from . import _validate
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import PAPER_NOMINAL, CoprimeFactors, coprime_factors
-from .identify import PAPER_THETA0, DirectProblem, HansenProblem, gauss_newton
 from .lti import TransferFunction, as_tf
-from .model import ModelStructure
+from .model import PAPER_THETA0, ModelStructure
+from .optimizer import gauss_newton
+from .problems import METHODS, make_problem
 
 __all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize"]
-
-METHODS = ("hansen-exact", "hansen-paper", "direct")
 
 
 @dataclass(frozen=True)
@@ -146,10 +145,7 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
     rows = []
     for method in settings.methods:
-        if method == "direct":
-            problem = DirectProblem(data, settings.structure)
-        else:
-            problem = HansenProblem(data, factors, settings.structure, method.split("-")[1])
+        problem = make_problem(data, method, factors=factors, structure=settings.structure)
         try:
             res = gauss_newton(problem, settings.theta0, iterations=settings.iterations,
                                tol=settings.tol)
@@ -254,7 +250,5 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     runs["_m"] = runs["method"].map(order)
     runs = runs.sort_values(["_level", "run", "_m"], kind="stable").drop(columns=["_level", "_m"])
     runs = runs.reset_index(drop=True)
-    plant = settings.base.plant
-    truth = {k: v for k, v in plant.as_dict().items()
-             if k in settings.structure.param_names and plant.structure.na == settings.structure.na}
+    truth = settings.base.true_theta(settings.structure)
     return StudyResult(settings, runs, summarize(runs, truth), truth)

@@ -19,10 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate
-from .experiment import DataSet
+from .data import DataSet
 from .factors import CoprimeFactors
 from .loop import GRADIENTS, LureLoop, OutputFilter
-from .model import NL_CODE, ModelStructure
+from .model import ModelStructure
+from .nonlinear import NL_CODE
 
 __all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
 
@@ -105,7 +106,7 @@ class HansenPredictor:
         psi = out.dbeta.T if jacobian else None  # (N, n_theta), column-major
         return Prediction(out.beta.copy(), out.z.copy(), out.y.copy(), psi, out.mode.copy(), None)
 
-    def _beta_psi(self, theta: np.ndarray, jacobian: bool = True
+    def beta_psi(self, theta: np.ndarray, jacobian: bool = True
                  ) -> tuple[np.ndarray | None, np.ndarray | None, int | None]:
         """``(β(θ), ψ, diverged_at)`` only: the residual's path, without the copies of the
         model's signals that a :class:`Prediction` keeps.

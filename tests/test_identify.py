@@ -234,7 +234,7 @@ def test_residuals_do_not_alias_each_other(paper_data, paper_factors, method):
 def test_gauss_newton_step_is_the_minimum_norm_least_squares_solution(rng, rank):
     # The step of (5.9)-(5.10) solves min ‖J d − ε‖ (minimum norm when J is rank deficient),
     # and the decrease of V_N it predicts is ½ dᵀ H d with H = JᵀJ / N.
-    from hansen_core.identify import _gn_direction
+    from hansen_core.optimizer import _gn_direction
     n = 500
     J = rng.standard_normal((n, 3))
     if rank == 2:
@@ -309,7 +309,7 @@ def test_result_tables(paper_data):
     (dict(step=1.5), HansenError, r"`step` must be <= 1, got 1.5"),
     (dict(iterations=0), HansenError, r"`iterations` must be >= 1, got 0"),
     (dict(tol=-1.0), HansenError, r"`tol` must be >= 0, got -1"),
-    (dict(method="indirect"), HansenError, r"`method` must be one of hansen, direct; got 'indirect'"),
+    (dict(method="indirect"), HansenError, r"`method` must be one of hansen, direct, hansen-exact, hansen-paper; got 'indirect'"),
     (dict(gradient="numeric"), HansenError, r"`gradient` must be one of exact, paper; got 'numeric'"),
     (dict(data_filter=TF((1.0,), (1.0, -1.5))), StabilityError,
      r"`L` must be stable \(the data filter of \(5.7\)\)"),

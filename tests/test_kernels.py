@@ -7,9 +7,8 @@ import pytest
 
 from hansen_core import kernels
 from hansen_core.loop import LureLoop, OutputFilter
-from hansen_core.model import NL_CODE, ModelStructure
-
-_NO_OUTPUT = (False, (0.0,), (0.0,), (1.0,), kernels.NL_NONE, 0.0, np.zeros(0))
+from hansen_core.model import ModelStructure
+from hansen_core.nonlinear import NL_BACKLASH, NL_CODE
 
 def _by_sample(sens: np.ndarray, n: int) -> np.ndarray:
     """Sensitivities as (N, n_theta), whichever of the two layouts the loop uses
@@ -23,10 +22,11 @@ def _run_plain(fun, x, a, b, c, d, kind, par, s0, limit=1e12):
     n = x.size
     z, p, y, mode = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, np.int8)
     none = np.zeros((0, 0))
-    coeffs = [tuple(float(v) for v in poly) for poly in (a, b, c, d)]
-    status, s_final = fun(x, *coeffs, kind, par, s0, np.zeros(0), kernels.GRAD_EXACT,
-                          limit, z, p, y, none, none.copy(), none.copy(), mode, *_NO_OUTPUT,
-                          none.copy())
+    a, b, c, d = [tuple(float(v) for v in poly) for poly in (a, b, c, d)]
+    status, s_final = fun(x, kernels.Linear(a, b), kernels.Loop(c, d),
+                          kernels.Nonlinearity(kind, par, s0, np.zeros(0), False), kernels.NO_OUTPUT,
+                          kernels.Signals(z, p, y, mode, np.zeros(0)),
+                          kernels.Sensitivities(none, none.copy(), none.copy(), none.copy()), limit)
     return status, s_final, dict(z=z, p=p, y=y, mode=mode)
 
 
@@ -109,7 +109,7 @@ def test_output_filter_is_the_recursion_of_beta_and_its_sensitivities(rng, phi0)
 def test_divergence_is_reported_at_the_first_bad_sample(fun, bad):
     x = np.full(10, 0.1)
     x[5] = bad
-    status, _, out = _run_plain(fun, x, [0.2], [0.5], [1.0], [1.0], kernels.NL_BACKLASH, 0.1, 0.05,
+    status, _, out = _run_plain(fun, x, [0.2], [0.5], [1.0], [1.0], NL_BACKLASH, 0.1, 0.05,
                                 limit=1e3)
     assert status == 5
     assert np.all(np.isfinite(out["z"][:5]))
@@ -120,7 +120,7 @@ def test_divergence_is_reported_at_the_first_bad_sample(fun, bad):
 def test_open_loop_kernel_is_the_backlash_followed_by_the_linear_part(rng, fun):
     # c = 0, d = 1: z = x, p = backlash(x), y_t = −a y_{t−1} + b p_{t−1}.
     x = 0.1 * rng.standard_normal(200)
-    status, s_final, out = _run_plain(fun, x, [0.2], [0.5], [0.0], [1.0], kernels.NL_BACKLASH,
+    status, s_final, out = _run_plain(fun, x, [0.2], [0.5], [0.0], [1.0], NL_BACKLASH,
                                       0.1, 0.05)
     assert status == kernels.OK
     np.testing.assert_array_equal(out["z"], x)
@@ -202,8 +202,17 @@ def test_lure_loop_reports_divergence_of_an_unstable_loop(rng):
     assert out.diverged_at is not None and 20 < out.diverged_at < 60
 
 
-def test_warm_up_runs():
-    kernels.warm_up()
+def test_warm_up_compiles_what_a_run_of_the_paper_example_uses():
+    # After warm_up, a Hansen and a direct identification of the paper's example add no
+    # new compiled signature of the kernel: warm-up compiled exactly what they run.
+    from hansen_core import identify, simulate, warm_up
+    warm_up()
+    before = set(kernels.lure_loop.signatures)
+    assert len(before) >= 2  # the predictor (with its output recursion) and the open loop
+    data = simulate()
+    for method in ("hansen", "direct"):
+        identify(data, method=method, iterations=2)
+    assert set(kernels.lure_loop.signatures) == before
 
 
 def test_uncompiled_nests_and_restores_the_compiled_kernel():

@@ -1,0 +1,63 @@
+"""Measured closed-loop data: the signals r1, r2, u, y, with no simulator needed to hold them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import _validate
+from .errors import DataError
+
+__all__ = ["DataSet", "as_dataset", "MIN_SAMPLES"]
+
+#: Fewest samples accepted for identification data.
+MIN_SAMPLES = 10
+
+
+@dataclass(frozen=True, eq=False)
+class DataSet:
+    """Measured closed-loop signals, one value per sample.
+
+    Attributes
+    ----------
+    r1, r2 : references entering before and after the controller (Figure 1.1).
+    u : plant input.  y : measured plant output.
+    """
+
+    r1: np.ndarray
+    r2: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+
+    def __post_init__(self) -> None:
+        r1 = _validate.signal("r1", self.r1, min_length=MIN_SAMPLES)
+        for name in ("r1", "r2", "u", "y"):
+            arr = _validate.signal(name, getattr(self, name), length=r1.size)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n(self) -> int:
+        return self.r1.size
+
+    def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
+        """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
+        cols = {"t": np.arange(self.n), "r1": self.r1, "r2": self.r2, "u": self.u, "y": self.y}
+        if alpha is not None:
+            cols["alpha"] = alpha
+        if beta is not None:
+            cols["beta"] = beta
+        return pd.DataFrame(cols)
+
+
+def as_dataset(data: Any) -> DataSet:
+    """Accept a :class:`DataSet` or a mapping/DataFrame with columns r1, r2, u, y."""
+    if isinstance(data, DataSet):
+        return data
+    try:
+        return DataSet(*(np.asarray(data[k]) for k in ("r1", "r2", "u", "y")))
+    except KeyError as exc:
+        raise DataError(f"data must have columns r1, r2, u, y; missing {exc}") from None
