@@ -81,11 +81,10 @@ NO_OUTPUT = OutputRecursion(False, (0.0,), (0.0,), (1.0,), 0, 0.0)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def model_sample(t, x, lin, loop, sig):  # pragma: no cover - compiled; py_func is tested
+def model_sample(t, x, lin, loop, y, z, p):  # pragma: no cover - compiled; py_func is tested
     """``(y_t, z_t)``: the linear part (6.10), which uses p up to t−1 (strictly proper),
     then the loop ``d z = x − c y`` (5.4). Sums over past samples stop at t = 0 (at rest)."""
     a, b, c, d = lin.a, lin.b, loop.c, loop.d
-    y, z, p = sig.y, sig.z, sig.p
     acc = 0.0
     for k in range(1, len(a) + 1):
         if k <= t:
@@ -98,11 +97,11 @@ def model_sample(t, x, lin, loop, sig):  # pragma: no cover - compiled; py_func 
     for k in range(1, len(d)):
         if k <= t:
             acc -= c[k] * y[t - k] + d[k] * z[t - k]
-    return yt, acc / d[0]
+    return yt, acc * (1.0 / d[0])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def output_sample(t, out, yt, zt, sig):  # pragma: no cover - compiled; py_func is tested
+def output_sample(t, out, yt, zt, y, z, beta):  # pragma: no cover - compiled; py_func is tested
     """``(β_t, φ0'(z_t))``: the output recursion ``ff β = fy y − fz φ0(z)``, i.e. (5.3)
     ``β(θ) = D_l P(θ) z − N_l z``, and the slope of φ0 at this sample (for (5.5))."""
     fy, fz, ff = out.fy, out.fz, out.ff
@@ -110,56 +109,64 @@ def output_sample(t, out, yt, zt, sig):  # pragma: no cover - compiled; py_func 
     acc = fy[0] * yt - fz[0] * v0
     for k in range(1, len(ff)):
         if k <= t:
-            v, _, _ = step(out.kind, out.par, 0.0, sig.z[t - k])
-            acc += fy[k] * sig.y[t - k] - fz[k] * v - ff[k] * sig.beta[t - k]
-    return acc / ff[0], slope(out.kind, m0)
+            v, _, _ = step(out.kind, out.par, 0.0, z[t - k])
+            acc += fy[k] * y[t - k] - fz[k] * v - ff[k] * beta[t - k]
+    return acc * (1.0 / ff[0]), slope(out.kind, m0)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def sensitivity_sample(t, j, lin, loop, nl, mt, dsj, sig, sens):  # pragma: no cover - compiled
-    """``(∂y_t, ∂z_t, ∂p_t, ∂s_t)`` for parameter j: the sensitivity equations (5.5)-(5.6).
+def sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp):  # pragma: no cover
+    """Sample t of the sensitivity equations (5.5)-(5.6), for every parameter j of θ:
 
     * ``∂y_t = −Σ a_k ∂y_{t−k} + Σ b_k ∂p_{t−k} − y_{t−k}[j = a_k] + p_{t−k}[j = b_k]``
     * ``d_0 ∂z_t = −Σ_{k≥0} c_k ∂y_{t−k} − Σ_{k≥1} d_k ∂z_{t−k}``  (5.6)
-    * ``∂p_t`` from :func:`hansen_core.nonlinear.derivative` (exact or (6.11)).
+    * ``∂p_t`` and the edge's ``∂s_t`` (in ``ds``) from
+      :func:`hansen_core.nonlinear.derivative` (exact, or the paper's (6.11)).
+
+    One call per sample, the parameters looped inside: arrays handed to an inlined function
+    are reference-counted per call, which once per parameter cost a factor of four.
     """
     a, b, c, d = lin.a, lin.b, loop.c, loop.d
     na, jn = len(a), len(a) + len(b)  # jn: index of the nonlinearity parameter in θ
-    dy, dz, dp = sens.dy, sens.dz, sens.dp
-    acc = 0.0
-    for k in range(1, na + 1):
-        if k <= t:
-            acc -= a[k - 1] * dy[j, t - k]
-    for k in range(1, len(b) + 1):
-        if k <= t:
-            acc += b[k - 1] * dp[j, t - k]
-    if j < na:  # the explicit term of a_(j+1): -y_(t-j-1)
-        if j < t:
-            acc -= sig.y[t - j - 1]
-    elif j < jn:  # of b_(j-na+1): +p_(t-j+na-1)
-        if j - na < t:
-            acc += sig.p[t - j + na - 1]
-    dyt = acc
-    acc = -c[0] * dyt  # (5.6)
-    for k in range(1, len(d)):
-        if k <= t:
-            acc -= c[k] * dy[j, t - k] + d[k] * dz[j, t - k]
-    dzt = acc / d[0]
-    dpt, dsj = derivative(nl.kind, mt, dzt, dsj, 1.0 if j == jn else 0.0, nl.paper)
-    return dyt, dzt, dpt, dsj
+    for j in range(dy.shape[0]):
+        acc = 0.0
+        for k in range(1, na + 1):
+            if k <= t:
+                acc -= a[k - 1] * dy[j, t - k]
+        for k in range(1, len(b) + 1):
+            if k <= t:
+                acc += b[k - 1] * dp[j, t - k]
+        if j < na:  # the explicit term of a_(j+1): -y_(t-j-1)
+            if j < t:
+                acc -= y[t - j - 1]
+        elif j < jn:  # of b_(j-na+1): +p_(t-j+na-1)
+            if j - na < t:
+                acc += p[t - j + na - 1]
+        dyt = acc
+        acc = -c[0] * dyt  # (5.6)
+        for k in range(1, len(d)):
+            if k <= t:
+                acc -= c[k] * dy[j, t - k] + d[k] * dz[j, t - k]
+        dzt = acc * (1.0 / d[0])
+        dpt, dsj = derivative(kind, mt, dzt, ds[j], 1.0 if j == jn else 0.0, paper)
+        ds[j] = dsj
+        dy[j, t] = dyt
+        dz[j, t] = dzt
+        dp[j, t] = dpt
 
 
 @njit(cache=True, nogil=True, inline="always")
-def output_sensitivity(t, j, out, dyt, dzt, sl0, sig, sens):  # pragma: no cover - compiled
-    """``ψ_t`` for parameter j: ``ψ = D_l ∂y − N_l ∂z`` (5.5), with ``ΔN_l = N_l φ0'(z)``."""
+def output_sensitivity(t, out, sl0, z, dy, dz, dbeta):  # pragma: no cover - compiled
+    """Sample t of ψ = D_l ∂y − N_l ∂z (5.5), with ``ΔN_l = N_l φ0'(z)``, every parameter."""
     fy, fz, ff = out.fy, out.fz, out.ff
-    dy, dz, dbeta = sens.dy, sens.dz, sens.dbeta
-    acc = fy[0] * dyt - fz[0] * sl0 * dzt
-    for k in range(1, len(ff)):
-        if k <= t:
-            _, _, m = step(out.kind, out.par, 0.0, sig.z[t - k])
-            acc += fy[k] * dy[j, t - k] - fz[k] * slope(out.kind, m) * dz[j, t - k] - ff[k] * dbeta[j, t - k]
-    return acc / ff[0]
+    for j in range(dy.shape[0]):
+        acc = fy[0] * dy[j, t] - fz[0] * sl0 * dz[j, t]
+        for k in range(1, len(ff)):
+            if k <= t:
+                _, _, m = step(out.kind, out.par, 0.0, z[t - k])
+                acc += (fy[k] * dy[j, t - k] - fz[k] * slope(out.kind, m) * dz[j, t - k]
+                        - ff[k] * dbeta[j, t - k])
+        dbeta[j, t] = acc * (1.0 / ff[0])
 
 
 @njit(cache=True, nogil=True)
@@ -195,32 +202,31 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
     with sensitivities (benchmarks/README.md). Each new combination of orders compiles
     once, in one to two seconds, and is cached on disk.
     """
-    nth = sens.dz.shape[0]
+    # The arrays are unpacked once here and passed on plainly: taken from a tuple inside
+    # the loop, each access would cost a reference count (measured: 14x slower).
+    z, p, y, mode, beta = sig
+    dz, dp, dy, dbeta = sens
+    kind, par, paper = nl.kind, nl.par, nl.paper
+    nth = dz.shape[0]
     s = nl.s0
-    ds = np.empty(nth)
-    for j in range(nth):
-        ds[j] = nl.ds0[j]
+    ds = nl.ds0[:nth].copy()
     for t in range(x.shape[0]):
-        yt, zt = model_sample(t, x, lin, loop, sig)  # (5.4)
-        sig.y[t] = yt
-        sig.z[t] = zt
+        yt, zt = model_sample(t, x, lin, loop, y, z, p)  # (5.4)
+        y[t] = yt
+        z[t] = zt
         if not (abs(zt) <= limit):
             return t, s
-        pt, s, mt = step(nl.kind, nl.par, s, zt)  # φ, e.g. (6.2)-(6.3)
-        sig.p[t] = pt
-        sig.mode[t] = mt
+        pt, s, mt = step(kind, par, s, zt)  # φ, e.g. (6.2)-(6.3)
+        p[t] = pt
+        mode[t] = mt
         sl0 = 1.0
         if out.active:
-            bt, sl0 = output_sample(t, out, yt, zt, sig)  # (5.3)
-            sig.beta[t] = bt
-        for j in range(nth):  # one parameter at a time, this sample's values in registers
-            dyt, dzt, dpt, dsj = sensitivity_sample(t, j, lin, loop, nl, mt, ds[j], sig, sens)
-            ds[j] = dsj
-            sens.dy[j, t] = dyt
-            sens.dz[j, t] = dzt
-            sens.dp[j, t] = dpt
+            bt, sl0 = output_sample(t, out, yt, zt, y, z, beta)  # (5.3)
+            beta[t] = bt
+        if nth:
+            sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp)  # (5.5)-(5.6)
             if out.active:
-                sens.dbeta[j, t] = output_sensitivity(t, j, out, dyt, dzt, sl0, sig, sens)  # (5.5)
+                output_sensitivity(t, out, sl0, z, dy, dz, dbeta)  # ψ (5.5)
     return OK, s
 
 

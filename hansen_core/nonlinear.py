@@ -53,27 +53,27 @@ def step(kind, par, s, q):  # pragma: no cover - compiled; its py_func is tested
     ``s`` is the backlash edge ``s_{t-1}`` (ignored, and returned unchanged, by the
     memoryless kinds). ``kind`` is one of the ``NL_*`` codes, ``par`` the width or level.
     """
-    if kind == NL_BACKLASH:  # (6.2)-(6.3); p = s − w/2 in every branch, so stuck repeats exactly
+    # One exit, no early returns: in the sample loop this compiles to selects (measured).
+    m = 0
+    p = q
+    if kind == NL_NONE:  # first: the nominal φ0 of a linear P0, run several times per sample
+        m = 1
+    elif kind == NL_BACKLASH:  # (6.2)-(6.3); p = s − w/2 in every branch, so stuck repeats exactly
         if q > s:
-            return q - 0.5 * par, q, 1
-        if q < s - par:
+            s = q
+            m = 1
+        elif q < s - par:
             s = q + par
-            return s - 0.5 * par, s, -1
-        return s - 0.5 * par, s, 0
-    if kind == NL_DEADZONE:
+            m = -1
+        p = s - 0.5 * par
+    elif kind == NL_DEADZONE:
         half = 0.5 * par
-        if q > half:
-            return q - half, s, 1
-        if q < -half:
-            return q + half, s, -1
-        return 0.0, s, 0
-    if kind == NL_SATURATION:
-        if q > par:
-            return par, s, 1
-        if q < -par:
-            return -par, s, -1
-        return q, s, 0
-    return q, s, 1
+        m = 1 if q > half else (-1 if q < -half else 0)
+        p = q - half if m == 1 else (q + half if m == -1 else 0.0)
+    elif kind == NL_SATURATION:
+        m = 1 if q > par else (-1 if q < -par else 0)
+        p = par if m == 1 else (-par if m == -1 else q)
+    return p, s, m
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -83,11 +83,11 @@ def slope(kind, mode):  # pragma: no cover - compiled; its py_func is tested
     1 where the output follows the input (backlash and dead-zone moving, saturation inside),
     0 where it does not (stuck, in the dead band, saturated).
     """
+    if kind == NL_NONE:
+        return 1.0
     if kind == NL_SATURATION:
         return 1.0 if mode == 0 else 0.0
-    if kind == NL_BACKLASH or kind == NL_DEADZONE:
-        return 0.0 if mode == 0 else 1.0
-    return 1.0
+    return 0.0 if mode == 0 else 1.0  # backlash, dead-zone
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -101,23 +101,20 @@ def derivative(kind, mode, dq, ds, e, paper):  # pragma: no cover - compiled; it
     which for ``e = 1`` gives its −0.5 / 0.5 / 0. Dead-zone: ``∂p = ∂q ∓ e/2`` outside, 0
     inside; saturation: ``∂p = ∂q`` inside, ``±e`` outside.
     """
+    # Written as selects, not jumps: this runs once per parameter and sample in the loop,
+    # where branches that return early cost a factor of four (measured).
+    moving = 0.0 if mode == 0 else 1.0
     if kind == NL_BACKLASH:
-        if mode == 1:
-            ds = dq
-        elif mode == -1:
-            ds = dq + e
-        if paper and mode == 0:
-            return 0.0, ds
-        return ds - 0.5 * e, ds
-    if kind == NL_DEADZONE:
-        if mode == 0:
-            return 0.0, ds
-        return dq - 0.5 * mode * e, ds
-    if kind == NL_SATURATION:
-        if mode == 0:
-            return dq, ds
-        return mode * e, ds
-    return dq, ds
+        ds = dq if mode == 1 else ds
+        ds = dq + e if mode == -1 else ds
+        dp = 0.0 if (paper and mode == 0) else ds - 0.5 * e
+    elif kind == NL_DEADZONE:
+        dp = moving * (dq - 0.5 * mode * e)
+    elif kind == NL_SATURATION:
+        dp = dq if mode == 0 else mode * e
+    else:
+        dp = dq
+    return dp, ds
 
 
 @njit(cache=True, nogil=True)

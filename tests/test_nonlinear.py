@@ -162,3 +162,90 @@ def test_saturation_closed_form():
 def test_memoryless_refuse_bad_parameter(fun, par, match):
     with pytest.raises(HansenError, match=match):
         fun([0.0, 1.0], par)
+
+
+# --- one definition, every path: the values, modes and slopes of each nonlinearity agree
+# at and around every breakpoint between the sample loop (model input and nominal φ0 of
+# the output recursion), its sensitivities and the numpy functions.
+
+def _breakpoints(kind: str, par: float) -> np.ndarray:
+    """Inputs exactly on, just inside and just outside every breakpoint, plus far points."""
+    if kind == "saturation":
+        corners = [par, -par]
+    else:  # dead-zone (for the backlash the edges move; see the backlash test below)
+        corners = [0.5 * par, -0.5 * par]
+    eps = 1e-12
+    pts = [0.0, 3 * par, -3 * par]
+    for c in corners:
+        pts += [c, np.nextafter(c, np.inf), np.nextafter(c, -np.inf), c + eps, c - eps]
+    return np.array(pts)
+
+
+@pytest.mark.parametrize("kind, par", [("deadzone", 0.2), ("saturation", 0.15)],
+                         ids=["deadzone", "saturation"])
+def test_static_nonlinearity_agrees_on_every_path_at_its_breakpoints(kind, par):
+    from hansen_core.loop import LureLoop, OutputFilter
+    from hansen_core.model import ModelStructure
+    from hansen_core.nonlinear import NL_CODE, static_nonlinearity
+
+    q = _breakpoints(kind, par)
+    # A loop whose model output is identically zero (b = 0): then z = x exactly, so the
+    # loop sees the breakpoints exactly, while ∂z/∂b = −p_{t−1} ≠ 0 carries a slope.
+    x = np.repeat(q, 2)  # each point twice: z_{t-1} = z_t makes ∂z_t/∂b = −p_{t-1} = −φ(q)
+    loop = LureLoop(x, np.array([1.0]), np.array([1.0]), ModelStructure(1, 1, kind), "exact",
+                    OutputFilter(np.array([0.0]), np.array([1.0]), np.array([1.0]), NL_CODE[kind], par))
+    out = loop(np.array([0.3, 0.0, par]), jacobian=True)
+    np.testing.assert_array_equal(out.z, x)
+    value, slope = static_nonlinearity(kind, par, x)
+    numpy_value = deadzone(x, par) if kind == "deadzone" else saturation(x, par)
+    # values: the loop's model nonlinearity, the output recursion's φ0 (β = −φ0(z)), numpy
+    np.testing.assert_array_equal(out.p, numpy_value)
+    np.testing.assert_array_equal(-out.beta, numpy_value)
+    np.testing.assert_array_equal(value, numpy_value)
+    # slopes: ∂p/∂b = φ'(z) ∂z/∂b in the loop's sensitivities, and ψ = −φ0'(z) ∂z in the
+    # output recursion, against the numpy slope
+    jb = 1
+    dz = out.dz[jb]
+    moving = np.abs(dz) > 0
+    assert moving.sum() >= q.size  # the check is not vacuous
+    np.testing.assert_array_equal(out.dp[jb][moving] / dz[moving], slope[moving])
+    np.testing.assert_array_equal(-out.dbeta[jb][moving] / dz[moving], slope[moving])
+    # and at each breakpoint the slope is the one-sided derivative from the side the
+    # breakpoint belongs to (towards zero: the band of a dead-zone, the linear part of a
+    # saturation)
+    h = 1e-7
+    corners = np.array([0.5 * par, -0.5 * par] if kind == "deadzone" else [par, -par])
+    for qi, si in zip(x, slope):
+        if qi not in corners:
+            continue
+        inside_side = qi - np.sign(qi) * h
+        fd = (static_nonlinearity(kind, par, [qi])[0][0]
+              - static_nonlinearity(kind, par, [inside_side])[0][0]) / (qi - inside_side)
+        assert fd == pytest.approx(si, abs=1e-6), (qi, si, fd)
+
+
+def test_saturation_slope_at_its_level_is_that_of_the_linear_part():
+    # The drift issue 11 found: at |q| = c the loop said slope 1, the static path 0.
+    from hansen_core.nonlinear import static_nonlinearity
+    _, slope = static_nonlinearity("saturation", 0.5, [0.5, -0.5])
+    np.testing.assert_array_equal(slope, [1.0, 1.0])
+
+
+def test_backlash_agrees_between_the_loop_and_numpy_on_its_moving_edges():
+    # Inputs that land exactly on the edges s and s − w (stuck by definition), and just
+    # beyond them (moving): the open sample loop and backlash() give the same p and mode.
+    from hansen_core.loop import LureLoop
+    from hansen_core.model import ModelStructure
+    w = 0.25
+    q = [0.0, 0.125, 0.3, 0.3, 0.05, np.nextafter(0.05, -1), 0.05, -0.2, 0.05,
+         np.nextafter(0.05, 1), -0.4]
+    ref = backlash(q, w)
+    loop = LureLoop(np.array(q), np.zeros(1), np.ones(1), ModelStructure(1, 1, "backlash"), "exact")
+    out = loop(np.array([0.0, 1.0, w]), jacobian=True)
+    np.testing.assert_array_equal(out.p, ref.p)
+    np.testing.assert_array_equal(out.mode, ref.mode)
+    assert set(ref.mode.tolist()) == {-1, 0, 1}
+    assert ref.mode[3] == 0 and ref.mode[4] == 0  # q = s and q = s − w exactly: stuck
+    # ∂p/∂w while stuck is the edge's derivative − 1/2, the same whichever edge it touched
+    np.testing.assert_array_equal(out.dp[2], np.where(ref.mode == -1, 0.5, np.where(
+        ref.mode == 1, -0.5, out.dp[2])))
