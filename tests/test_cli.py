@@ -275,11 +275,72 @@ def test_identify_options_reach_gauss_newton(capsys):
     assert len(obj["history"]) == 2 and obj["history"][0]["a"] == 0.15
 
 
-def test_identify_text_report(capsys):
-    code, out, err = _run(["identify"], capsys)
+_STATUS_LINE = re.compile(
+    r"(?P<message>.+) after (?P<n_iter>\d+) iteration\(s\), (?P<nfev>\d+) predictor runs")
+_COST_LINE = re.compile(r"V_N = (?P<cost>\S+) +\(Bezout residual of the factors (?P<residual>\S+)\)")
+
+
+def _parse_report(text):
+    """The text report -> (status line match, V_N line match, {param: row}); each row maps
+    the table's header (param, estimate, std.err, true, error) to the printed numbers."""
+    lines = text.splitlines()
+    status, cost = _STATUS_LINE.fullmatch(lines[0]), _COST_LINE.fullmatch(lines[1])
+    assert status and cost and lines[2] == "", lines[:3]
+    header = lines[3].split()
+    assert header == ["param", "estimate", "std.err", "true", "error"], header
+    table = {}
+    for line in lines[4:]:
+        name, *numbers = line.split()
+        table[name] = dict(zip(header[1:], map(float, numbers), strict=True))
+    return status, cost, table
+
+
+REPORT_CASES = {
+    "noise-free": [],
+    "noisy": ["--sigma2", "5e-6", "--seed", "3"],
+    "iteration-limit": ["--iterations", "1"],
+}
+
+
+@pytest.mark.parametrize("argv", REPORT_CASES.values(), ids=REPORT_CASES.keys())
+def test_identify_text_report(capsys, argv):
+    # The report of a run is checked against the same run's JSON (full precision) at the
+    # printed precision, and against the truth of the simulated plant.
+    code, out, err = _run(["identify", *argv], capsys)
     assert code == 0 and err == ""
-    assert out.startswith("converged") and "V_N" in out
-    assert all(name in out for name in ("a", "b", "w"))
+    obj = _identify_json(capsys, *argv)
+    status, cost, table = _parse_report(out)
+    assert status["message"] == obj["message"]
+    assert (int(status["n_iter"]), int(status["nfev"])) == (obj["n_iter"], obj["nfev"])
+    assert status["message"].startswith("converged: ") is obj["converged"]
+    assert float(cost["cost"]) == pytest.approx(obj["cost"], rel=5e-6)        # %.6g
+    # Bezout residual of the paper's factors (6.7): N_l U_l + D_l V_l =
+    # (0.6 + z + 0.1)/(z + 0.7) = 1 exactly, so only rounding is left.
+    assert 0.0 <= float(cost["residual"]) < 1e-12
+    assert float(cost["residual"]) == pytest.approx(obj["bezout_residual"], rel=0.05)  # %.2g
+    assert list(table) == list(TRUTH)
+    for name, row in table.items():
+        estimate = obj["theta"][name]
+        assert row["estimate"] == pytest.approx(estimate, abs=5e-9)          # 8 decimals
+        assert row["std.err"] == pytest.approx(obj["std_errors"][name], rel=0.05, abs=1e-300)
+        assert row["true"] == TRUTH[name]                                    # %.6g of 0.2, 0.5, 0.1
+        # error = estimate − true, printed %.3e (4 significant digits)
+        assert row["error"] == pytest.approx(estimate - TRUTH[name], rel=5e-4, abs=1e-300)
+    errors = np.array([row["error"] for row in table.values()])
+    if not argv:
+        # noise free: the minimum is the truth (β = β(θ0) exactly) and V_N is rounding
+        assert status["message"].startswith("converged: ")
+        assert float(cost["cost"]) < 1e-20
+        for name, row in table.items():
+            assert row["estimate"] == pytest.approx(TRUTH[name], abs=1e-6)
+        assert np.all(np.abs(errors) < 1e-6)
+    elif "--sigma2" in argv:
+        # σ² = 5e-6: V_N is the noise floor, far above rounding, and the errors show
+        assert float(cost["cost"]) > 1e-7 and np.all(np.abs(errors) > 1e-5)
+    else:
+        # one Gauss–Newton step from θ0 = (0.1, 0.4, 0) is not yet at the truth
+        assert status["message"].startswith("stopped: ") and int(status["n_iter"]) == 1
+        assert np.all(np.abs(errors) > 1e-3)
 
 
 def test_help_cites_the_equations(capsys):

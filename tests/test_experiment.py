@@ -87,16 +87,52 @@ def test_reference_low_pass_keeps_the_standard_deviation(rho):
     assert np.corrcoef(r[1:], r[:-1])[0, 1] == pytest.approx(rho, abs=0.03)
 
 
-def test_snr_db_definition_and_paper_level():
-    # σ² = 5e-6 with H = 1: the paper reports "the SNR was approximately 24dB" (section 6).
-    d = simulate(ExperimentSettings(sigma2=5e-6))
-    assert d.snr_db == pytest.approx(10 * np.log10(np.mean((d.y - d.v) ** 2) / 5e-6), rel=1e-12)
-    assert 23.0 < d.snr_db < 26.0
-    # coloured noise: var(v) = σ² Σ h_k² = σ² · 4/3 for H = 1/(1 − 0.5 z⁻¹)
-    dc = simulate(ExperimentSettings(sigma2=5e-6, noise=H_AR1))
-    assert dc.snr_db == pytest.approx(10 * np.log10(np.mean((dc.y - dc.v) ** 2) / (5e-6 * 4 / 3)),
-                                      rel=1e-9)
+#: C = 0: u = r2 whatever y is, so the noise never reaches the plant input (open loop).
+C_OPEN = TF((0.0,), (1.0,), "C")
+SNR_RHO = (0.0, 0.5, 0.9)
+
+
+@pytest.mark.parametrize("rho", SNR_RHO, ids=[f"rho={r:g}" for r in SNR_RHO])
+def test_snr_db_in_open_loop_is_the_closed_form(rho):
+    # Open loop (C = 0), the plant output y − v is the noise-free run's y for the same seed.
+    # H = 1/(1 − ρ z⁻¹): v_t = ρ v_{t−1} + e_t, whose stationary variance solves
+    # var v = ρ² var v + σ², i.e. σ²/(1 − ρ²) (1, 4/3, 1/0.19). Hence
+    # SNR = 10 log10(mean(y_clean²) (1 − ρ²) / σ²), and since the noise is σ times one
+    # standard-normal sequence, each factor 10 in σ² lowers the SNR by exactly 10 dB.
+    base = ExperimentSettings(controller=C_OPEN, noise=TF((1.0, 0.0), (1.0, -rho), "H"), seed=4)
+    power = np.mean(simulate(base).y ** 2)
+    sigma2 = np.array([5e-8, 5e-7, 5e-6, 5e-5, 5e-4])
+    snr = np.array([simulate(dataclasses.replace(base, sigma2=s)).snr_db for s in sigma2])
+    np.testing.assert_allclose(snr, 10 * np.log10(power * (1 - rho ** 2) / sigma2), rtol=1e-10)
+    np.testing.assert_allclose(np.diff(snr), -10.0, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2], ids=["seed0", "seed1", "seed2"])
+def test_snr_db_at_the_papers_noise_level(seed):
+    # Section 6: σ² = 5e-6 with "a typical output level 0.04" is "approximately 24dB":
+    # 10 log10(0.04² / 5e-6) = 25.05 dB, and the level test above allows rms(y) in
+    # (0.035, 0.045), i.e. 23.9–26.1 dB.
+    d = simulate(ExperimentSettings(sigma2=5e-6, seed=seed))
+    assert 10 * np.log10(0.035 ** 2 / 5e-6) < d.snr_db < 10 * np.log10(0.045 ** 2 / 5e-6)
+    # Under C = 1 the noise is fed back (u = r − y) and perturbs the plant output. Linearized
+    # (backlash gain 1), y − v = T(r − v) with T = P/(1 + P) = 0.5/(z + 0.7), ‖T‖² = 0.25/0.51:
+    # the power grows by ‖T‖²σ²/P_y ≈ 0.49 · 5e-6 / 0.04² ≈ 0.15 % (0.007 dB), and the cross
+    # term 2 mean(Tr · Tv) has a standard deviation ≈ 2 sqrt(‖T‖²σ² / (P_y N)) ≈ 0.18 %
+    # (0.008 dB). So the SNR is that of the noise-free output, 10 log10(mean(y_clean²)/σ²),
+    # within 0.1 dB (over ten standard deviations, room for the backlash's nonlinearity).
+    clean = simulate(ExperimentSettings(seed=seed)).y
+    assert d.snr_db == pytest.approx(10 * np.log10(np.mean(clean ** 2) / 5e-6), abs=0.1)
+
+
+def test_snr_db_without_noise_or_without_plant_output():
+    # σ² = 0: no noise power, the SNR is +inf.
     assert simulate().snr_db == float("inf")
+    # w = 0.3 against a reference of std 0.011 over 10 samples: the centred backlash never
+    # leaves its dead band (|u| < 0.15), so p ≡ 0, the plant output is zero and SNR = −inf.
+    d = simulate(ExperimentSettings(plant=Plant.first_order(0.0, 0.5, 0.3), sigma2=1e-3, n=10,
+                                    r_std=0.011))
+    assert np.all(d.p == 0.0) and np.all(d.y == d.v)
+    assert d.snr_db == float("-inf")
 
 
 def test_frames_have_the_documented_columns(paper_data):

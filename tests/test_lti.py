@@ -67,17 +67,84 @@ def test_dc_gain(tf, expected):
     assert tf.dc_gain() == pytest.approx(expected, rel=1e-14)
 
 
-@pytest.mark.parametrize("den, stable", [
-    ((1.0, 0.2), True),
-    ((1.0, -0.999), True),
-    ((1.0, -1.0), False),             # a pole on the unit circle is not stable
-    ((1.0, -1.2, 0.5), True),         # |p| = sqrt(0.5)
-    ((1.0, 0.0, 1.0), False),         # poles at ±j
-], ids=["0.2", "0.999", "on-circle", "complex-inside", "complex-on-circle"])
-def test_stability_and_spectral_radius(den, stable):
+def _poly(roots) -> tuple[float, ...]:
+    """Descending coefficients of ∏ (z − p) over ``roots``, multiplied out one factor at a
+    time (c ← z·c − p·c); real because complex roots come in conjugate pairs."""
+    c = np.array([1.0 + 0j])
+    for p in roots:
+        c = np.append(c, 0.0) - p * np.append(0.0, c)
+    assert np.allclose(c.imag, 0.0, atol=1e-15)
+    return tuple(float(x) for x in c.real)
+
+
+def _schur_cohn_stable(den) -> bool:
+    """The Schur–Cohn (Levinson step-down) test, which finds no roots: with ``a`` scaled to
+    a_0 = 1, the reflection coefficient k = a_n must satisfy |k| < 1, and the next
+    polynomial is ``(a − k·reversed(a)) / (1 − k²)`` without its last (zero) coefficient.
+    All roots lie strictly inside the unit circle iff every step passes."""
+    a = np.asarray(den, float) / den[0]
+    while a.size > 1:
+        k = a[-1]
+        if abs(k) >= 1.0:
+            return False
+        a = ((a - k * a[::-1]) / (1.0 - k * k))[:-1]
+    return True
+
+
+def _radius_by_bisection(den) -> float:
+    """The spectral radius without roots: ``q_k = den_k / c^k`` has the poles of ``den``
+    divided by c, so the radius is the least c for which q passes the Schur–Cohn test;
+    bisection from Cauchy's bound 1 + max|den_k / den_0|, down to adjacent floats."""
+    den = np.asarray(den, float)
+    powers = np.arange(den.size)
+    lo, hi = 0.0, 1.0 + float(np.max(np.abs(den[1:] / den[0])))
+    while lo < (mid := 0.5 * (lo + hi)) < hi:
+        lo, hi = (lo, mid) if _schur_cohn_stable(den / mid ** powers) else (mid, hi)
+    return hi
+
+
+#: den = scale · ∏(z − p): the poles are known by construction, so the spectral radius is
+#: max |p| and stability is max |p| < 1 (with a margin far from the 1e-9 of STABILITY_RADIUS).
+POLE_CASES = {
+    "real-inside": ([-0.2], 1.0),
+    "real-0.999": ([0.999], 1.0),
+    "real-on-circle": ([1.0], 1.0),
+    "real-just-outside": ([-1.001], 1.0),
+    "complex-inside": ([0.8 * np.exp(2.0j), 0.8 * np.exp(-2.0j)], 1.0),
+    "complex-on-circle": ([1j, -1j], 1.0),
+    "complex-just-outside": ([1.002 * np.exp(0.3j), 1.002 * np.exp(-0.3j)], 1.0),
+    "third-order-inside": ([0.5, 0.9 * np.exp(2.5j), 0.9 * np.exp(-2.5j)], 1.0),
+    "fourth-order-one-outside": ([-0.3, 0.4 * np.exp(1j), 0.4 * np.exp(-1j), 1.05], 1.0),
+    "double-root": ([0.95, 0.95], 1.0),
+    "non-monic": ([0.5, -0.6], 3.0),
+}
+
+
+@pytest.mark.parametrize("roots, scale", POLE_CASES.values(), ids=POLE_CASES.keys())
+def test_stability_and_spectral_radius_of_poles_known_by_construction(roots, scale):
+    den = tuple(scale * c for c in _poly(roots))
+    radius = float(max(abs(p) for p in roots))
     tf = TransferFunction((1.0,), den)
-    assert tf.is_stable is stable
-    assert tf.spectral_radius() == pytest.approx(np.max(np.abs(np.roots(den))), rel=1e-12)
+    # A double root moves by ~sqrt(eps) under rounding of the coefficients (a root of
+    # multiplicity m is perturbed by eps^(1/m)); simple roots by ~eps.
+    rtol = 1e-7 if len(set(roots)) < len(roots) else 1e-12
+    assert tf.spectral_radius() == pytest.approx(radius, rel=rtol)
+    assert tf.is_stable is (radius < 1.0)
+    assert _schur_cohn_stable(den) is (radius < 1.0)     # the construction and the test agree
+
+
+def test_stability_and_spectral_radius_agree_with_the_schur_cohn_test(rng):
+    # Random denominators of orders 1–5 with coefficients in ±1.5 (about half of them
+    # unstable): is_stable is the root-free Schur–Cohn verdict, and the spectral radius is
+    # the bisection radius of the same test (well-conditioned simple roots: rtol 1e-9).
+    verdicts = []
+    for _ in range(200):
+        den = (1.0, *rng.uniform(-1.5, 1.5, rng.integers(1, 6)))
+        tf = TransferFunction((1.0,), den)
+        verdicts.append(_schur_cohn_stable(den))
+        assert tf.is_stable is verdicts[-1], den
+        assert tf.spectral_radius() == pytest.approx(_radius_by_bisection(den), rel=1e-9), den
+    assert 0.2 < np.mean(verdicts) < 0.8                 # both verdicts were exercised
 
 
 def test_require_stable_names_the_worst_pole():

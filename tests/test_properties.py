@@ -1028,13 +1028,39 @@ def _snr_reference(d) -> float:
                               n=10, r_std=1.0))
 @example(s=ExperimentSettings(plant=Plant.first_order(0.0, 0.5, 0.3), sigma2=1e-3, n=10,
                               r_std=0.011))
+@example(s=ExperimentSettings(plant=Plant.first_order(0.0, 0.5, 0.0), sigma2=1e12, n=10, r_std=1e6,
+                              controller=0.0))
 @given(s=valid_settings())
 def test_snr_db_is_computed_without_overflow(s):
+    """The SNR is a ratio of powers, so it is unchanged when every amplitude is scaled by one
+    factor k: r_std → k r_std, w → k w, σ² → k² σ² give y → k y and v → k v (the loop and
+    the backlash are positively homogeneous). With k a power of two every operation of the
+    simulation scales exactly, so the scaled run is bit for bit k times this one; it is moved
+    towards moderate σ² (k = 2^19 below σ² = 1, 2^-19 above), where a plain
+    10 log10(P/σ²) cannot overflow. At σ² = 2.2e-311 (subnormal) P/σ² itself overflows
+    (about 1e310), so a quotient formula would give inf here and a finite value there."""
+    from dataclasses import replace
+
     d = simulate(s)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         snr = d.snr_db
-    assert snr == pytest.approx(_snr_reference(d), rel=1e-12)
+    if s.sigma2 == 0.0:
+        assert snr == math.inf                           # no noise power
+        return
+    if not np.any(d.y - d.v):
+        assert snr == -math.inf                          # the backlash never moved: no signal power
+        return
+    assert math.isfinite(snr)
+    k = 2.0 ** 19 if s.sigma2 < 1.0 else 2.0 ** -19
+    a, b, w = s.plant.theta
+    scaled = simulate(replace(s, plant=Plant.first_order(a, b, k * w), r_std=k * s.r_std,
+                              sigma2=k * k * s.sigma2))
+    np.testing.assert_array_equal(scaled.y, k * d.y)     # the premise: exact homogeneity
+    np.testing.assert_array_equal(scaled.v, k * d.v)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        assert snr == pytest.approx(scaled.snr_db, rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("r_std", [1e160, 1e-170], ids=["huge", "tiny"])

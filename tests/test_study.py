@@ -1,11 +1,12 @@
 """Tests of hansen_core.study: the Monte Carlo engine of issue 5 and the ``study`` CLI.
 
-What issue 5 asks to be shown: at σ² = 0 every run converges to the truth; the RMSE
-grows with σ²; under feedback with coloured noise the direct method is biased and the
-Hansen scheme is not (by a stated margin); serial, process-pool and Dask runs give
-identical rows. Every study here runs through an explicit executor (never the default
-process pool) with a fixed root seed, so each assertion is a deterministic check of
-numbers that were measured before the margins were chosen (values in the comments).
+What issue 5 asks to be shown: at σ² = 0 every run converges to the truth; the accuracy
+follows the noise level; under feedback with coloured noise the direct method is biased
+and the Hansen scheme is not; serial, process-pool and Dask runs give identical rows.
+Every study here runs through an explicit executor (never the default process pool) with
+a fixed root seed. The accuracy tests are statistical tests whose limits come from the
+sampling distributions of K independent realizations (Student t for a mean, F for a ratio
+of variances) at a stated false-alarm probability, not from measured output.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from hansen_core.errors import HansenError, StabilityError
 from hansen_core.experiment import ExperimentSettings, simulate
@@ -37,8 +39,15 @@ TRUTH = {"a": 0.2, "b": 0.5, "w": 0.1}
 WHITE = TF((1.0,), (1.0,), "H")
 #: Coloured noise v_t = 0.9 v_{t−1} + e_t, H = 1/(1 − 0.9 z⁻¹); Σ h_k² = 1/(1 − 0.81).
 H_AR1 = TF((1.0, 0.0), (1.0, -0.9), "H")
-#: σ² from the paper's 5·10⁻⁶ to 5·10⁻⁴, a factor √10 apart.
-LEVELS = (5e-6, 1.5e-5, 5e-5, 1.5e-4, 5e-4)
+#: Realizations per level in the statistical tests: their seeds are spawned from one
+#: SeedSequence, so the K estimates of one level are independent and identically distributed.
+K = 30
+#: A small noise level (SNR ≈ 45 dB) and the paper's σ² = 5e-6, a factor 100 apart (σ: 10).
+SMALL, PAPER = 5e-8, 5e-6
+#: False-alarm probability of each family of statistical tests below, split over its
+#: m tests by Bonferroni (each test at ALPHA/m), so a correct library fails a family with
+#: probability below 1 %.
+ALPHA = 0.01
 
 
 def _serial(settings: StudySettings, **options) -> StudyResult:
@@ -47,11 +56,23 @@ def _serial(settings: StudySettings, **options) -> StudyResult:
         return run_study(settings, executor, **options)
 
 
-def _bias(result, method: str, sigma2: float, param: str) -> float:
-    s = result.summary
-    row = s[(s["method"] == method) & (s["sigma2"] == sigma2) & (s["param"] == param)]
-    assert len(row) == 1
-    return float(row["bias"].iloc[0])
+def _estimates(result, method: str, sigma2: float, param: str) -> np.ndarray:
+    """The K estimates of ``param`` by ``method`` at ``sigma2``, from the per-run table."""
+    runs = result.runs
+    est = runs.loc[(runs["method"] == method) & (runs["sigma2"] == sigma2), param].to_numpy(float)
+    assert est.size == result.settings.runs and np.all(np.isfinite(est))
+    return est
+
+
+def _t_statistic(result, method: str, sigma2: float, param: str) -> float:
+    """(mean − θ) / (s/√K): the Monte Carlo bias in standard errors of the mean."""
+    est = _estimates(result, method, sigma2, param)
+    return float((est.mean() - TRUTH[param]) / (est.std(ddof=1) / np.sqrt(est.size)))
+
+
+def _t_limit(m: int) -> float:
+    """Two-sided Student-t limit for one of m tests of a family at level ALPHA, K − 1 dof."""
+    return float(stats.t.ppf(1.0 - ALPHA / (2 * m), K - 1))
 
 
 # --------------------------------------------------------------------------- accuracy
@@ -71,82 +92,84 @@ def test_noise_free_runs_converge_to_the_truth(method):
 
 @pytest.fixture(scope="module")
 def white_study():
-    # K = 12: realization k reuses one standard-normal noise sequence at every level
-    # (common random numbers), so the RMSE scales with σ for the same draws and a few
-    # runs suffice; but the backlash and the stopping rule are not linear in σ. The
-    # smallest ratio of consecutive RMSEs (expected √√10 ≈ 1.78) over root seeds 0–9 was
-    # 1.06 with K = 6 (direct, w), 1.32 with K = 12 and 1.38 with K = 16; K = 12 keeps the
-    # worst case well above the 1.2 asserted below. Seed 0 measured: ≥ 1.48.
-    return _serial(StudySettings(sigma2=LEVELS, runs=12, methods=METHODS, seed=0))
+    # White noise (H = 1), K realizations at SMALL and PAPER; realization k reuses one
+    # standard-normal noise sequence at both levels (common random numbers).
+    return _serial(StudySettings(sigma2=(SMALL, PAPER), runs=K, methods=METHODS, seed=0))
 
 
-@pytest.mark.parametrize("param", tuple(TRUTH), ids=tuple(TRUTH))
 @pytest.mark.parametrize("method", METHODS, ids=METHODS)
-def test_rmse_grows_with_the_noise_variance(white_study, method, param):
-    s = white_study.summary
-    rmse = s[(s["method"] == method) & (s["param"] == param)].set_index("sigma2")["rmse"]
-    rmse = rmse.loc[list(LEVELS)].to_numpy()
-    assert np.all(rmse[1:] >= 1.2 * rmse[:-1]), rmse
+def test_small_noise_estimates_are_unbiased_within_their_standard_error(white_study, method):
+    # With white noise all three estimators are consistent: the Hansen scheme fits β(θ) to
+    # α = U_l r1 + V_l r2, which holds no noise, and output error (direct) sees a v that is
+    # uncorrelated with the past of u that P(θ) u uses. Their bias is of second order,
+    # O(σ²), against a standard error s/√K of order σ, so at σ² = 5e-8 it is far below one
+    # standard error, and (mean − θ)/(s/√K) is Student t with K − 1 degrees of freedom
+    # (the estimates are near normal at high SNR). Family: 3 methods × 3 parameters.
+    # (At the paper's 5e-6 the O(σ²) bias of the Hansen scheme is about 0.1–0.2 s: not
+    # a defect, but a test with many realizations would see it; hence the small level.)
+    for param in TRUTH:
+        t = _t_statistic(white_study, method, SMALL, param)
+        assert abs(t) <= _t_limit(len(METHODS) * len(TRUTH)), (param, t)
+
+
+@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+def test_standard_deviation_scales_with_the_noise_amplitude(white_study, method):
+    # To first order in the noise the estimation error is linear in e = σ z, so the std of
+    # an estimate is proportional to σ: 100 × σ² gives 10 × the std. Sampling spread: for
+    # independent levels, (s1/s2)² / (σ1/σ2)² is F(K − 1, K − 1); the common random numbers
+    # correlate the two levels positively, which only narrows the spread, so the F limit
+    # is conservative. Family: 3 methods × 3 parameters.
+    m = len(METHODS) * len(TRUTH)
+    q = float(np.sqrt(stats.f.ppf(1.0 - ALPHA / (2 * m), K - 1, K - 1)))   # ≈ 1.88 for K = 30
+    for param in TRUTH:
+        ratio = (_estimates(white_study, method, PAPER, param).std(ddof=1)
+                 / _estimates(white_study, method, SMALL, param).std(ddof=1))
+        assert 10.0 / q <= ratio <= 10.0 * q, (param, ratio)
 
 
 def test_summary_of_a_study_is_consistent(white_study):
-    # rmse² = bias² + (n − 1)/n · std² (std with ddof = 1); every run gave an estimate.
+    # rmse² = bias² + (n − 1)/n · std² (std with ddof = 1), since
+    # mean((x − θ)²) = (mean(x) − θ)² + mean((x − mean(x))²); every run gave an estimate.
     s = white_study.summary
-    assert len(s) == len(LEVELS) * len(METHODS) * len(TRUTH)
-    assert (s["n"] == 12).all() and (s["n_failed"] == 0).all()
+    assert len(s) == 2 * len(METHODS) * len(TRUTH)
+    assert (s["n"] == K).all() and (s["n_failed"] == 0).all()
     np.testing.assert_allclose(s["rmse"] ** 2, s["bias"] ** 2 + (s["n"] - 1) / s["n"] * s["std"] ** 2,
                                rtol=1e-10)
     np.testing.assert_allclose(s["mean"] - s["true"], s["bias"], rtol=0, atol=1e-15)
-
-
-@pytest.mark.parametrize("sigma2", LEVELS, ids=[f"sigma2={s:g}" for s in LEVELS])
-def test_direct_method_is_nearly_unbiased_with_white_noise(white_study, sigma2):
-    # With white measurement noise the output error v is uncorrelated with the past of u
-    # that P(θ) u uses, so output error is consistent despite the feedback. Measured
-    # |bias|/std with K = 12, seed 0: at most 0.30 at 5e-6, 5e-5, 5e-4 (over seeds 0–4
-    # at most 0.46, i.e. within ≈ 1.6 standard errors std/√K); the bar is 0.6. Compare
-    # the coloured case below, where the bias in a is ≈ 4 std at 5e-5.
-    s = white_study.summary
-    rows = s[(s["method"] == "direct") & (s["sigma2"] == sigma2)]
-    ratio = (rows["bias"].abs() / rows["std"]).to_numpy()
-    assert len(ratio) == 3 and np.all(ratio < 0.6), dict(zip(rows["param"], ratio))
-
-
-#: Root seeds of the coloured-noise studies (seed 2 is the least favourable of 0–5).
-COLOURED_SEEDS = (0, 1, 2)
-#: (σ², least |bias_direct(a)| − |bias_hansen(a)|, least |bias_direct(a)| / |bias_hansen(a)|).
-#: Measured with K = 20 over seeds 0, 1, 2 (both Hansen gradients):
-#:   5e-6: direct |bias a| 0.0026–0.0049, Hansen 0.00005–0.00077 → excess ≥ 0.0018, ratio ≥ 3.4;
-#:   5e-5: direct |bias a| 0.033–0.041, Hansen 0.00009–0.0026 → excess ≥ 0.031, ratio ≥ 13.
-#: The direct bias grows linearly with σ² (≈ 700–900 σ²); the Hansen value is sampling
-#: error (≈ std/√K). The margins keep a factor ≈ 1.4–1.8 of slack.
-COLOURED_MARGINS = [(5e-6, 0.001, 2.5), (5e-5, 0.02, 8.0)]
+    for (method, sigma2, param), row in s.set_index(["method", "sigma2", "param"]).iterrows():
+        est = _estimates(white_study, method, sigma2, param)
+        assert row["mean"] == pytest.approx(est.mean(), rel=1e-12)
+        assert row["std"] == pytest.approx(est.std(ddof=1), rel=1e-12)
 
 
 @pytest.fixture(scope="module")
-def coloured_studies():
-    # K = 20 so that the Hansen scheme's sampling error in the mean (≈ 0.0004 at the
-    # paper's 5e-6) stays well below the direct bias there (≈ 0.004).
-    base = ExperimentSettings(noise=H_AR1)
-    return {seed: _serial(StudySettings(base=base, sigma2=(5e-6, 5e-5), runs=20, methods=METHODS,
-                                        seed=seed))
-            for seed in COLOURED_SEEDS}
+def coloured_study():
+    # The paper's σ² = 5e-6 with coloured noise v_t = 0.9 v_{t−1} + e_t, K realizations.
+    return _serial(StudySettings(base=ExperimentSettings(noise=H_AR1), sigma2=(PAPER,), runs=K,
+                                 methods=METHODS, seed=0))
 
 
-@pytest.mark.parametrize("seed", COLOURED_SEEDS, ids=[f"seed{s}" for s in COLOURED_SEEDS])
-@pytest.mark.parametrize("hansen", ["hansen-exact", "hansen-paper"], ids=["exact", "paper"])
-@pytest.mark.parametrize("sigma2, excess, ratio", COLOURED_MARGINS,
-                         ids=[f"sigma2={m[0]:g}" for m in COLOURED_MARGINS])
-def test_direct_method_is_biased_with_coloured_noise_under_feedback(
-        coloured_studies, sigma2, excess, ratio, hansen, seed):
-    # Under the default feedback C = 1, u = r2 + C(r1 − y) contains −v; with coloured v
-    # the output error y − P(θ) u is correlated with past u and the direct fit is biased.
-    # The Hansen scheme fits β to α, both built with the coprime factors, and is not.
-    result = coloured_studies[seed]
-    direct = abs(_bias(result, "direct", sigma2, "a"))
-    scheme = abs(_bias(result, hansen, sigma2, "a"))
-    assert direct - scheme >= excess, (direct, scheme)
-    assert direct >= ratio * scheme, (direct, scheme)
+@pytest.mark.parametrize("param", ["a", "b"], ids=["a", "b"])
+def test_direct_method_is_biased_with_coloured_noise_under_feedback(coloured_study, param):
+    # Under the default feedback C = 1, u = r2 + C(r1 − y) contains −v; with coloured v the
+    # output error y − P(θ) u is correlated with the past u that P(θ) u uses, so the output
+    # error fit of the linear part converges to a wrong θ: its Monte Carlo bias must be
+    # significant, |t| beyond the limit at which an unbiased estimator would exceed it with
+    # probability ALPHA/2 (family: a and b).
+    t = _t_statistic(coloured_study, "direct", PAPER, param)
+    assert abs(t) > _t_limit(2), t
+
+
+@pytest.mark.parametrize("method", ["hansen-exact", "hansen-paper"], ids=["exact", "paper"])
+def test_hansen_scheme_is_unbiased_with_coloured_noise_under_feedback(coloured_study, method):
+    # The Hansen scheme fits β to α = U_l r1 + V_l r2, which is built from the references
+    # only: the noise enters β alone, as in open loop, whatever its colour. What bias is
+    # left is of second order, O(σ²) (about 0.2 s here, seen with 200 runs), an expected
+    # |t| ≈ 0.2 √K ≈ 1.1, well within the Student-t limit that every parameter's mean must
+    # meet (family: 2 variants × 3 parameters; the direct method's |t| is ≈ 7–12).
+    for param in TRUTH:
+        t = _t_statistic(coloured_study, method, PAPER, param)
+        assert abs(t) <= _t_limit(2 * len(TRUTH)), (param, t)
 
 
 # --------------------------------------------------------------------------- executors
