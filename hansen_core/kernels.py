@@ -42,7 +42,6 @@ import contextlib
 from collections import namedtuple
 from collections.abc import Iterator
 
-import numpy as np
 from numba import njit
 
 from .nonlinear import derivative, slope, step

@@ -193,29 +193,12 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     tol = _validate.real("tol", tol, lo=0.0)
     ftol = _validate.real("ftol", ftol, lo=0.0)
     max_halvings = _validate.integer("max_halvings", max_halvings, lo=0, hi=200)
-    if isinstance(fixed, str):
-        fixed = (fixed,)
-    unknown = [name for name in fixed if name not in st.param_names]
-    if unknown:
-        raise HansenError(f"`fixed` names unknown parameter(s) {', '.join(map(str, unknown))}; "
-                          f"the parameters are {', '.join(st.param_names)}")
-    free = np.array([name not in fixed for name in st.param_names])
-    if not free.any():
-        raise HansenError("`fixed` holds every parameter: nothing left to identify")
-    reason = problem.infeasibility(theta)
-    if reason:
-        raise HansenError(f"`theta0` is outside the model set: {reason}")
-    res = problem.residual(theta, jacobian=True)
+    fixed = (fixed,) if isinstance(fixed, str) else tuple(fixed)
+    free = _free_mask(st.param_names, fixed)
+    res = _initial_residual(problem, theta, free)
     nfev = 1
-    if res.diverged_at is not None:
-        raise HansenError(f"`theta0`: the model loop diverges at sample {res.diverged_at}")
-    n = res.eps.size
-    if n < free.sum() + 1:
-        raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
     lower = st.lower_bounds()
     cost = _cost(res.eps)
-    if not np.isfinite(cost):
-        raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
     history = [IterationRecord(0, tuple(theta.tolist()), cost, 0.0, 0, nfev=nfev)]
     status = "max_iterations"
     any_singular = False
@@ -224,69 +207,33 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     elif not np.any(res.eps):
         status = "zero_cost"
     else:
-        all_free = bool(free.all())
-        bounded = np.flatnonzero(free & np.isfinite(lower)).tolist()  # free and with a bound
         for it in range(1, iterations + 1):
-            active = free
-            d, predicted, singular = _gn_direction(res.jac if all_free else res.jac[:, free], res.eps)
-            # Active set of the bound ŵ >= 0: a parameter on its bound whose step points out
-            # of the model set is held there for this step, and the others are re-solved
-            # (projected Gauss–Newton); clipping alone stalls when the minimum is on the bound.
-            if any(theta[i] <= lower[i] for i in bounded):
-                blocked = (theta[free] <= lower[free]) & (d < 0)
-                if blocked.any():
-                    active = free.copy()
-                    active[np.flatnonzero(free)[blocked]] = False
-                    if not active.any():
-                        status = "converged"
-                        break
-                    d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
-            full = all_free and active is free  # every parameter moves this step
+            d, active, predicted, singular = _direction(res, theta, free, lower)
+            if d is None:  # every free parameter is held on its bound
+                status = "converged"
+                break
             any_singular |= singular
             if predicted <= ftol * cost:
                 status = "ftol"
                 break
-            gamma = step
-            accepted = None
-            for h in range(max_halvings + 1):
-                if full:
-                    cand = np.maximum(theta + gamma * d, lower)
-                else:
-                    cand = theta.copy()
-                    cand[active] += gamma * d
-                    cand = np.maximum(cand, lower)
-                if problem.infeasibility(cand) is None:
-                    trial = problem.residual(cand, jacobian=True)
-                    nfev += 1
-                    if trial.diverged_at is None:
-                        c = _cost(trial.eps)
-                        if c <= cost:
-                            accepted = (cand, trial, c, h)
-                            break
-                gamma *= 0.5
+            accepted, tries = _line_search(problem, theta, d, active, lower, cost, step, max_halvings)
+            nfev += tries
             scale = tol * (float(abs(theta).max()) + tol)
             if accepted is None:
                 status = "converged" if float(abs(step * d).max()) <= scale else "stalled"
                 break
-            cand, res, new_cost, h = accepted
+            cand, res, new_cost, gamma, h = accepted
             delta = float(abs(cand - theta).max())
             flat = cost - new_cost <= ftol * cost
             theta, cost = cand, new_cost
             record = IterationRecord(it, tuple(theta.tolist()), cost, gamma, h, singular, nfev)
             history.append(record)
             stop_requested = callback is not None and bool(callback(record))
-            if new_cost == 0.0 and not np.any(res.eps):  # (V_N can underflow to 0 first)
-                status = "zero_cost"
+            status = _termination(res, new_cost, delta, scale, flat, stop_requested)
+            if status is not None:
                 break
-            if delta <= scale:
-                status = "converged"
-                break
-            if flat:
-                status = "ftol"
-                break
-            if stop_requested:
-                status = "stopped"
-                break
+        else:
+            status = "max_iterations"
     message = STATUS_MESSAGES[status]
     if status == "stalled" and getattr(problem, "gradient", "exact") == "paper":
         message += (" — with the paper's memoryless gradient (6.11) the step is not always a "
@@ -298,6 +245,98 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         status=status, message=message, success=status in _SUCCESS,
         n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
         std_errors=_std_errors(res, free, cost))
+
+
+def _free_mask(names: Sequence[str], fixed: Sequence[str]) -> np.ndarray:
+    """Which parameters move, after checking the names in ``fixed``."""
+    unknown = [name for name in fixed if name not in names]
+    if unknown:
+        raise HansenError(f"`fixed` names unknown parameter(s) {', '.join(map(str, unknown))}; "
+                          f"the parameters are {', '.join(names)}")
+    free = np.array([name not in fixed for name in names])
+    if not free.any():
+        raise HansenError("`fixed` holds every parameter: nothing left to identify")
+    return free
+
+
+def _initial_residual(problem: Problem, theta: np.ndarray, free: np.ndarray) -> Residual:
+    """The residual at θ0, or an error that says why the run cannot start there."""
+    reason = problem.infeasibility(theta)
+    if reason:
+        raise HansenError(f"`theta0` is outside the model set: {reason}")
+    res = problem.residual(theta, jacobian=True)
+    if res.diverged_at is not None:
+        raise HansenError(f"`theta0`: the model loop diverges at sample {res.diverged_at}")
+    n = res.eps.size
+    if n < free.sum() + 1:
+        raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
+    if not np.isfinite(_cost(res.eps)):
+        raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
+    return res
+
+
+def _direction(res: Residual, theta: np.ndarray, free: np.ndarray, lower: np.ndarray
+               ) -> tuple[np.ndarray | None, np.ndarray, float, bool]:
+    """The Gauss–Newton direction of the parameters that move this step:
+    ``(d, active, predicted decrease, singular)``; ``d`` is None when none can move.
+
+    Active set of the bound ŵ >= 0: a parameter on its bound whose step points out of the
+    model set is held there for this step, and the others are re-solved (projected
+    Gauss–Newton); clipping alone stalls when the minimum is on the bound.
+    """
+    all_free = bool(free.all())
+    d, predicted, singular = _gn_direction(res.jac if all_free else res.jac[:, free], res.eps)
+    on_bound = free & np.isfinite(lower) & (theta <= lower)
+    if not on_bound.any():
+        return d, free, predicted, singular
+    blocked = on_bound[free] & (d < 0)
+    if not blocked.any():
+        return d, free, predicted, singular
+    active = free.copy()
+    active[np.flatnonzero(free)[blocked]] = False
+    if not active.any():
+        return None, active, 0.0, singular
+    d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
+    return d, active, predicted, singular
+
+
+def _line_search(problem: Problem, theta: np.ndarray, d: np.ndarray, active: np.ndarray,
+                 lower: np.ndarray, cost: float, step: float, max_halvings: int):
+    """Halve γ from ``step`` until θ + γd is in the model set, its loop stays bounded and V_N
+    does not rise (5.9). Returns ``((θ, residual, V_N, γ, halvings) or None, predictor runs)``."""
+    full = bool(active.all())
+    gamma = step
+    tries = 0
+    for h in range(max_halvings + 1):
+        if full:
+            cand = np.maximum(theta + gamma * d, lower)
+        else:
+            cand = theta.copy()
+            cand[active] += gamma * d
+            cand = np.maximum(cand, lower)
+        if problem.infeasibility(cand) is None:
+            trial = problem.residual(cand, jacobian=True)
+            tries += 1
+            if trial.diverged_at is None:
+                c = _cost(trial.eps)
+                if c <= cost:
+                    return (cand, trial, c, gamma, h), tries
+        gamma *= 0.5
+    return None, tries
+
+
+def _termination(res: Residual, cost: float, delta: float, scale: float, flat: bool,
+                 stop_requested: bool) -> str | None:
+    """The status after an accepted step, or None to go on."""
+    if cost == 0.0 and not np.any(res.eps):  # (V_N can underflow to 0 first)
+        return "zero_cost"
+    if delta <= scale:
+        return "converged"
+    if flat:
+        return "ftol"
+    if stop_requested:
+        return "stopped"
+    return None
 
 
 def result_from_history(param_names: Sequence[str], history: Sequence[IterationRecord], *,
