@@ -19,7 +19,7 @@ from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hansen_core import ExperimentSettings, coprime_factors, kernels, simulate  # noqa: E402
+from hansen_core import ExperimentSettings, coprime_factors, kernels, simulate, warm_up  # noqa: E402
 from hansen_core.identify import HansenProblem, gauss_newton  # noqa: E402
 from hansen_core.study import StudySettings, run_study  # noqa: E402
 
@@ -133,7 +133,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
     args = ap.parse_args()
-    kernels.warm_up()
+    warm_up()
     rows: list[tuple[str, str, str]] = []
     sizes = (2_000, 20_000) if args.quick else (2_000, 100_000, 1_000_000)
     compiled_ms = {}
