@@ -70,7 +70,7 @@ def peak_kb():  # VmHWM belongs to this program's memory map (ru_maxrss would in
         if line.startswith("VmHWM:"):
             return int(line.split()[1])
 
-kernels.warm_up()
+warm_up()
 base = peak_kb()
 prob = HansenProblem(simulate(ExperimentSettings(n={n}, sigma2=5e-6)), coprime_factors())
 gauss_newton(prob, (0.1, 0.4, 0.0), iterations=3, tol=0.0, ftol=0.0)
@@ -155,7 +155,7 @@ def main() -> None:
     with ThreadPoolExecutor(1) as one:
         serial = monte_carlo(runs, one)
     with ProcessPoolExecutor(cores) as pool:
-        pool.submit(kernels.warm_up).result()  # workers load the compiled kernel first
+        pool.submit(warm_up).result()  # workers load the compiled kernel first
         parallel = monte_carlo(runs, pool)
     rows.append((f"Monte Carlo, {runs} identifications, N = 2000, serial", f"{serial:.2f} s",
                  f"{1e3 * serial / runs:.1f} ms per identification"))
