@@ -62,7 +62,7 @@ def monte_carlo(runs: int, executor) -> float:
 _MEMORY_PROBE = """
 import sys
 sys.path.insert(0, {root!r})
-from hansen_core import ExperimentSettings, coprime_factors, simulate, kernels
+from hansen_core import ExperimentSettings, coprime_factors, simulate, warm_up
 from hansen_core.identify import HansenProblem, gauss_newton
 
 def peak_kb():  # VmHWM belongs to this program's memory map (ru_maxrss would include the parent's)
