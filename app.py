@@ -34,5 +34,6 @@ with st.sidebar:
         st.warning(problem)
 
 warm_up()
+state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
 page.run()
-state.sync_url()
+state.sync_url()  # values a widget clamped during the run

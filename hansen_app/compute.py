@@ -1,18 +1,21 @@
-"""Core calls of the dashboard, cached with ``st.cache_data`` where they are pure."""
+"""Core calls of the dashboard, cached with ``st.cache_data`` where they are pure.
+
+The cached functions take the settings groups themselves (frozen dataclasses, hashed
+by value), so the same settings are served from the cache on every page.
+"""
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from typing import Any, Mapping
 
 import numpy as np
 import streamlit as st
 
-from hansen_core import CoprimeFactors, ExperimentData, alpha_beta, simulate
-from hansen_core.identify import HansenProblem, IdentificationResult, gauss_newton
+from hansen_core import (CoprimeFactors, ExperimentData, IdentificationResult, alpha_beta, gauss_newton,
+                         simulate)
+from hansen_core import warm_up as core_warm_up
 
-from . import spec as S
+from .settings import ExperimentSpec, FactorSpec, IdentSpec, spec_key
 
 
 @dataclass(frozen=True)
@@ -27,40 +30,29 @@ class Prepared:
     key: str
 
 
-def experiment_key(spec: Mapping[str, Any]) -> str:
-    return S.spec_json(spec, S.EXPERIMENT_KEYS)
-
-
-def prepare(spec: Mapping[str, Any]) -> Prepared:
-    """Validate the experiment part of a spec, simulate, factor and compute α, β (cached)."""
-    return _prepare(experiment_key(spec))
+def experiment_key(experiment: ExperimentSpec, factors: FactorSpec) -> str:
+    """What the simulated data and the factors depend on, as one comparable text."""
+    return spec_key(experiment, factors)
 
 
 @st.cache_data(max_entries=32, show_spinner="Simulating the closed loop …")
-def _prepare(key: str) -> Prepared:
-    spec = {**S.DEFAULTS, **json.loads(key)}
-    settings = S.experiment_settings(spec)
-    factors = S.factors(spec)
-    data = simulate(settings)
-    alpha, beta = alpha_beta(data, factors)
-    return Prepared(data, factors, alpha, beta, data.snr_db, key)
-
-
-def problem_for(data, factors: CoprimeFactors, spec: Mapping[str, Any]) -> HansenProblem:
-    """The Hansen problem of the spec's model, gradient and data filter for these data."""
-    return HansenProblem(data, factors, S.structure(spec), spec["gradient"], S.data_filter(spec))
+def prepare(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
+    """Validate the experiment and the factors, simulate, factor and compute α, β (cached)."""
+    f = factors.factors(experiment.controller())
+    data = simulate(experiment.settings())
+    alpha, beta = alpha_beta(data, f)
+    return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors))
 
 
 @st.cache_data(max_entries=16, show_spinner=False)
-def identify_cached(exp_key: str, ident_key: str) -> IdentificationResult:
+def identify_cached(experiment: ExperimentSpec, factors: FactorSpec,
+                    ident: IdentSpec) -> IdentificationResult:
     """A whole identification without live display (the overview's one-click example)."""
-    spec = {**S.DEFAULTS, **json.loads(exp_key), **json.loads(ident_key)}
-    prep = _prepare(exp_key)
-    return gauss_newton(problem_for(prep.data, prep.factors, spec), S.theta0(spec),
-                        **S.ident_options(spec))
+    prep = prepare(experiment, factors)
+    return gauss_newton(ident.problem(prep.data, prep.factors), ident.theta0(), **ident.options())
 
 
-def ensure_compiled(problem: HansenProblem, theta0: Any) -> None:
+def ensure_compiled(problem, theta0) -> None:
     """Compile the sample loop for this problem's orders before a live run starts, under a
     spinner: the kernel is specialised per model and factor order (hansen_core.kernels),
     and a new combination takes one to two seconds on first use (then it is cached on disk)."""
@@ -72,7 +64,7 @@ def ensure_compiled(problem: HansenProblem, theta0: Any) -> None:
 
 @st.cache_resource(show_spinner="Compiling the sample loop for this model structure (once, a second "
                                 "or two) …", max_entries=64)
-def _compiled(orders: tuple[int, ...], _problem: HansenProblem, _theta0: tuple[float, ...]) -> bool:
+def _compiled(orders: tuple[int, ...], _problem, _theta0: tuple[float, ...]) -> bool:
     _problem.residual(np.asarray(_theta0, dtype=float))  # without ψ: the same signature
     return True
 
@@ -80,6 +72,5 @@ def _compiled(orders: tuple[int, ...], _problem: HansenProblem, _theta0: tuple[f
 @st.cache_resource(show_spinner="Compiling the sample loop (first start only, a few seconds) …")
 def warm_up() -> bool:
     """Compile the numba kernel, or load it from the on-disk cache, once per process."""
-    from hansen_core.kernels import warm_up as _warm
-    _warm()
+    core_warm_up()
     return True

@@ -9,12 +9,13 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from hansen_core import METHOD_LABELS, hat
+
 __all__ = ["signals", "alpha_beta", "nonlinearity_plot", "study_boxes", "convergence", "prediction", "PARAM_STYLE"]
 
 #: Figure 6.1's line styles: ŵ solid, â dashed, b̂ dotted; colours for the rest.
 PARAM_STYLE = {"a": ("dash", "#1f77b4"), "b": ("dot", "#d62728"), "w": ("solid", "#2ca02c")}
 _PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
-_HAT = {"a": "â", "b": "b̂", "w": "ŵ"}
 
 
 def _style(name: str, i: int) -> tuple[str, str]:
@@ -99,7 +100,7 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     it = history["iteration"].to_numpy()
     for i, name in enumerate(param_names):
         dash, color = _style(name, i)
-        fig.add_trace(go.Scatter(x=it, y=history[name], name=_HAT.get(name, name + "̂"),
+        fig.add_trace(go.Scatter(x=it, y=history[name], name=hat(name),
                                  mode="lines+markers", line=dict(dash=dash, color=color, width=2),
                                  marker=dict(size=5)), 1, 1)
         if truth and name in truth:
@@ -143,8 +144,6 @@ def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.nd
 
 
 _METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#ff7f0e", "direct": "#d62728"}
-_METHOD_LABEL = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (paper's ψ, 6.11)",
-                 "direct": "direct method"}
 
 
 def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Sequence[str],
@@ -154,12 +153,12 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
     ``group`` is the column on the x axis (a label per noise level); the truth is a dashed line.
     """
     fig = make_subplots(rows=1, cols=len(param_names), horizontal_spacing=0.07,
-                        subplot_titles=[f"{_HAT.get(p, p)}" + (f"  (true {truth[p]:g})" if p in truth else "")
+                        subplot_titles=[hat(p) + (f"  (true {truth[p]:g})" if p in truth else "")
                                         for p in param_names])
     seen = set()
     for col, p in enumerate(param_names, start=1):
         for method, g in runs.groupby("method", sort=False):
-            fig.add_trace(go.Box(x=g[group], y=g[p], name=_METHOD_LABEL.get(method, method),
+            fig.add_trace(go.Box(x=g[group], y=g[p], name=METHOD_LABELS.get(method, method),
                                  legendgroup=method, showlegend=method not in seen, boxpoints="all",
                                  jitter=0.4, pointpos=0, marker=dict(size=4, opacity=0.6),
                                  line=dict(width=1.2), fillcolor="rgba(0,0,0,0)",

@@ -14,21 +14,13 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_core.errors import HansenError
-from hansen_core.identify import HansenProblem, IdentificationResult, gauss_newton, result_from_history
-from hansen_core.io import write_history_csv
+from hansen_core import (HansenError, IdentificationResult, gauss_newton, hat, result_from_history,
+                         write_history_csv)
 
 from . import compute, figures, state
-from . import spec as S
+from .settings import NONLINEARITY_LABEL, IdentSpec, Settings, spec_key
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
-_THETA0_KEY = {"a": "theta0_a", "a1": "theta0_a", "a2": "theta0_a2", "b": "theta0_b",
-               "b1": "theta0_b", "b2": "theta0_b2", "w": "theta0_w", "c": "theta0_w"}
-
-
-def hat(name: str) -> str:
-    """``a1`` → ``â1`` (estimates wear a hat)."""
-    return name[0] + "\u0302" + name[1:]
 
 
 def _bounds(name: str, order: int) -> tuple[float, float]:
@@ -39,47 +31,48 @@ def _bounds(name: str, order: int) -> tuple[float, float]:
     return (0.0, 5.0) if name == "w" else (1e-3, 10.0)
 
 
-def controls(spec: dict[str, Any]) -> tuple[float, bool]:
-    """Model, θ[0] and Gauss–Newton options bound to the spec; returns (pause, run clicked)."""
+def controls() -> tuple[float, bool]:
+    """Model, θ[0] and Gauss–Newton options bound to the settings; returns (pause, run clicked)."""
     c0, c1, c2, c3, c4 = st.columns([1, 1, 1, 1.1, 1.1], gap="small")
     with c0:
         st.markdown("**Model P(θ)** (6.10)")
-        state.choice(st, "linear part", "model_order", (1, 2), horizontal=True,
+        state.choice(st, "linear part", "ident", "model_order", (1, 2), horizontal=True,
                      format_func={1: "1st order", 2: "2nd order"}.get,
                      help="1st order: b/(z+a) as in the paper; 2nd order: (b1 z + b2)/(z² + a1 z + a2)")
-        state.choice(st, "nonlinearity", "model_nl", tuple(S.NONLINEARITY_LABEL),
-                     format_func=S.NONLINEARITY_LABEL.get)
-    structure = S.structure(spec)
+        state.choice(st, "nonlinearity", "ident", "model_nl", tuple(NONLINEARITY_LABEL),
+                     format_func=NONLINEARITY_LABEL.get)
+    ident: IdentSpec = state.group("ident")
+    structure = ident.structure()
     names = structure.param_names
     with c1:
         st.markdown("**Initial θ[0]** (6.12)")
         for name in names:
             lo, hi = _bounds(name, structure.na)
-            state.number(st, f"{hat(name)}[0]", _THETA0_KEY[name], min_value=lo, max_value=hi,
-                         step=0.01 if name in ("w", "c") else 0.05, format="%.4f")
+            state.number(st, f"{hat(name)}[0]", "ident", IdentSpec.theta0_field(name), min_value=lo,
+                         max_value=hi, step=0.01 if name in ("w", "c") else 0.05, format="%.4f")
     with c2:
         st.markdown("**Gauss–Newton** (5.9)")
-        state.number(st, "step γ", "step", min_value=0.01, max_value=1.0, step=0.05, format="%.2f")
-        state.number(st, "most iterations", "iterations", min_value=1, max_value=1000, step=5)
-        state.select_slider(st, "tolerance on the relative change of θ", "tol", TOLERANCES,
+        state.number(st, "step γ", "ident", "step", step=0.05, format="%.2f")
+        state.number(st, "most iterations", "ident", "iterations", step=5)
+        state.select_slider(st, "tolerance on the relative change of θ", "ident", "tol", TOLERANCES,
                             format_func=lambda t: f"{t:.0e}")
     with c3:
         st.markdown("**Gradient ψ** (5.5)–(5.6)")
-        state.choice(st, "variant", "gradient", ("exact", "paper"),
+        state.choice(st, "variant", "ident", "gradient", ("exact", "paper"),
                      format_func={"exact": "exact sensitivities", "paper": "paper's (6.11)"}.get,
                      help="the paper's variant sets the backlash derivative to 0 while it is stuck")
-        state.multi(st, "hold fixed at θ[0]", "fix", names, format_func=hat)
-        with st.expander("data filter L (5.7)", expanded=spec["l_num"] != "1" or spec["l_den"] != "1"):
-            state.text(st, "L numerator", "l_num", help="ε = L[β − β(θ)] in (5.7); default 1")
-            state.text(st, "L denominator", "l_den")
+        state.multi(st, "hold fixed at θ[0]", "ident", "fix", names, format_func=hat)
+        ident = state.group("ident")
+        with st.expander("data filter L (5.7)", expanded=(ident.l_num, ident.l_den) != ("1", "1")):
+            state.text(st, "L numerator", "ident", "l_num", help="ε = L[β − β(θ)] in (5.7); default 1")
+            state.text(st, "L denominator", "ident", "l_den")
     with c4:
         st.markdown("**Run**")
-        state.slider(st, "pause per iteration (s)", "pause", 0.0, 1.0, 0.05,
-                     help="slows the live chart down so a class can follow the iterations")
+        pause = state.slider(st, "pause per iteration (s)", "view", "pause", 0.0, 1.0, 0.05,
+                             help="slows the live chart down so a class can follow the iterations")
         run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch")
         st.button("Stop", key="stop", icon=":material/stop:", width="stretch")
         st.caption("Stop keeps the iterations done so far.")
-        pause = spec["pause"]
     return pause, run
 
 
@@ -93,15 +86,15 @@ def recover(store: str) -> None:
                 live["names"], live["records"], status="stopped", fixed=live["fixed"])}
 
 
-def run(store: str, problem: HansenProblem, spec: Mapping[str, Any], truth: Mapping[str, float],
-        pause: float, **meta: Any) -> None:
+def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause: float,
+        **meta: Any) -> None:
     """Gauss–Newton with the convergence chart redrawn after every iteration."""
     live_key = store + "_live"
     try:
-        options = S.ident_options(spec)
+        options = ident.options()
         names = problem.structure.param_names
         live = {"records": [], "names": names, "fixed": options["fixed"], "truth": dict(truth),
-                "ident_key": S.spec_json(spec, S.IDENT_KEYS), **meta}
+                "ident_key": spec_key(ident), **meta}
         st.session_state[live_key] = live
         progress = st.progress(0.0, text="starting …")
         chart = st.empty()
@@ -121,8 +114,8 @@ def run(store: str, problem: HansenProblem, spec: Mapping[str, Any], truth: Mapp
                 time.sleep(pause)
             return False
 
-        compute.ensure_compiled(problem, S.theta0(spec))
-        result = gauss_newton(problem, S.theta0(spec), callback=show, **options)
+        compute.ensure_compiled(problem, ident.theta0())
+        result = gauss_newton(problem, ident.theta0(), callback=show, **options)
         st.session_state.pop(live_key, None)
         st.session_state[store] = {**live, "result": result}
         progress.empty()
@@ -132,8 +125,7 @@ def run(store: str, problem: HansenProblem, spec: Mapping[str, Any], truth: Mapp
         st.error(f"{exc}", icon=":material/error:")
 
 
-def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, Any],
-                problem: HansenProblem | None,
+def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], problem,
                 extra_downloads: Callable[[Any], None] | None = None) -> IdentificationResult | None:
     """Termination message, convergence chart, estimate table, β against β(θ̂), downloads.
 
@@ -146,7 +138,7 @@ def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, An
         return None
     result: IdentificationResult = saved["result"]
     same_data = all(saved.get(k) == v for k, v in current.items())
-    if not same_data or saved["ident_key"] != S.spec_json(spec, S.IDENT_KEYS):
+    if not same_data or saved["ident_key"] != spec_key(settings.ident):
         st.info("The settings changed since this run; the results below are from the earlier "
                 "settings. Press **Run** to update them.", icon=":material/history:")
     (st.success if result.success else st.warning)(
@@ -188,9 +180,11 @@ def show_result(store: str, spec: Mapping[str, Any], *, current: Mapping[str, An
                        mime="text/csv", on_click="ignore", key=f"dl_history_{store}",
                        icon=":material/download:")
     d3.download_button("Settings and result JSON", json.dumps(
-        {"settings": {k: spec[k] for k in S.DEFAULTS}, "result": result.to_json_dict()}, indent=2,
-        allow_nan=False, default=float), file_name="hansen_run.json", mime="application/json",
-        on_click="ignore", key=f"dl_run_{store}", icon=":material/download:")
+        {"settings": {**settings.experiment.to_dict(), **settings.factors.to_dict(),
+                      **settings.ident.to_dict(), "pause": settings.view.pause},
+         "result": result.to_json_dict()}, indent=2, allow_nan=False, default=float),
+        file_name="hansen_run.json", mime="application/json", on_click="ignore", key=f"dl_run_{store}",
+        icon=":material/download:")
     if extra_downloads is not None:
         with d2:
             extra_downloads(saved)

@@ -2,24 +2,23 @@
 
 import streamlit as st
 
-from hansen_core.errors import HansenError
+from hansen_core import HansenError
 
-from . import spec as S
-from .state import spec
+from .state import settings
 
 
 def summary() -> None:
-    s = spec()
+    s = settings()
     try:
-        settings = S.experiment_settings(s)
-        plant = settings.plant.structure.describe(settings.plant.theta)
-        lines = [f"**Plant** P = {plant}", f"**Controller** C = {settings.controller}",
-                 f"**Nominal** P0 = {S.tf(s, 'p0', 'P0')}" if s["factors"] == "computed"
+        experiment = s.experiment.settings()
+        plant = experiment.plant.structure.describe(experiment.plant.theta)
+        theta0 = ", ".join(f"{v:g}" for v in s.ident.theta0())
+        lines = [f"**Plant** P = {plant}", f"**Controller** C = {experiment.controller}",
+                 f"**Nominal** P0 = {s.factors.nominal()}" if s.factors.mode == "computed"
                  else "**Factors** given explicitly",
-                 f"**Noise** σ² = {settings.sigma2:g}, H = {settings.noise}",
-                 f"**N** = {settings.n}, seed {settings.seed}",
-                 f"**θ0** = [{s['theta0_a']:g}, {s['theta0_b']:g}, {s['theta0_w']:g}], "
-                 f"{s['gradient']} gradient"]
+                 f"**Noise** σ² = {experiment.sigma2:g}, H = {experiment.noise}",
+                 f"**N** = {experiment.n}, seed {experiment.seed}",
+                 f"**θ0** = [{theta0}], {s.ident.gradient} gradient"]
     except HansenError as exc:
         lines = [f"⚠️ current settings are invalid: {exc}"]
     st.caption("  \n".join(lines))

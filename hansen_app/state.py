@@ -1,124 +1,168 @@
-"""Session state of the dashboard: the settings (spec), widget binding, and the URL.
+"""Session state of the dashboard: the settings, widget binding, and the URL.
 
-The spec lives in ``st.session_state`` under a non-widget key, so it survives page
-changes (Streamlit drops a widget's state when its page is not shown). Each widget is
-seeded from the spec and writes back to it; the URL's query parameters mirror the
-spec, so a teacher can share a link that opens the same experiment.
+The settings (:class:`~hansen_app.settings.Settings`, one frozen dataclass per group) live
+in ``st.session_state`` under a non-widget key, so they survive page changes (Streamlit
+drops a widget's state when its page is not shown). Each widget is bound to one field of
+one group: it is seeded from the field on every run and its ``on_change`` callback
+commits the new value with :func:`dataclasses.replace`. The URL's query parameters
+mirror the settings, so a teacher can share a link that opens the same experiment.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import replace
+from typing import Any, Callable, Sequence
 
 import streamlit as st
 
-from .spec import DEFAULTS, from_query, to_query
+from .settings import MAX_TEXT, Settings
 
-SPEC = "_spec"
+SETTINGS = "_settings"
 URL_PROBLEMS = "_url_problems"
 
 
-def init() -> dict[str, Any]:
-    """Create the spec from the URL on a session's first run; return it."""
-    if SPEC not in st.session_state:
-        spec, problems = from_query(st.query_params.to_dict())
-        st.session_state[SPEC] = spec
+def init() -> Settings:
+    """Create the settings from the URL on a session's first run; return them."""
+    if SETTINGS not in st.session_state:
+        problems: list[str] = []
+        st.session_state[SETTINGS] = Settings.from_query(st.query_params.to_dict(), problems)
         st.session_state[URL_PROBLEMS] = problems
-    return st.session_state[SPEC]
+    return st.session_state[SETTINGS]
 
 
-def spec() -> dict[str, Any]:
+def settings() -> Settings:
     return init()
 
 
-def widget_key(key: str) -> str:
-    return f"w_{key}"
+def group(name: str) -> Any:
+    """The settings group ``name`` ("experiment", "factors", "ident", …)."""
+    return getattr(settings(), name)
 
 
-def bind(key: str, clamp=None) -> str:
-    """Set the widget for ``key`` to the spec's value before it is drawn; return its key.
+def _put(name: str, spec: Any) -> None:
+    st.session_state[SETTINGS] = replace(settings(), **{name: spec})
 
-    The spec is the source of truth: widgets write into it from their ``on_change``
-    callback (:func:`commit`), which runs before the script, and every run seeds the
-    widget from it. Seeding on every run (not only when the key is missing) matters:
-    Streamlit keeps a widget's state for one run after a page change, and a widget with
-    the same key on the new page would otherwise start empty.
+
+def widget_key(group_name: str, name: str) -> str:
+    """``w_`` + the field's URL parameter name, e.g. ``w_a``, ``w_mc_runs``."""
+    return "w_" + type(group(group_name)).url_name(name)
+
+
+def _coerce(group_name: str, name: str, value: Any) -> Any:
+    kind = type(group(group_name)).meta(name)["kind"]
+    if kind is tuple:
+        return tuple(value or ())
+    return kind(value)
+
+
+def bind(group_name: str, name: str, clamp: Callable[[Any], Any] | None = None) -> str:
+    """Set the widget of a field to its value before it is drawn; return the widget key.
+
+    The settings are the source of truth: widgets write into them from their
+    ``on_change`` callback (:func:`commit`), which runs before the script, and every run
+    seeds the widget from them. Seeding on every run (not only when the key is missing)
+    matters: Streamlit keeps a widget's state for one run after a page change, and a
+    widget with the same key on the new page would otherwise start empty. A value the
+    widget cannot show (out of its bounds, not among its options) is clamped, and the
+    clamped value is committed.
     """
-    value = spec()[key]
+    spec = group(group_name)
+    shown = spec.value(name)
     if clamp is not None:
-        value = clamp(value)
-        spec()[key] = value
-    wk = widget_key(key)
-    st.session_state[wk] = value
+        value = _coerce(group_name, name, clamp(shown))
+        if value != shown:
+            _put(group_name, replace(spec, **{name: value}))
+            shown = value
+    wk = widget_key(group_name, name)
+    st.session_state[wk] = list(shown) if isinstance(shown, tuple) else shown
     return wk
 
 
-def commit(key: str) -> Any:
-    """Copy a widget's value into the spec (the widgets' ``on_change`` callback)."""
-    value = st.session_state[widget_key(key)]
-    spec()[key] = value
+def commit(group_name: str, name: str) -> Any:
+    """Copy a widget's value into its field (the widgets' ``on_change`` callback)."""
+    value = _coerce(group_name, name, st.session_state[widget_key(group_name, name)])
+    _put(group_name, replace(group(group_name), **{name: value}))
     return value
 
 
-def number(container, label: str, key: str, *, min_value=None, max_value=None, **kwargs) -> Any:
-    """``number_input`` bound to the spec, with bounds enforced in the widget itself."""
+def _bounds(group_name: str, name: str, min_value, max_value) -> tuple[Any, Any]:
+    meta = type(group(group_name)).meta(name)
+    return (meta["lo"] if min_value is None else min_value,
+            meta["hi"] if max_value is None else max_value)
+
+
+def number(container, label: str, group_name: str, name: str, *, min_value=None, max_value=None,
+           **kwargs) -> Any:
+    """``number_input`` bound to a field; bounds (default: the field's) enforced in the widget."""
+    lo, hi = _bounds(group_name, name, min_value, max_value)
+
     def clamp(v):
-        if min_value is not None and v < min_value:
-            v = min_value
-        if max_value is not None and v > max_value:
-            v = max_value
-        return type(DEFAULTS[key])(v)
-    container.number_input(label, key=bind(key, clamp), min_value=min_value, max_value=max_value,
-                           on_change=commit, args=(key,), **kwargs)
-    return spec()[key]
+        if lo is not None and v < lo:
+            v = lo
+        if hi is not None and v > hi:
+            v = hi
+        return v
+    kind = type(group(group_name)).meta(name)["kind"]
+    container.number_input(label, key=bind(group_name, name, clamp),
+                           min_value=None if lo is None else kind(lo),
+                           max_value=None if hi is None else kind(hi),
+                           on_change=commit, args=(group_name, name), **kwargs)
+    return group(group_name).value(name)
 
 
-def text(container, label: str, key: str, **kwargs) -> str:
-    container.text_input(label, key=bind(key, lambda v: str(v)), on_change=commit, args=(key,),
-                         max_chars=200, **kwargs)
-    return spec()[key]
+def text(container, label: str, group_name: str, name: str, **kwargs) -> str:
+    container.text_input(label, key=bind(group_name, name, str), on_change=commit,
+                         args=(group_name, name), max_chars=MAX_TEXT, **kwargs)
+    return getattr(group(group_name), name)
 
 
-def choice(container, label: str, key: str, options, **kwargs) -> Any:
-    container.radio(label, options, key=bind(key, lambda v: v if v in options else options[0]),
-                    on_change=commit, args=(key,), **kwargs)
-    return spec()[key]
+def choice(container, label: str, group_name: str, name: str, options: Sequence[Any], **kwargs) -> Any:
+    """A radio bound to a field."""
+    container.radio(label, options, key=bind(group_name, name, lambda v: v if v in options else options[0]),
+                    on_change=commit, args=(group_name, name), **kwargs)
+    return getattr(group(group_name), name)
 
 
-def select_slider(container, label: str, key: str, options, **kwargs) -> Any:
+def select_slider(container, label: str, group_name: str, name: str, options: Sequence[Any],
+                  **kwargs) -> Any:
     def nearest(v):
         return v if v in options else min(options, key=lambda o: abs(o - v))
-    container.select_slider(label, options, key=bind(key, nearest), on_change=commit, args=(key,),
-                            **kwargs)
-    return spec()[key]
+    container.select_slider(label, options, key=bind(group_name, name, nearest), on_change=commit,
+                            args=(group_name, name), **kwargs)
+    return getattr(group(group_name), name)
 
 
-def slider(container, label: str, key: str, lo: float, hi: float, step: float, **kwargs) -> float:
-    container.slider(label, lo, hi, step=step, key=bind(key, lambda v: min(max(float(v), lo), hi)),
-                     on_change=commit, args=(key,), **kwargs)
-    return spec()[key]
+def slider(container, label: str, group_name: str, name: str, lo: float, hi: float, step: float,
+           **kwargs) -> float:
+    container.slider(label, lo, hi, step=step,
+                     key=bind(group_name, name, lambda v: min(max(float(v), lo), hi)),
+                     on_change=commit, args=(group_name, name), **kwargs)
+    return getattr(group(group_name), name)
 
 
-def multi(container, label: str, key: str, options, **kwargs) -> list[str]:
-    """A multi-select pills widget stored in the spec as a comma-separated string."""
-    wk = widget_key(key)
-    st.session_state[wk] = [n for n in str(spec()[key]).split(",") if n in options]
+def multi(container, label: str, group_name: str, name: str, options: Sequence[str], *,
+          widget: str = "pills", **kwargs) -> tuple[str, ...]:
+    """A multi-select (``widget`` "pills" or "multiselect") bound to a tuple field; items
+    not among ``options`` are dropped from the widget (the field keeps them)."""
+    wk = widget_key(group_name, name)
+    st.session_state[wk] = [n for n in getattr(group(group_name), name) if n in options]
+    if widget == "pills":
+        container.pills(label, list(options), selection_mode="multi", key=wk, on_change=commit,
+                        args=(group_name, name), **kwargs)
+    else:
+        container.multiselect(label, list(options), key=wk, on_change=commit, args=(group_name, name),
+                              **kwargs)
+    return tuple(n for n in getattr(group(group_name), name) if n in options)
 
-    def store() -> None:
-        spec()[key] = ",".join(st.session_state[wk] or [])
-    container.pills(label, list(options), selection_mode="multi", key=wk, on_change=store, **kwargs)
-    return [n for n in str(spec()[key]).split(",") if n in options]
 
-
-def reset(keys) -> None:
-    """Back to the paper's values for ``keys`` (used as an on_click callback)."""
-    s = spec()
-    for k in keys:
-        s[k] = DEFAULTS[k]
+def reset(names: Sequence[str]) -> None:
+    """Back to the paper's values for the groups ``names`` (an on_click callback)."""
+    for name in names:
+        _put(name, type(group(name))())
 
 
 def sync_url() -> None:
-    """Write the spec's non-default values into the URL (only when they changed)."""
-    wanted = to_query(spec())
+    """Write the settings' non-default values into the URL (only when they changed)."""
+    wanted = settings().to_query()
     if st.query_params.to_dict() != wanted:
         st.query_params.from_dict(wanted)

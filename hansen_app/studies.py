@@ -6,11 +6,12 @@ import multiprocessing
 import os
 from concurrent.futures import Executor, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from typing import Sequence
 
 import pandas as pd
 import streamlit as st
 
-from hansen_core.study import StudyResult, StudySettings, run_study
+from hansen_core import METHOD_LABELS, StudyResult, StudySettings, run_study, warm_up
 
 
 @st.cache_resource(show_spinner="Starting worker processes …")
@@ -22,7 +23,6 @@ def pool() -> Executor:
     compiled before the fork (so no compiler lock can be held) and the pool forks all its
     workers on the first task, here, not later from a busy server.
     """
-    from hansen_core.kernels import warm_up
     warm_up()
     ex = ProcessPoolExecutor(max_workers=os.cpu_count() or 1,
                              mp_context=multiprocessing.get_context("fork"))
@@ -51,14 +51,9 @@ def level_labels(runs: pd.DataFrame) -> list[str]:
     return [f"{s:.0e}<br>{d:.0f} dB" if s > 0 else "0<br>∞ dB" for s, d in zip(runs["sigma2"], snr)]
 
 
-#: One name per estimator everywhere on the study pages (legend, selector, tables).
-METHOD_LABEL = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (paper's ψ, 6.11)",
-                "direct": "direct method"}
-
-
 def summary_table(summary: pd.DataFrame) -> pd.DataFrame:
     """The study summary with readable names, in the order a reader scans it."""
-    out = summary.assign(method=summary["method"].map(METHOD_LABEL))
+    out = summary.assign(method=summary["method"].map(METHOD_LABELS))
     out = out.rename(columns={"sigma2": "σ²", "snr_db": "SNR (dB)", "param": "parameter",
                               "n_converged": "converged", "n_failed": "failed"})
     return out[["method", "σ²", "SNR (dB)", "parameter", "true", "mean", "bias", "std", "rmse", "n",
@@ -67,3 +62,15 @@ def summary_table(summary: pd.DataFrame) -> pd.DataFrame:
 
 SUMMARY_FORMAT = {"σ²": "%.1e", "SNR (dB)": "%.1f", "true": "%.4f", "mean": "%.4f",
                   "bias": "%.2e", "std": "%.2e", "rmse": "%.2e"}
+
+
+def bias_table(result: StudyResult, methods: Sequence[str]) -> pd.DataFrame:
+    """The bias (mean estimate − truth) per parameter (rows) and estimator (columns, by label)."""
+    table = result.summary.pivot(index="param", columns="method", values="bias")[list(methods)]
+    return table.rename(columns=METHOD_LABELS).rename_axis("parameter")
+
+
+def largest_bias(result: StudyResult) -> dict[str, float]:
+    """The largest |bias| over the parameters, per estimator."""
+    return result.summary.assign(abs_bias=result.summary["bias"].abs()).groupby(
+        "method", sort=False)["abs_bias"].max().to_dict()

@@ -1,16 +1,12 @@
 """Compare methods: the Hansen scheme against the direct method, under white and coloured noise."""
 
-from dataclasses import replace
-
 import streamlit as st
 
 from hansen_app import figures, state
-from hansen_app import spec as S
-from hansen_app.studies import METHOD_LABEL, level_labels, run_with_progress
+from hansen_app.settings import CompareSpec
+from hansen_app.studies import bias_table, largest_bias, level_labels, run_with_progress
 from hansen_app.widgets import explain
-from hansen_core import TransferFunction
-from hansen_core.errors import HansenError
-from hansen_core.study import StudySettings
+from hansen_core import HansenError
 
 RESULT = "_compare_result"
 
@@ -29,28 +25,22 @@ the input of its open-loop problem β = R α: the noise does not enter the regre
 estimate stays (nearly) unbiased at high SNR.
 """)
 
-spec = state.spec()
 c1, c2, c3, c4 = st.columns(4, gap="medium")
-sigma2 = c1.number_input("σ² (variance of e)", 0.0, 1.0, 5e-5, 1e-6, format="%.1e", key="cmp_sigma2")
-rho = c2.slider("pole ρ of the coloured noise H = 1/(1 − ρ z⁻¹)", 0.0, 0.98, 0.9, 0.02, key="cmp_rho")
-runs = c3.number_input("realizations K", 2, 1000, 20, 10, key="cmp_runs")
+state.number(c1, "σ² (variance of e)", "compare", "sigma2", step=1e-6, format="%.1e")
+state.slider(c2, "pole ρ of the coloured noise H = 1/(1 − ρ z⁻¹)", "compare", "rho", 0.0, 0.98, 0.02)
+state.number(c3, "realizations K", "compare", "runs", step=10)
 with c4:
     st.markdown("&nbsp;")
     go = st.button("Compare", type="primary", key="cmp_run", icon=":material/play_arrow:")
 
 if go:
+    settings = state.settings()
     try:
-        base = S.experiment_settings(spec)
-        common = dict(sigma2=(float(sigma2),), runs=int(runs), methods=("hansen-exact", "direct"),
-                      factors=S.factors(spec), theta0=S.theta0(spec), structure=S.structure(spec),
-                      iterations=spec["iterations"],
-                      tol=spec["tol"])
-        white = StudySettings(base=replace(base, noise=TransferFunction((1.0,), (1.0,), "H")), **common)
-        coloured = StudySettings(base=replace(base, noise=TransferFunction((1.0, 0.0), (1.0, -rho), "H")),
-                                 **common)
-        st.session_state[RESULT] = {"white": run_with_progress(white, "white noise"),
-                                    "coloured": run_with_progress(coloured, "coloured noise"),
-                                    "rho": rho}
+        studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
+                                                  settings.ident)
+        st.session_state[RESULT] = {"white": run_with_progress(studies["white"], "white noise"),
+                                    "coloured": run_with_progress(studies["coloured"], "coloured noise"),
+                                    "rho": settings.compare.rho}
     except HansenError as exc:
         st.error(str(exc), icon=":material/error:")
 
@@ -73,12 +63,9 @@ for col, key, title in ((cols[0], "white", "white noise, H = 1"),
         st.subheader(title)
         runs_df = res.runs.assign(level=level_labels(res.runs))
         st.plotly_chart(figures.study_boxes(runs_df, truth, names), key=f"fig_cmp_{key}")
-        table = res.summary.pivot(index="param", columns="method", values="bias")[
-            ["hansen-exact", "direct"]].rename(columns=METHOD_LABEL).rename_axis("parameter")
+        table = bias_table(res, CompareSpec.METHODS)
         st.markdown("**bias** (mean estimate − truth)")
         st.dataframe(table, key=f"cmp_table_{key}",
                      column_config={c: st.column_config.NumberColumn(format="%.2e") for c in table.columns})
-        worst = res.summary.assign(ratio=lambda d: d["bias"].abs())
-        hb = worst[worst.method == "hansen-exact"]["ratio"].max()
-        db = worst[worst.method == "direct"]["ratio"].max()
-        st.caption(f"largest |bias|: Hansen {hb:.1e}, direct {db:.1e}")
+        worst = largest_bias(res)
+        st.caption(f"largest |bias|: Hansen {worst['hansen-exact']:.1e}, direct {worst['direct']:.1e}")

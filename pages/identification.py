@@ -3,11 +3,9 @@
 import streamlit as st
 
 from hansen_app import live, state
-from hansen_app import spec as S
-from hansen_app.compute import experiment_key, prepare, problem_for
+from hansen_app.compute import experiment_key, prepare
 from hansen_app.widgets import explain, keep_last_good
-from hansen_core.errors import HansenError
-from hansen_core.io import write_data_csv
+from hansen_core import HansenError, write_data_csv
 
 STORE = "_ident_result"
 
@@ -35,26 +33,28 @@ the estimate settle with a residual ε that the model cannot explain.
 **The chart** is Figure 6.1: ŵ solid, â dashed, b̂ dotted; true values as thin dashed lines.
 """)
 
-spec = state.spec()
+settings = state.settings()
 try:
-    prepared, error = prepare(spec), None
+    prepared, error = prepare(settings.experiment, settings.factors), None
 except HansenError as exc:
     prepared, error = None, exc
-prepared, stale = keep_last_good("experiment", prepared, error)
+prepared, _ = keep_last_good("experiment", prepared, error)
 if prepared is None:
     st.page_link("pages/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
 
-pause, run = live.controls(spec)
+pause, run = live.controls()
 live.recover(STORE)
+settings = state.settings()  # with the controls' changes
 
 try:  # one problem for the run and the result plots; a bad data filter L is reported here
-    prob = problem_for(prepared.data, prepared.factors, spec)
+    prob = settings.ident.problem(prepared.data, prepared.factors)
 except HansenError as exc:
     prob = None
     st.error(f"{exc}", icon=":material/error:")
 if run and prob is not None:
-    live.run(STORE, prob, spec, S.truth_for(spec), pause, exp_key=prepared.key)
+    live.run(STORE, prob, settings.ident, prepared.data.settings.plant.true_theta(settings.ident.structure()),
+             pause, exp_key=prepared.key)
 
 
 def data_download(saved):
@@ -64,8 +64,8 @@ def data_download(saved):
                        key="dl_data_ident", icon=":material/download:")
 
 
-if live.show_result(STORE, spec, current={"exp_key": experiment_key(spec)},
-                    problem=prob,
-                    extra_downloads=data_download) is None:
+if live.show_result(STORE, settings,
+                    current={"exp_key": experiment_key(settings.experiment, settings.factors)},
+                    problem=prob, extra_downloads=data_download) is None:
     st.info("Press **Run** to start from θ[0]. The experiment is the one on the "
             "Experiment page (default: the paper's example).")

@@ -1,15 +1,11 @@
 """Monte Carlo: how accuracy depends on the noise level, per estimator."""
 
-import re
-
 import streamlit as st
 
 from hansen_app import figures, state
-from hansen_app import spec as S
-from hansen_app.studies import METHOD_LABEL, SUMMARY_FORMAT, level_labels, run_with_progress, summary_table
+from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_with_progress, summary_table
 from hansen_app.widgets import explain
-from hansen_core.errors import HansenError
-from hansen_core.study import METHODS, StudySettings, sigma2_for_snr
+from hansen_core import METHOD_LABELS, METHODS, HansenError
 
 RESULT = "_mc_result"
 
@@ -29,33 +25,26 @@ the **Experiment** page (same settings, new seeds from one `SeedSequence`) are i
   fine; with coloured noise under feedback it is biased — see **Compare methods**.
 """)
 
-spec = state.spec()
 c1, c2, c3 = st.columns([0.4, 0.3, 0.3], gap="medium")
 with c1:
-    kind = st.radio("noise levels given as", ["σ²", "SNR (dB)"], horizontal=True, key="mc_kind")
-    default = "5e-6, 5e-5, 5e-4" if kind == "σ²" else "30, 20, 10"
-    levels_text = st.text_input("levels (comma separated)", default, key=f"mc_levels_{kind}")
+    state.choice(st, "noise levels given as", "study", "kind", ("sigma2", "snr"), horizontal=True,
+                 format_func={"sigma2": "σ²", "snr": "SNR (dB)"}.get)
+    state.text(st, "levels (comma separated)", "study", state.group("study").levels_field)
 with c2:
-    runs = st.number_input("realizations K per level", 2, 2000, 20, 10, key="mc_runs")
-    methods = st.multiselect("estimators", METHODS, default=["hansen-exact", "direct"],
-                             format_func=METHOD_LABEL.get, key="mc_methods")
+    state.number(st, "realizations K per level", "study", "runs", step=10)
+    state.multi(st, "estimators", "study", "methods", METHODS, widget="multiselect",
+                format_func=METHOD_LABELS.get)
 with c3:
     st.markdown("&nbsp;")
     go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:")
     st.caption("Experiment, factors and θ[0] are those of the Experiment and Identification pages.")
 
 if go:
+    settings = state.settings()
     try:
-        parts = [p for p in re.split(r"[,\s;]+", levels_text.strip()) if p]
-        if not parts:
-            raise HansenError("`levels` needs at least one value")
-        values = [float(S.parse_coefficients(p, "levels")[0]) for p in parts]
-        base = S.experiment_settings(spec)
-        sigma2 = tuple(values) if kind == "σ²" else sigma2_for_snr(base, values)
-        settings = StudySettings(base=base, sigma2=sigma2, runs=int(runs), methods=tuple(methods),
-                                 factors=S.factors(spec), theta0=S.theta0(spec), structure=S.structure(spec),
-                                 iterations=spec["iterations"], tol=spec["tol"])
-        st.session_state[RESULT] = run_with_progress(settings, "Monte Carlo")
+        study = settings.study.study_settings(settings.experiment.settings(), settings.coprime_factors(),
+                                              settings.ident)
+        st.session_state[RESULT] = run_with_progress(study, "Monte Carlo")
     except HansenError as exc:
         st.error(str(exc), icon=":material/error:")
 

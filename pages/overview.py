@@ -3,8 +3,8 @@
 import streamlit as st
 
 from hansen_app import diagrams, figures
-from hansen_app import spec as S
-from hansen_app.compute import experiment_key, identify_cached, prepare
+from hansen_app.compute import identify_cached, prepare
+from hansen_app.settings import ExperimentSpec, FactorSpec, IdentSpec
 from hansen_app.widgets import explain
 
 st.title("Closed-loop identification with the Hansen scheme")
@@ -59,13 +59,12 @@ if st.button("Reproduce the paper's example", type="primary", key="reproduce",
 
 if st.session_state.get("_overview_example"):
     rows = []
-    ident_key = S.spec_json(S.DEFAULTS, S.IDENT_KEYS)
-    for sigma2 in (0.0, 5e-6):
+    for sigma2 in (0.0, 5e-6):  # the paper's example, whatever the current settings are
         col = st.container()
-        spec = {**S.DEFAULTS, "sigma2": sigma2}
-        prep = prepare(spec)
-        result = identify_cached(experiment_key(spec), ident_key)
-        truth = prep.data.settings.plant.as_dict()
+        experiment, factors, ident = ExperimentSpec(sigma2=sigma2), FactorSpec(), IdentSpec()
+        prep = prepare(experiment, factors)
+        result = identify_cached(experiment, factors, ident)
+        truth = prep.data.settings.plant.true_theta(ident.structure())
         col.plotly_chart(figures.convergence(result.to_frame(), result.param_names, truth,
                                              title=f"σ² = {sigma2:g}" + (
                                                  f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")),

@@ -7,11 +7,10 @@ import pandas as pd
 import streamlit as st
 
 from hansen_app import figures, live, state
-from hansen_app.compute import problem_for
+from hansen_app.settings import spec_key
 from hansen_app.widgets import explain
-from hansen_app import spec as S
-from hansen_core.errors import HansenError
-from hansen_core.io import MAX_BYTES, read_data_csv, write_data_csv
+from hansen_core import HansenError, read_data_csv, write_data_csv
+from hansen_core.io import MAX_BYTES
 
 STORE, DATA = "_upload_result", "_upload_data"
 #: Same limit as server.maxUploadSize in .streamlit/config.toml, checked again here.
@@ -31,22 +30,21 @@ nominal model P0 that C stabilizes; from them the coprime factors and the signal
 with it. The model P(θ) and θ[0] are those of the **Identification** page.
 """)
 
-spec = state.spec()
 c1, c2 = st.columns([0.55, 0.45], gap="large")
 with c1:
-    layout = st.radio("columns of the file", ["r1r2", "r"], horizontal=True, key="upload_layout",
-                      format_func={"r1r2": "r1, r2, u, y", "r": "r, u, y  (r1 = r2 = r/2)"}.get)
+    layout = state.choice(st, "columns of the file", "upload", "layout", ("r1r2", "r"), horizontal=True,
+                          format_func={"r1r2": "r1, r2, u, y", "r": "r, u, y  (r1 = r2 = r/2)"}.get)
     upload = st.file_uploader("data CSV", type=["csv", "txt"], key="upload_file",
                               help=f"at most {UPLOAD_LIMIT_MB} MB")
 with c2:
     st.markdown("**Controller and nominal model** (shared with the Experiment page)")
     a1, a2 = st.columns(2)
-    state.text(a1, "C numerator", "c_num")
-    state.text(a2, "C denominator", "c_den")
+    state.text(a1, "C numerator", "experiment", "c_num")
+    state.text(a2, "C denominator", "experiment", "c_den")
     a1, a2 = st.columns(2)
-    state.text(a1, "P0 numerator", "p0_num")
-    state.text(a2, "P0 denominator", "p0_den")
-    if spec["factors"] == "explicit":
+    state.text(a1, "P0 numerator", "factors", "p0_num")
+    state.text(a2, "P0 denominator", "factors", "p0_den")
+    if state.group("factors").mode == "explicit":
         st.caption("The Experiment page holds explicit factors N_l, D_l, U_l, V_l; they are used.")
 
 if upload is not None:
@@ -78,21 +76,23 @@ with p2:
                     key="fig_upload_signals")
 
 try:
-    factors = S.factors(spec)
+    factors = state.settings().coprime_factors()
 except HansenError as exc:
     st.error(str(exc), icon=":material/error:")
     st.stop()
 
-pause, run = live.controls(spec)
+pause, run = live.controls()
 live.recover(STORE)
-data_key = loaded["key"][0] + loaded["key"][1] + S.spec_json(spec, S.FACTOR_KEYS)
+settings = state.settings()
+controller = (settings.experiment.c_num, settings.experiment.c_den)
+data_key = f"{loaded['key'][0]}{loaded['key'][1]}{controller}{spec_key(settings.factors)}"
 try:  # one problem for the run, the result plots and the export
-    prob = problem_for(data, factors, spec)
+    prob = settings.ident.problem(data, factors)
 except HansenError as exc:
     prob = None
     st.error(str(exc), icon=":material/error:")
 if run and prob is not None:
-    live.run(STORE, prob, spec, {}, pause, data_key=data_key)
+    live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key)
 
 
 def data_download(saved):
@@ -103,6 +103,6 @@ def data_download(saved):
                        key="dl_upload_data", icon=":material/download:")
 
 
-if live.show_result(STORE, spec, current={"data_key": data_key}, problem=prob,
+if live.show_result(STORE, settings, current={"data_key": data_key}, problem=prob,
                     extra_downloads=data_download) is None:
     st.info("Press **Run**.")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -9,10 +10,16 @@ import pytest
 import streamlit as st
 from streamlit.testing.v1 import AppTest
 
-from hansen_core.identify import IterationRecord
+from hansen_app.checks import experiment_checks
+from hansen_app.compute import prepare
+from hansen_app.settings import (CompareSpec, ExperimentSpec, FactorSpec, IdentSpec, Settings, StudySpec,
+                                 UploadSpec, ViewSpec)
+from hansen_app.studies import bias_table, largest_bias
+from hansen_core import HansenError, IterationRecord, write_data_csv
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
-PAGES = ("pages/overview.py", "pages/experiment.py", "pages/identification.py")
+PAGES = ("pages/overview.py", "pages/experiment.py", "pages/identification.py", "pages/your_data.py",
+         "pages/monte_carlo.py", "pages/compare.py")
 TRUTH = np.array([0.2, 0.5, 0.1])
 
 
@@ -74,7 +81,7 @@ def test_settings_survive_a_page_change(app):
     app.switch_page("pages/identification.py").run()
     app.switch_page("pages/experiment.py").run()
     assert app.number_input(key="w_a").value == pytest.approx(0.35)
-    assert app.session_state["_spec"]["a"] == pytest.approx(0.35)
+    assert app.session_state["_settings"].experiment.a == pytest.approx(0.35)
 
 
 def test_unstabilized_nominal_model_shows_an_error_and_keeps_the_last_results(app):
@@ -119,16 +126,15 @@ def test_url_parameters_open_the_same_experiment():
 
 
 def test_a_shared_link_reopens_the_same_settings(app):
-    """The URL a page writes (state.sync_url → spec.to_query) opens the same spec elsewhere.
+    """The URL a page writes (state.sync_url → Settings.to_query) opens the same settings elsewhere.
 
     AppTest does not expose what a script writes into st.query_params, so the link is
     rebuilt with the same function the app uses; the browser tests check the real URL.
     """
-    from hansen_app.spec import to_query
     app.switch_page("pages/experiment.py").run()
     app.number_input(key="w_w").set_value(0.2).run()
     app.text_input(key="w_c_num").input("0.8").run()
-    link = to_query(app.session_state["_spec"])
+    link = app.session_state["_settings"].to_query()
     assert link == {"w": "0.2", "c_num": "0.8"}
     other = AppTest.from_file(APP, default_timeout=60)
     other.query_params.update(link)
@@ -188,10 +194,7 @@ def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatc
 
 def _export_paper_data(sigma2: float = 5e-6) -> bytes:
     """What the Experiment page's data download holds (the same core function writes it)."""
-    from hansen_app import spec as S
-    from hansen_app.compute import prepare
-    prep = prepare({**S.DEFAULTS, "sigma2": sigma2})
-    from hansen_core.io import write_data_csv
+    prep = prepare(ExperimentSpec(sigma2=sigma2), FactorSpec())
     return write_data_csv(prep.data, alpha=prep.alpha, beta=prep.beta).encode()
 
 
@@ -236,7 +239,7 @@ def test_upload_with_a_single_reference_column(app):
     frame = pd.read_csv(StringIO(_export_paper_data(0.0).decode()))
     frame = frame.assign(r=frame.r1 + frame.r2)[["r", "u", "y"]]
     app.switch_page("pages/your_data.py").run()
-    app.radio(key="upload_layout").set_value("r").run()
+    app.radio(key="w_columns").set_value("r").run()
     app.file_uploader(key="upload_file").upload("r.csv", frame.to_csv(index=False).encode(), "text/csv").run()
     app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
@@ -272,8 +275,8 @@ def test_second_order_plant_and_model(app):
 
 def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
     app.switch_page("pages/monte_carlo.py").run()
-    app.number_input(key="mc_runs").set_value(3).run()
-    app.text_input(key="mc_levels_σ²").input("5e-6, 5e-5").run()
+    app.number_input(key="w_mc_runs").set_value(3).run()
+    app.text_input(key="w_mc_sigma2").input("5e-6, 5e-5").run()
     app.button(key="mc_run").click().run()
     assert not app.exception and not _errors(app)
     summary = app.dataframe[0].value
@@ -284,7 +287,7 @@ def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
 
 def test_monte_carlo_page_refuses_bad_levels(app):
     app.switch_page("pages/monte_carlo.py").run()
-    app.text_input(key="mc_levels_σ²").input("5e-6, lots").run()
+    app.text_input(key="w_mc_sigma2").input("5e-6, lots").run()
     app.button(key="mc_run").click().run()
     assert not app.exception
     assert any("levels" in e for e in _errors(app))
@@ -292,7 +295,7 @@ def test_monte_carlo_page_refuses_bad_levels(app):
 
 def test_compare_page_shows_the_direct_method_bias_under_coloured_noise(app):
     app.switch_page("pages/compare.py").run()
-    app.number_input(key="cmp_runs").set_value(4).run()
+    app.number_input(key="w_cmp_runs").set_value(4).run()
     app.button(key="cmp_run").click().run()
     assert not app.exception and not _errors(app)
     white, coloured = app.dataframe[0].value, app.dataframe[1].value
@@ -313,3 +316,201 @@ def test_a_bad_data_filter_is_reported_on_the_page(app):
     app.text_input(key="w_l_den").input("1, -1.5").run()
     assert not app.exception
     assert any("`L` must be stable" in e for e in _errors(app))
+
+
+# ---------------------------------------------------------------- typed settings and their URL
+
+#: One instance per settings class with every shared field away from its default.
+NON_DEFAULT = {
+    "experiment": ExperimentSpec(plant_order=2, plant_nl="deadzone", a=0.3, a2=0.1, b=0.7, b2=0.2, w=0.05,
+                                 sigma2=5e-6, h_num="1, 0", h_den="1, -0.9", r_std=0.2, r_pole=0.5, n=500,
+                                 seed=7, c_num="0.8", c_den="1, -0.2"),
+    "factors": FactorSpec(mode="explicit", p0_num="0.5", p0_den="1, 0.2", nl_num="0.5", nl_den="1, 0.6",
+                          dl_num="1, 0.2", dl_den="1, 0.6", ul_num="0.8", ul_den="1, 0", vl_num="1, -0.2",
+                          vl_den="1, 0", p0_nl="saturation", p0_nl_par=0.3),
+    "ident": IdentSpec(model_order=2, model_nl="saturation", theta0_a=0.15, theta0_a2=0.05, theta0_b=0.3,
+                       theta0_b2=0.1, theta0_w=1.5, step=0.5, iterations=20, tol=1e-6, gradient="paper",
+                       fix=("a1", "c"), l_num="0.5", l_den="1, -0.5"),
+    "study": StudySpec(kind="snr", sigma2_levels="1e-6", snr_levels="40, 20", runs=5,
+                       methods=("hansen-paper",)),
+    "compare": CompareSpec(sigma2=1e-4, rho=0.5, runs=4),
+    "upload": UploadSpec(layout="r"),
+}
+
+
+def test_every_settings_group_is_in_the_url_round_trip():
+    assert set(NON_DEFAULT) | {"view"} == set(Settings.groups())
+
+
+@pytest.mark.parametrize("spec", NON_DEFAULT.values(), ids=NON_DEFAULT.keys())
+def test_settings_round_trip_through_the_url(spec):
+    cls = type(spec)
+    assert cls().to_query() == {}, "defaults leave the URL empty"
+    query = spec.to_query()
+    assert set(query) == {f.metadata["url"] for f in fields(cls)}, "every changed field is in the URL"
+    assert all(isinstance(v, str) for v in query.values())
+    problems: list[str] = []
+    assert cls.from_query(query, problems) == spec
+    assert problems == []
+
+
+def test_a_link_with_every_group_reopens_the_same_settings():
+    """The app's own start (state.init) from the URL of non-default settings in every group."""
+    settings = Settings(**NON_DEFAULT)
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params.update(settings.to_query())
+    at.run()
+    assert not at.exception
+    assert at.session_state["_settings"] == settings
+    assert at.session_state["_url_problems"] == []
+
+
+def test_display_only_settings_stay_out_of_the_url():
+    assert Settings(view=ViewSpec(pause=0.5)).to_query() == {}
+    assert ViewSpec.from_query({"pause": "0.9"}) == ViewSpec()
+
+
+@pytest.mark.parametrize(("param", "raw", "message"), [
+    ("a", "abc", "`a`='abc' is not a number; using 0.2"),
+    ("n", "1e3", "`n`='1e3' is not an integer; using 2000"),
+    ("n", "3", "`n`='3' must be >= 10; using 2000"),
+    ("sigma2", "nan", "`sigma2`='nan' is not a finite number"),
+    ("gradient", "newton", "`gradient`='newton' is not one of exact, paper; using exact"),
+    ("plant_nl", "hysteresis", "`plant_nl`='hysteresis' is not one of backlash, deadzone"),
+    ("theta0_w", "inf", "`theta0_w`='inf' is not a finite number; using the model's default"),
+    ("mc_methods", "hansen,direct", "`mc_methods`='hansen,direct' is not one of hansen-exact"),
+    ("mc_kind", "db", "`mc_kind`='db' is not one of sigma2, snr"),
+    ("cmp_rho", "0.99", "`cmp_rho`='0.99' must be <= 0.98; using 0.9"),
+    ("columns", "ruy", "`columns`='ruy' is not one of r1r2, r"),
+], ids=lambda v: v if isinstance(v, str) and len(v) < 12 else None)
+def test_a_bad_url_value_names_its_parameter_and_falls_back_to_the_default(param, raw, message):
+    problems: list[str] = []
+    settings = Settings.from_query({param: raw, "seed": "3"}, problems)
+    assert len(problems) == 1 and message in problems[0], problems
+    assert settings == Settings(experiment=ExperimentSpec(seed=3)), "the other parameters are kept"
+
+
+def test_bad_url_values_of_the_study_pages_are_reported_and_replaced():
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params.update({"mc_runs": "many", "cmp_rho": "2"})
+    at.run()
+    assert not at.exception
+    warnings = [w.value for w in at.warning]
+    assert any("`mc_runs`" in w for w in warnings) and any("`cmp_rho`" in w for w in warnings), warnings
+    at.switch_page("pages/monte_carlo.py").run()
+    assert at.number_input(key="w_mc_runs").value == 20
+    at.switch_page("pages/compare.py").run()
+    assert at.slider(key="w_cmp_rho").value == pytest.approx(0.9)
+
+
+@pytest.mark.parametrize(("page", "query", "widgets"), [
+    ("pages/monte_carlo.py", {"mc_kind": "snr", "mc_snr": "40, 20", "mc_runs": "5",
+                              "mc_methods": "hansen-paper,direct"},
+     {("radio", "w_mc_kind"): "snr", ("text_input", "w_mc_snr"): "40, 20",
+      ("number_input", "w_mc_runs"): 5, ("multiselect", "w_mc_methods"): ["hansen-paper", "direct"]}),
+    ("pages/compare.py", {"cmp_sigma2": "0.0001", "cmp_rho": "0.5", "cmp_runs": "4"},
+     {("number_input", "w_cmp_sigma2"): 1e-4, ("slider", "w_cmp_rho"): 0.5,
+      ("number_input", "w_cmp_runs"): 4}),
+    ("pages/your_data.py", {"columns": "r", "c_num": "0.8", "p0_den": "1, 0.2"},
+     {("radio", "w_columns"): "r", ("text_input", "w_c_num"): "0.8", ("text_input", "w_p0_den"): "1, 0.2"}),
+    ("pages/identification.py", {"model_nl": "deadzone", "theta0_w": "0.05", "fix": "a", "step": "0.5"},
+     {("radio", "w_model_nl"): "deadzone", ("number_input", "w_theta0_w"): 0.05,
+      ("number_input", "w_step"): 0.5}),
+], ids=["monte_carlo", "compare", "your_data", "identification"])
+def test_a_link_opens_each_page_with_its_settings(page, query, widgets):
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params.update(query)
+    at.run()
+    at.switch_page(page).run()
+    assert not at.exception and not at.warning
+    for (kind, key), value in widgets.items():
+        shown = getattr(at, kind)(key=key).value
+        assert shown == (pytest.approx(value) if isinstance(value, float) else value), (key, shown)
+    assert at.session_state["_settings"].to_query() == query
+
+
+def test_changing_a_study_widget_changes_the_settings(app):
+    app.switch_page("pages/monte_carlo.py").run()
+    app.radio(key="w_mc_kind").set_value("snr").run()
+    app.text_input(key="w_mc_snr").input("25").run()
+    app.multiselect(key="w_mc_methods").set_value(["direct"]).run()
+    assert app.session_state["_settings"].study == StudySpec(kind="snr", snr_levels="25", methods=("direct",))
+    app.switch_page("pages/compare.py").run()
+    app.slider(key="w_cmp_rho").set_value(0.6).run()
+    assert app.session_state["_settings"].to_query() == {
+        "mc_kind": "snr", "mc_snr": "25", "mc_methods": "direct", "cmp_rho": "0.6"}
+
+
+def test_theta0_defaults_to_the_model_structures():
+    assert IdentSpec().theta0() == (0.1, 0.4, 0.0)
+    for order, kind in ((2, "backlash"), (1, "saturation"), (2, "none")):
+        ident = IdentSpec(model_order=order, model_nl=kind)
+        assert ident.theta0() == ident.structure().default_theta0()
+    assert IdentSpec(model_nl="saturation", theta0_w=2.0).theta0() == (0.1, 0.4, 2.0)
+
+
+# ---------------------------------------------------------------- page logic outside the pages
+
+def test_experiment_checks_pass_for_the_paper_and_give_their_reasons():
+    from hansen_core import StabilityError
+    from hansen_core.factors import BEZOUT_TOLERANCE
+    prep = prepare(ExperimentSpec(), FactorSpec())
+    bezout, stable, stuck = experiment_checks(prep.factors, prep.data)
+    assert bezout.passed and stable.passed and stuck.passed is None
+    assert f"{BEZOUT_TOLERANCE:g}" in bezout.reason
+    _, stable, _ = experiment_checks(prep.factors, prep.data, StabilityError("C does not stabilize P0"))
+    assert stable.passed is False and stable.value == "no" and "does not stabilize" in stable.reason
+    _, other, _ = experiment_checks(prep.factors, prep.data, HansenError("`C` numerator is empty"))
+    assert other.passed is None and "`C` numerator" in other.reason
+
+
+def test_experiment_checks_fail_a_bezout_residual_above_the_tolerance():
+    from hansen_core.factors import BEZOUT_TOLERANCE
+    prep = prepare(ExperimentSpec(), FactorSpec())
+    bad = replace(prep.factors, bezout_residual=10 * BEZOUT_TOLERANCE)
+    assert experiment_checks(bad, prep.data)[0].passed is False
+
+
+@pytest.mark.parametrize(("text", "expected"), [("5e-6, 5e-5", (5e-6, 5e-5)),
+                                               ("30 20;10", (30.0, 20.0, 10.0))], ids=["commas", "mixed"])
+def test_study_levels_are_parsed(text, expected):
+    assert StudySpec(sigma2_levels=text).levels() == expected
+
+
+@pytest.mark.parametrize(("text", "message"), [("", "`levels` needs at least one value"),
+                                               ("5e-6, lots", "`levels` must be numbers")],
+                         ids=["empty", "word"])
+def test_bad_study_levels_name_levels(text, message):
+    with pytest.raises(HansenError, match=message):
+        StudySpec(sigma2_levels=text).levels()
+
+
+def test_a_study_in_snr_builds_the_core_settings():
+    from hansen_core import sigma2_for_snr
+    settings = Settings(study=StudySpec(kind="snr", snr_levels="30, 20", runs=3))
+    base = settings.experiment.settings()
+    study = settings.study.study_settings(base, settings.coprime_factors(), settings.ident)
+    assert study.sigma2 == pytest.approx(sigma2_for_snr(base, [30.0, 20.0]))
+    assert (study.runs, study.methods, study.theta0) == (3, ("hansen-exact", "direct"), (0.1, 0.4, 0.0))
+
+
+def test_compare_builds_white_and_coloured_noise_studies():
+    settings = Settings(compare=CompareSpec(rho=0.5, runs=3))
+    studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
+                                              settings.ident)
+    assert set(studies) == {"white", "coloured"}
+    assert studies["white"].base.noise.den == (1.0,)
+    assert studies["coloured"].base.noise.den == (1.0, -0.5)
+    assert all(s.methods == ("hansen-exact", "direct") and s.runs == 3 for s in studies.values())
+
+
+def test_bias_table_pivots_the_summary_by_method_label():
+    import pandas as pd
+    from hansen_core import METHOD_LABELS, StudyResult, StudySettings
+    summary = pd.DataFrame({"method": ["hansen-exact", "direct"] * 2, "param": ["a", "a", "b", "b"],
+                            "bias": [1e-4, -3e-2, 2e-4, 5e-3]})
+    result = StudyResult(StudySettings(), pd.DataFrame(), summary)
+    table = bias_table(result, ("hansen-exact", "direct"))
+    assert list(table.columns) == [METHOD_LABELS["hansen-exact"], METHOD_LABELS["direct"]]
+    assert table.loc["b", "direct method"] == pytest.approx(5e-3)
+    assert largest_bias(result) == pytest.approx({"hansen-exact": 2e-4, "direct": 3e-2})

@@ -4,8 +4,8 @@ Usage::
 
     python tools/screenshot.py [--out docs/identification.png] [--width 1400]
 
-Starts ``streamlit run app.py`` on 127.0.0.1 at a free port (the browser tests'
-``tests/browser/server.py``), opens the Identification page through the sidebar in
+Starts ``streamlit run app.py`` on 127.0.0.1 at a free port (``tools/browser.py``, which
+the browser tests use too), opens the Identification page through the sidebar in
 headless Debian chromium, runs the identification with the default settings (the
 paper's section 6), waits until it is done and saves the page down to the export
 buttons: the inputs, the convergence chart (Figure 6.1) and the result table.
@@ -19,11 +19,11 @@ import tempfile
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO_ROOT / "tests" / "browser"))
+if str(REPO_ROOT) not in sys.path:  # run as a script: make `tools` importable as a package
+    sys.path.insert(0, str(REPO_ROOT))
 
-from helpers import (CHROMIUM, CHROMIUM_ARGS, assert_no_streamlit_exception, go_to_page,  # noqa: E402
-                     open_app, run_identification)
-from server import start_streamlit, stop_streamlit  # noqa: E402
+from tools.browser import (CHROMIUM, CHROMIUM_ARGS, assert_no_streamlit_exception, go_to_page,  # noqa: E402
+                           open_app, run_identification, start_streamlit, stop_streamlit)
 
 #: Tall enough that the whole page is laid out (Streamlit scrolls inside its main
 #: container, so a full-page screenshot does not grow); the image is cropped below.

@@ -7,9 +7,10 @@
   (1400x2200 viewport, downloads accepted); ``page.errors`` is a list of
   page errors and console errors collected during the test.
 
-Helpers ``wait_for_app_idle`` and ``assert_no_streamlit_exception`` live in
+Helpers ``wait_for_app_idle`` and ``assert_no_streamlit_exception`` are importable from
 ``helpers.py`` next to this file (``from helpers import ...``); starting and stopping
-the server lives in ``server.py`` (shared with ``tools/screenshot.py``).
+the server, the chromium and the basic drivers live in ``tools/browser.py`` (shared with
+``tools/screenshot.py``; tests may import tools, tools never import tests).
 """
 
 from __future__ import annotations
@@ -21,15 +22,17 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent.parent
 SERVER_START_TIMEOUT_S = 60.0
 VIEWPORT = {"width": 1400, "height": 2200}
 
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
+for path in (HERE, ROOT):  # helpers.py, and tools/ as a package
+    if str(path) not in sys.path:
+        sys.path.insert(0, str(path))
 
-from helpers import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 from helpers import assert_no_streamlit_exception, wait_for_app_idle  # noqa: E402,F401
-from server import REPO_ROOT, start_streamlit, stop_streamlit  # noqa: E402
+
+from tools.browser import CHROMIUM, CHROMIUM_ARGS, REPO_ROOT, start_streamlit, stop_streamlit  # noqa: E402
 
 
 def pytest_configure(config):

@@ -1,95 +1,25 @@
-"""Helpers for the real-browser (Playwright) tests and ``tools/screenshot.py``.
+"""Helpers for the real-browser (Playwright) tests.
 
 Import them in a test module as::
 
     from helpers import wait_for_app_idle, assert_no_streamlit_exception
 
-(``tests/browser/conftest.py`` puts this directory on ``sys.path``.) Besides the
-waits and the exception check: the chromium to launch, and small drivers of the
-dashboard (sidebar navigation, slider, the identification run, reading plotly
-traces and ``st.dataframe`` cells).
+(``tests/browser/conftest.py`` puts this directory and the repository root on
+``sys.path``.) The chromium to launch, the waits, the exception check, starting the
+server and the basic drivers (sidebar navigation, the identification run) live in
+``tools/browser.py`` (shared with ``tools/screenshot.py``) and are re-exported here;
+this module adds the test-only drivers: sliders, number fields, reading plotly traces
+and ``st.dataframe`` cells, sessions, script-run logs, URLs and downloads.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-#: Debian's chromium (apt-get install chromium), never a `playwright install` download.
-CHROMIUM = "/usr/bin/chromium"
-#: Quiet on a closed network: no QUIC, no component updates, no sync, no first-run UI.
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-
-APP_IDLE_SELECTOR = '[data-testid="stApp"][data-test-script-state="notRunning"]'
-EXCEPTION_SELECTOR = '[data-testid="stException"]'
-
-
-def wait_for_app_idle(page, timeout_ms: int = 30_000, expect_selector: str | None = None) -> None:
-    """Wait until the Streamlit script run has finished.
-
-    Right after a click the app may still read ``notRunning`` before the
-    rerun starts, so for a rerun pass ``expect_selector`` (something that
-    only appears once the result is there); it is awaited first, then the
-    idle state.
-    """
-    if expect_selector is not None:
-        page.wait_for_selector(expect_selector, state="visible", timeout=timeout_ms)
-    page.wait_for_selector(APP_IDLE_SELECTOR, state="attached", timeout=timeout_ms)
-
-
-def assert_no_streamlit_exception(page) -> None:
-    """Fail if the app shows a Streamlit exception box (st.exception / uncaught error)."""
-    boxes = page.locator(EXCEPTION_SELECTOR)
-    n = boxes.count()
-    if n:
-        texts = []
-        for i in range(n):
-            try:
-                texts.append(boxes.nth(i).inner_text(timeout=2_000))
-            except Exception as exc:  # pragma: no cover - best effort for the message
-                texts.append(f"<could not read text: {exc}>")
-        raise AssertionError(
-            f"{n} Streamlit exception element(s) on the page:\n" + "\n---\n".join(texts)
-        )
-
-
-# ---------------------------------------------------------------- driving the dashboard
-
-SIDEBAR_LINK_SELECTOR = '[data-testid="stSidebarNavLink"]'
-PLOTLY_SELECTOR = '[data-testid="stPlotlyChart"]'
-DATAFRAME_SELECTOR = '[data-testid="stDataFrame"]'
-ALERT_SELECTOR = '[data-testid="stAlert"]'
-#: st.success / st.info / st.warning / st.error put their text in one of these.
-ALERT_CONTENT = {kind: f'[data-testid="stAlertContent{kind.capitalize()}"]'
-                 for kind in ("success", "info", "warning", "error")}
-
-
-def open_app(page, base_url: str, timeout_ms: int = 60_000) -> None:
-    """Load the app (a new session) and wait until its first run is done.
-
-    The first run of a fresh server compiles or loads the numba kernel, hence the
-    longer default timeout.
-    """
-    page.goto(base_url)
-    wait_for_app_idle(page, timeout_ms, expect_selector=SIDEBAR_LINK_SELECTOR)
-
-
-def go_to_page(page, title: str, expect_selector: str, timeout_ms: int = 30_000) -> None:
-    """Switch page with the sidebar link named ``title`` (keeps the session, unlike goto).
-
-    ``expect_selector`` is something only the target page shows; it is awaited
-    before the idle state (see :func:`wait_for_app_idle`).
-    """
-    label = page.get_by_text(title, exact=True)
-    page.locator(SIDEBAR_LINK_SELECTOR).filter(has=label).click()
-    wait_for_app_idle(page, timeout_ms, expect_selector=expect_selector)
+from tools.browser import (ALERT_CONTENT, ALERT_SELECTOR, APP_IDLE_SELECTOR, CHROMIUM,  # noqa: F401
+                           CHROMIUM_ARGS, DATAFRAME_SELECTOR, EXCEPTION_SELECTOR, PLOTLY_SELECTOR,
+                           SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, go_to_page, open_app,
+                           run_identification, wait_for_app_idle)
 
 
 def _slider_to_end(page, label: str, key: str, bound: str) -> None:
@@ -105,21 +35,6 @@ def _slider_to_end(page, label: str, key: str, bound: str) -> None:
 
 def set_slider_to_min(page, label: str) -> None:
     _slider_to_end(page, label, "Home", "min")
-
-
-def run_identification(page, timeout_ms: int = 120_000):
-    """Press "Run" on the Identification page and wait for the result.
-
-    Returns the locator of the termination alert (success or warning), awaited
-    together with the end of the script run.
-    """
-    page.get_by_role("button", name="Run", exact=True).click()
-    # The alert with "predictor runs" is the termination message; it appears only
-    # once the run has finished (the live view shows a progress bar instead).
-    message = page.locator(ALERT_SELECTOR, has_text="predictor runs")
-    message.wait_for(state="visible", timeout=timeout_ms)
-    wait_for_app_idle(page, timeout_ms)
-    return message
 
 
 def plotly_chart(page, has_text: str):
@@ -271,3 +186,24 @@ def download(page, button: str, directory, name: str | None = None):
     path = Path(directory) / (name or info.value.suggested_filename)
     info.value.save_as(path)
     return info.value.suggested_filename, path
+
+
+def wait_for_query(page, want: dict[str, str], timeout_ms: int = 30_000) -> None:
+    """Wait until the page URL's query parameters are exactly ``want``, then for the idle state."""
+    page.wait_for_function(
+        """want => { const q = new URLSearchParams(location.search);
+                     const keys = Array.from(q.keys());
+                     return keys.length === Object.keys(want).length
+                            && Object.entries(want).every(([k, v]) => q.get(k) === v); }""",
+        arg=want, timeout=timeout_ms)
+    wait_for_app_idle(page, timeout_ms)
+
+
+def widget(page, key: str):
+    """The container of the widget with Streamlit key ``key`` (its ``st-key-…`` class)."""
+    return page.locator(f".st-key-{key}")
+
+
+def checked_option(page, key: str) -> str:
+    """The label of the selected option of the ``st.radio`` with key ``key``."""
+    return widget(page, key).locator("label:has(input:checked)").inner_text().strip()

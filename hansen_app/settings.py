@@ -1,0 +1,535 @@
+"""The dashboard's settings: one frozen dataclass per group, shareable as URL query parameters.
+
+Each group declares its fields once, with the paper's example (section 6) as defaults and
+the name of its URL query parameter. From the declaration come
+
+* ``to_query()``: the non-default values as strings (what a shared link holds);
+* ``from_query(params, problems)``: a group from URL parameters; a bad value is reported
+  in ``problems`` by its parameter name and replaced by the default;
+* ``to_dict()``: every value under its parameter name (the settings exports).
+
+The groups also build the core's objects (:class:`~hansen_core.ExperimentSettings`,
+:class:`~hansen_core.CoprimeFactors`, :class:`~hansen_core.ModelStructure`, θ[0], the
+Hansen or direct problem, :class:`~hansen_core.StudySettings`), so every page validates
+the same way and a bad value becomes one :class:`~hansen_core.HansenError` naming it.
+
+=================  ======================================================================
+group              what it holds
+=================  ======================================================================
+ExperimentSpec     plant (6.1), noise H and σ², reference r, N, seed, controller C (6.4)
+FactorSpec         nominal model P0 (6.5) or explicit factors (6.7); φ0 of P0
+IdentSpec          model P(θ) (6.10), θ[0] (6.12), Gauss–Newton options, gradient, L (5.7)
+StudySpec          Monte Carlo: noise levels, realizations K, estimators
+CompareSpec        Compare methods: σ², pole ρ of the coloured noise, K
+UploadSpec         Your data: the columns of the uploaded file
+ViewSpec           display only (pause of the live chart); kept per session, never shared
+Settings           all groups together: the URL of the whole dashboard
+=================  ======================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping, Sequence
+
+from hansen_core import (METHODS, NONLINEARITIES, CoprimeFactors, ExperimentSettings, HansenError,
+                         ModelStructure, Plant, StudySettings, TransferFunction, coprime_factors,
+                         explicit_factors, make_problem, sigma2_for_snr)
+
+__all__ = ["ExperimentSpec", "FactorSpec", "IdentSpec", "StudySpec", "CompareSpec", "UploadSpec",
+           "ViewSpec", "Settings", "parse_coefficients", "parse_levels", "spec_key",
+           "NONLINEARITY_LABEL", "MAX_TEXT"]
+
+#: Longest text a URL parameter may put into a text field.
+MAX_TEXT = 200
+NONLINEARITY_LABEL = {"backlash": "backlash", "deadzone": "dead-zone", "saturation": "saturation",
+                      "none": "none (linear)"}
+_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+
+def parse_coefficients(text: str, label: str) -> tuple[float, ...]:
+    """``"1, 0.1"`` or ``"1 0.1"`` → ``(1.0, 0.1)``; never evaluates the text."""
+    parts = [p for p in re.split(r"[,\s;]+", str(text).strip()) if p]
+    if not parts:
+        raise HansenError(f"`{label}` needs at least one coefficient (descending powers of z)")
+    bad = [p for p in parts if not _NUMBER.match(p)]
+    if bad:
+        raise HansenError(f"`{label}` must be numbers separated by commas, got {bad[0]!r}")
+    return tuple(float(p) for p in parts)
+
+
+def parse_levels(text: str) -> tuple[float, ...]:
+    """Noise levels ``"5e-6, 5e-5"`` → ``(5e-06, 5e-05)``; the message names `levels`."""
+    if not str(text).strip():
+        raise HansenError("`levels` needs at least one value")
+    return parse_coefficients(text, "levels")
+
+
+def _tf(num: str, den: str, name: str, label: str) -> TransferFunction:
+    return TransferFunction(parse_coefficients(num, f"{label} numerator"),
+                            parse_coefficients(den, f"{label} denominator"), name)
+
+
+def setting(default: Any, url: str, *, choices: Sequence[Any] | None = None, lo: float | None = None,
+            hi: float | None = None, kind: type | None = None, shared: bool = True) -> Any:
+    """A declared settings field: its default, URL parameter name and allowed values.
+
+    ``kind`` is the value type when the default does not say it (a ``None`` default);
+    ``choices`` applies to each item of a tuple field; ``shared=False`` keeps the field
+    out of URLs (display options of one session).
+    """
+    return field(default=default, metadata={
+        "url": url, "choices": None if choices is None else tuple(choices), "lo": lo, "hi": hi,
+        "kind": kind or type(default), "shared": shared})
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def _parse(meta: Mapping[str, Any], raw: Any) -> Any:
+    """One URL value as the field's type; ValueError with the reason if it is not valid."""
+    kind, choices = meta["kind"], meta["choices"]
+    text = str(raw)
+    if kind is int:
+        try:
+            value: Any = int(text)
+        except ValueError:
+            raise ValueError("is not an integer") from None
+    elif kind is float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError("is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError("is not a finite number")
+    elif kind is tuple:
+        value = tuple(p.strip() for p in text.split(",") if p.strip())
+    else:
+        value = text[:MAX_TEXT]
+    items = value if kind is tuple else (value,)
+    if choices is not None and any(v not in choices for v in items):
+        raise ValueError(f"is not one of {', '.join(map(str, choices))}")
+    if meta["lo"] is not None and value < meta["lo"]:
+        raise ValueError(f"must be >= {meta['lo']:g}")
+    if meta["hi"] is not None and value > meta["hi"]:
+        raise ValueError(f"must be <= {meta['hi']:g}")
+    return value
+
+
+class _Spec:
+    """What every settings group shares: its URL parameters and its plain dict."""
+
+    @classmethod
+    def url_name(cls, name: str) -> str:
+        """The URL parameter (and widget) name of the field ``name``."""
+        return cls.__dataclass_fields__[name].metadata["url"]
+
+    @classmethod
+    def meta(cls, name: str) -> Mapping[str, Any]:
+        """The declaration of the field ``name`` (url, choices, lo, hi, kind, shared)."""
+        return cls.__dataclass_fields__[name].metadata
+
+    def value(self, name: str) -> Any:
+        """The value a widget shows for the field ``name`` (a default resolved where the
+        field leaves it open, e.g. θ[0] of :class:`IdentSpec`)."""
+        return getattr(self, name)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every shared field's value (as :meth:`value` resolves it) under its URL parameter name."""
+        return {f.metadata["url"]: self.value(f.name) for f in fields(self) if f.metadata["shared"]}
+
+    def to_query(self) -> dict[str, str]:
+        """The shared fields that differ from the defaults, as URL parameter strings."""
+        default = type(self)()
+        return {f.metadata["url"]: _format(getattr(self, f.name)) for f in fields(self)
+                if f.metadata["shared"] and getattr(self, f.name) != getattr(default, f.name)}
+
+    @classmethod
+    def from_query(cls, params: Mapping[str, Any], problems: list[str] | None = None):
+        """The group from URL parameters (unknown ones ignored).
+
+        A value that is not valid is replaced by the default; its message, naming the
+        parameter, is appended to ``problems`` when a list is given.
+        """
+        values = {}
+        for f in fields(cls):
+            url = f.metadata["url"]
+            if not f.metadata["shared"] or url not in params:
+                continue
+            raw = params[url]
+            try:
+                values[f.name] = _parse(f.metadata, raw)
+            except ValueError as why:
+                if problems is not None:
+                    default = "the model's default" if f.default is None else _format(f.default)
+                    problems.append(f"URL parameter `{url}`={str(raw)[:40]!r} {why}; using {default}")
+        return cls(**values)
+
+
+def _by_order(structure: ModelStructure, a: float, a2: float, b: float, b2: float,
+              w: float) -> tuple[float, ...]:
+    lin = (a, b) if structure.na == 1 else (a, a2, b, b2)
+    return lin + ((w,) if structure.nl_index is not None else ())
+
+
+@dataclass(frozen=True)
+class ExperimentSpec(_Spec):
+    """The simulated closed loop of Figure 1.1; defaults: the paper's section 6.
+
+    Attributes
+    ----------
+    plant_order : 1 or 2
+        ``b/(z+a)`` (6.1) or ``(b1 z + b2)/(z² + a1 z + a2)``.
+    plant_nl : str
+        The plant's nonlinearity, backlash (6.2)-(6.3) by default.
+    a, a2, b, b2 : float
+        Linear part (``a2``, ``b2`` for the second order only).
+    w : float
+        Backlash or dead-zone width, or saturation level.
+    sigma2 : float
+        Variance σ² of the white noise e (>= 0).
+    h_num, h_den : str
+        Noise filter H, coefficients in descending powers of z.
+    r_std, r_pole : float
+        Standard deviation of the reference r and the pole of its optional low-pass.
+    n, seed : int
+        Number of samples N and the seed of the random streams.
+    c_num, c_den : str
+        Controller C (6.4).
+    """
+
+    plant_order: int = setting(1, "plant_order", choices=(1, 2))
+    plant_nl: str = setting("backlash", "plant_nl", choices=NONLINEARITIES)
+    a: float = setting(0.2, "a")
+    a2: float = setting(0.0, "a2")
+    b: float = setting(0.5, "b")
+    b2: float = setting(0.0, "b2")
+    w: float = setting(0.1, "w", lo=0.0, hi=5.0)
+    sigma2: float = setting(0.0, "sigma2", lo=0.0, hi=1.0)
+    h_num: str = setting("1", "h_num")
+    h_den: str = setting("1", "h_den")
+    r_std: float = setting(0.1, "r_std", lo=1e-6, hi=100.0)
+    r_pole: float = setting(0.0, "r_pole", lo=0.0, hi=0.99)
+    n: int = setting(2000, "n", lo=10, hi=2_000_000)
+    seed: int = setting(0, "seed", lo=0, hi=2**31 - 1)
+    c_num: str = setting("1", "c_num")
+    c_den: str = setting("1", "c_den")
+
+    def structure(self) -> ModelStructure:
+        return ModelStructure(self.plant_order, self.plant_order, self.plant_nl)
+
+    def plant(self) -> Plant:
+        structure = self.structure()
+        return Plant(structure, _by_order(structure, self.a, self.a2, self.b, self.b2, self.w))
+
+    def controller(self) -> TransferFunction:
+        return _tf(self.c_num, self.c_den, "C", "controller C")
+
+    def noise(self) -> TransferFunction:
+        return _tf(self.h_num, self.h_den, "H", "noise filter H")
+
+    def settings(self) -> ExperimentSettings:
+        """The core's settings of this experiment (validated there)."""
+        return ExperimentSettings(plant=self.plant(), sigma2=self.sigma2, n=self.n, seed=self.seed,
+                                  r_std=self.r_std, r_pole=self.r_pole, controller=self.controller(),
+                                  noise=self.noise())
+
+
+@dataclass(frozen=True)
+class FactorSpec(_Spec):
+    """The coprime factors (6.5)-(6.7): computed from C and a nominal model P0, or given.
+
+    Attributes
+    ----------
+    mode : {"computed", "explicit"}
+        From C and P0 (URL ``factors=computed``) or the four factors N_l, D_l, U_l, V_l.
+    p0_num, p0_den : str
+        P0 = 0.6/(z + 0.1) by default (6.5).
+    nl_num … vl_den : str
+        The explicit factors, by default those of (6.7).
+    p0_nl, p0_nl_par : str, float
+        A known static nonlinearity φ0 of P0 (dead-zone width or saturation level).
+    """
+
+    mode: str = setting("computed", "factors", choices=("computed", "explicit"))
+    p0_num: str = setting("0.6", "p0_num")
+    p0_den: str = setting("1, 0.1", "p0_den")
+    nl_num: str = setting("0.6", "nl_num")
+    nl_den: str = setting("1, 0.7", "nl_den")
+    dl_num: str = setting("1, 0.1", "dl_num")
+    dl_den: str = setting("1, 0.7", "dl_den")
+    ul_num: str = setting("1", "ul_num")
+    ul_den: str = setting("1", "ul_den")
+    vl_num: str = setting("1", "vl_num")
+    vl_den: str = setting("1", "vl_den")
+    p0_nl: str = setting("none", "p0_nl", choices=("none", "deadzone", "saturation"))
+    p0_nl_par: float = setting(0.05, "p0_nl_par", lo=0.0, hi=5.0)
+
+    def nominal(self) -> TransferFunction:
+        return _tf(self.p0_num, self.p0_den, "P0", "nominal model P0")
+
+    def factors(self, controller: TransferFunction) -> CoprimeFactors:
+        """Computed from ``controller`` and P0, or the four factors given explicitly (then
+        ``controller`` must match V_l⁻¹U_l); with φ0 of P0 when one is chosen."""
+        if self.mode == "explicit":
+            f = explicit_factors(_tf(self.nl_num, self.nl_den, "N_l", "N_l"),
+                                 _tf(self.dl_num, self.dl_den, "D_l", "D_l"),
+                                 _tf(self.ul_num, self.ul_den, "U_l", "U_l"),
+                                 _tf(self.vl_num, self.vl_den, "V_l", "V_l"))
+            if not f.controller.same_response(controller):
+                raise HansenError(f"the factors give C = V_l^-1 U_l = {f.controller}, but the loop's "
+                                  f"controller is C = {controller}; the scheme needs the factors of "
+                                  "the controller that ran the experiment")
+        else:
+            f = coprime_factors(controller, self.nominal())
+        if self.p0_nl != "none":
+            f = f.with_nominal_nonlinearity(self.p0_nl, self.p0_nl_par)
+        return f
+
+
+#: θ[0] fields of IdentSpec per parameter name (a1 shares a's field, c shares w's).
+_THETA0_FIELD = {"a": "theta0_a", "a1": "theta0_a", "a2": "theta0_a2", "b": "theta0_b",
+                 "b1": "theta0_b", "b2": "theta0_b2", "w": "theta0_w", "c": "theta0_w"}
+
+
+@dataclass(frozen=True)
+class IdentSpec(_Spec):
+    """An identification run: the model P(θ), θ[0] and the Gauss–Newton options.
+
+    Attributes
+    ----------
+    model_order, model_nl :
+        The model's linear order (1 or 2) and nonlinearity (6.10).
+    theta0_a, theta0_a2, theta0_b, theta0_b2, theta0_w : float or None
+        θ[0] per parameter (``a`` and ``a1`` share a field, ``w`` and ``c`` another);
+        None: the model's :meth:`~hansen_core.ModelStructure.default_theta0` (6.12).
+    step : float
+        Step γ of (5.9), in (0, 1].
+    iterations : int
+        Most Gauss–Newton iterations.
+    tol : float
+        Tolerance on the relative change of θ.
+    gradient : {"exact", "paper"}
+        ψ by exact sensitivities or by the paper's (6.11).
+    fix : tuple of str
+        Parameters held at θ[0].
+    l_num, l_den : str
+        The data filter L of (5.7).
+    """
+
+    model_order: int = setting(1, "model_order", choices=(1, 2))
+    model_nl: str = setting("backlash", "model_nl", choices=NONLINEARITIES)
+    theta0_a: float | None = setting(None, "theta0_a", kind=float)
+    theta0_a2: float | None = setting(None, "theta0_a2", kind=float)
+    theta0_b: float | None = setting(None, "theta0_b", kind=float)
+    theta0_b2: float | None = setting(None, "theta0_b2", kind=float)
+    theta0_w: float | None = setting(None, "theta0_w", kind=float)
+    step: float = setting(1.0, "step", lo=0.01, hi=1.0)
+    iterations: int = setting(50, "iterations", lo=1, hi=1000)
+    tol: float = setting(1e-9, "tol", lo=1e-15, hi=1.0)
+    gradient: str = setting("exact", "gradient", choices=("exact", "paper"))
+    fix: tuple[str, ...] = setting((), "fix", kind=tuple)
+    l_num: str = setting("1", "l_num")
+    l_den: str = setting("1", "l_den")
+
+    def structure(self) -> ModelStructure:
+        return ModelStructure(self.model_order, self.model_order, self.model_nl)
+
+    @staticmethod
+    def theta0_field(name: str) -> str:
+        """The field holding θ[0] of the parameter ``name`` (``"a1"`` → ``"theta0_a"``)."""
+        return _THETA0_FIELD[name]
+
+    def theta0(self) -> tuple[float, ...]:
+        """θ[0] in the order of the model's parameters (6.12)."""
+        structure = self.structure()
+        default = structure.default_theta0()
+        return tuple(default[i] if getattr(self, _THETA0_FIELD[n]) is None
+                     else float(getattr(self, _THETA0_FIELD[n]))
+                     for i, n in enumerate(structure.param_names))
+
+    def value(self, name: str) -> Any:
+        if name.startswith("theta0_") and getattr(self, name) is None:
+            structure = self.structure()
+            for n, v in zip(structure.param_names, structure.default_theta0()):
+                if _THETA0_FIELD[n] == name:
+                    return v
+            return 0.0
+        return getattr(self, name)
+
+    @property
+    def method(self) -> str:
+        """The estimator of this run (one of :data:`hansen_core.METHODS`)."""
+        return "hansen-exact" if self.gradient == "exact" else "hansen-paper"
+
+    def fixed(self) -> tuple[str, ...]:
+        names = self.structure().param_names
+        return tuple(n for n in self.fix if n in names)
+
+    def data_filter(self) -> TransferFunction:
+        return _tf(self.l_num, self.l_den, "L", "data filter L")
+
+    def options(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`hansen_core.gauss_newton`."""
+        return {"iterations": self.iterations, "step": self.step, "tol": self.tol, "fixed": self.fixed()}
+
+    def problem(self, data, factors: CoprimeFactors):
+        """The Hansen problem of this model, gradient and data filter for ``data``."""
+        return make_problem(data, self.method, factors=factors, structure=self.structure(),
+                            data_filter=self.data_filter())
+
+
+@dataclass(frozen=True)
+class StudySpec(_Spec):
+    """A Monte Carlo study of the Monte Carlo page.
+
+    Attributes
+    ----------
+    kind : {"sigma2", "snr"}
+        Noise levels given as σ² or as an SNR in dB.
+    sigma2_levels, snr_levels : str
+        The levels of each kind, comma separated.
+    runs : int
+        Realizations K per level.
+    methods : tuple of str
+        Estimators, from :data:`hansen_core.METHODS`.
+    """
+
+    kind: str = setting("sigma2", "mc_kind", choices=("sigma2", "snr"))
+    sigma2_levels: str = setting("5e-6, 5e-5, 5e-4", "mc_sigma2")
+    snr_levels: str = setting("30, 20, 10", "mc_snr")
+    runs: int = setting(20, "mc_runs", lo=2, hi=2000)
+    methods: tuple[str, ...] = setting(("hansen-exact", "direct"), "mc_methods", choices=METHODS)
+
+    @property
+    def levels_field(self) -> str:
+        """The field holding the levels of the current kind."""
+        return "sigma2_levels" if self.kind == "sigma2" else "snr_levels"
+
+    def levels(self) -> tuple[float, ...]:
+        """The parsed levels of the current kind (σ² or dB)."""
+        return parse_levels(getattr(self, self.levels_field))
+
+    def study_settings(self, base: ExperimentSettings, factors: CoprimeFactors,
+                       ident: IdentSpec) -> StudySettings:
+        """The core's study of ``base`` with these levels, K and estimators; the model, θ[0],
+        iterations and tolerance of ``ident``."""
+        values = self.levels()
+        sigma2 = values if self.kind == "sigma2" else sigma2_for_snr(base, values)
+        return StudySettings(base=base, sigma2=tuple(sigma2), runs=self.runs, methods=self.methods,
+                             factors=factors, theta0=ident.theta0(), structure=ident.structure(),
+                             iterations=ident.iterations, tol=ident.tol)
+
+
+@dataclass(frozen=True)
+class CompareSpec(_Spec):
+    """The Compare-methods page: the same study with white and with coloured noise.
+
+    Attributes
+    ----------
+    sigma2 : float
+        Variance σ² of e.
+    rho : float
+        Pole ρ of the coloured noise H = 1/(1 − ρ z⁻¹).
+    runs : int
+        Realizations K per noise model.
+    """
+
+    sigma2: float = setting(5e-5, "cmp_sigma2", lo=0.0, hi=1.0)
+    rho: float = setting(0.9, "cmp_rho", lo=0.0, hi=0.98)
+    runs: int = setting(20, "cmp_runs", lo=2, hi=1000)
+
+    #: The two estimators compared.
+    METHODS = ("hansen-exact", "direct")
+
+    def noise_models(self) -> dict[str, TransferFunction]:
+        """``{"white": H = 1, "coloured": H = 1/(1 − ρ z⁻¹)}``."""
+        return {"white": TransferFunction((1.0,), (1.0,), "H"),
+                "coloured": TransferFunction((1.0, 0.0), (1.0, -self.rho), "H")}
+
+    def study_settings(self, base: ExperimentSettings, factors: CoprimeFactors,
+                       ident: IdentSpec) -> dict[str, StudySettings]:
+        """One study per noise model, each with the Hansen scheme and the direct method."""
+        return {key: StudySettings(base=replace(base, noise=noise), sigma2=(self.sigma2,),
+                                   runs=self.runs, methods=self.METHODS, factors=factors,
+                                   theta0=ident.theta0(), structure=ident.structure(),
+                                   iterations=ident.iterations, tol=ident.tol)
+                for key, noise in self.noise_models().items()}
+
+
+@dataclass(frozen=True)
+class UploadSpec(_Spec):
+    """The Your-data page: ``layout`` "r1r2" (columns r1, r2, u, y) or "r" (r, u, y)."""
+
+    layout: str = setting("r1r2", "columns", choices=("r1r2", "r"))
+
+
+@dataclass(frozen=True)
+class ViewSpec(_Spec):
+    """Display options of one session, never put into a shared link.
+
+    ``pause``: seconds between two iterations of the live chart.
+    """
+
+    pause: float = setting(0.15, "pause", lo=0.0, hi=1.0, shared=False)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All settings groups of the dashboard; its URL is :meth:`to_query`."""
+
+    experiment: ExperimentSpec = field(default_factory=ExperimentSpec)
+    factors: FactorSpec = field(default_factory=FactorSpec)
+    ident: IdentSpec = field(default_factory=IdentSpec)
+    study: StudySpec = field(default_factory=StudySpec)
+    compare: CompareSpec = field(default_factory=CompareSpec)
+    upload: UploadSpec = field(default_factory=UploadSpec)
+    view: ViewSpec = field(default_factory=ViewSpec)
+
+    @classmethod
+    def groups(cls) -> dict[str, type]:
+        """Group name → its settings class."""
+        return {f.name: f.default_factory for f in fields(cls)}
+
+    def to_query(self) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for f in fields(self):
+            out.update(getattr(self, f.name).to_query())
+        return out
+
+    @classmethod
+    def from_query(cls, params: Mapping[str, Any], problems: list[str] | None = None) -> "Settings":
+        return cls(**{name: spec.from_query(params, problems) for name, spec in cls.groups().items()})
+
+    def coprime_factors(self) -> CoprimeFactors:
+        """The factors of the experiment's controller (:meth:`FactorSpec.factors`)."""
+        return self.factors.factors(self.experiment.controller())
+
+
+def spec_key(*specs: _Spec) -> str:
+    """A canonical JSON text of settings groups: a cache and comparison key, and an export."""
+    out: dict[str, Any] = {}
+    for s in specs:
+        out.update(s.to_dict())
+    return json.dumps(out, sort_keys=True)
+
+
+def _check_unique_names() -> None:
+    seen: dict[str, str] = {}
+    for group, spec in Settings.groups().items():
+        for f in fields(spec):
+            url = f.metadata["url"]
+            if url in seen:
+                raise RuntimeError(f"URL parameter {url!r} of {group} is also in {seen[url]}")
+            seen[url] = group
+
+
+_check_unique_names()
