@@ -268,5 +268,5 @@ def require_stabilizing(controller: TransferFunction, plant: TransferFunction,
         worst = roots[np.argmax(np.abs(roots))]
         raise StabilityError(
             f"C = {controller} does not stabilize {plant_name} = {plant}: closed-loop pole at "
-            f"z = {complex(worst).real:.4g}{complex(worst).imag:+.4g}j (|z| = {abs(worst):.4g} >= 1)")
+            f"z = {_fmt_complex(worst)} (|z| = {abs(worst):.4g} >= 1)")
     return roots

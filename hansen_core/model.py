@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _validate
 from .errors import HansenError
-from .lti import STABILITY_RADIUS, TransferFunction, poly_radius
+from .lti import TransferFunction, poly_radius
 from .nonlinear import NL_CODE, NL_PARAMETER, NONLINEARITIES
 
 __all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT", "hat",
@@ -143,18 +143,25 @@ class ModelStructure:
         return out
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
-        """Why θ is outside the model set (None if inside): parameter bound or unstable A."""
+        """Why θ is outside the parameter box (None if inside): the nonlinearity's bound.
+
+        Stability is not a property of the structure alone: the Hansen scheme needs C to
+        stabilise the linear part (:meth:`hansen_core.problems.HansenProblem.infeasibility`),
+        and only the direct method, whose predictor runs open loop, needs it stable
+        (:meth:`open_loop_radius`).
+        """
         i = self.nl_index
         if i is not None:
             if self.nonlinearity == "saturation" and not theta[i] > 0:
                 return f"saturation level {self.param_names[i]} must be > 0"
             if theta[i] < 0:
                 return f"{self.param_names[i]} must be >= 0"
-        a = np.asarray(theta[: self.na], dtype=float)
-        radius = abs(float(a[0])) if a.size == 1 else poly_radius(np.concatenate([[1.0], a]))
-        if not radius < STABILITY_RADIUS:
-            return f"the model's linear part is unstable (pole radius {radius:.4g})"
         return None
+
+    def open_loop_radius(self, theta: np.ndarray) -> float:
+        """The largest pole magnitude of the linear part B/A (>= 1: open-loop unstable)."""
+        a = np.asarray(theta[: self.na], dtype=float)
+        return abs(float(a[0])) if a.size == 1 else poly_radius(np.concatenate([[1.0], a]))
 
     def lower_bounds(self) -> np.ndarray:
         """Box bounds of θ used to project a step (−inf except the nonlinearity parameter)."""
@@ -190,7 +197,10 @@ class ModelStructure:
 class Plant:
     """A true plant of the model family, for simulation: structure and parameters.
 
-    ``Plant()`` is the paper's plant (6.1): a = 0.2, b = 0.5, w = 0.1.
+    ``Plant()`` is the paper's plant (6.1): a = 0.2, b = 0.5, w = 0.1. The plant may be
+    open-loop unstable (an integrator, a pole outside the unit circle): what the Hansen
+    scheme needs is a controller that stabilises it, which :class:`ExperimentSettings`
+    checks.
     """
 
     structure: ModelStructure = field(default_factory=ModelStructure)

@@ -121,7 +121,7 @@ class HansenProblem:
             return reason
         radius = poly_radius(self._chi0 + self._chi_map @ theta)
         if not radius < STABILITY_RADIUS:
-            return f"C does not stabilize the model's linear part (pole radius {radius:.4g})"
+            return f"C does not stabilize the model's linear part (closed-loop pole radius {radius:.4g})"
         return None
 
 
@@ -152,7 +152,15 @@ class DirectProblem:
         return Residual(eps if L is None else L.filter(eps), jac)
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
-        return self.structure.infeasibility(theta)
+        reason = self.structure.infeasibility(theta)
+        if reason:
+            return reason
+        radius = self.structure.open_loop_radius(theta)
+        if not radius < STABILITY_RADIUS:
+            return ("the model's linear part is unstable (pole radius "
+                    f"{radius:.4g}): the direct output-error predictor runs the model open loop "
+                    "and needs a stable model; the Hansen scheme does not")
+        return None
 
 
 def split_method(method: str, gradient: str = "exact") -> tuple[str, str]:

@@ -108,7 +108,13 @@ ERRORS = {
     "improper-controller": (["simulate", "--controller-num", "1", "2"], r"`C` must be proper"),
     "short-n": (["simulate", "--n", "5"], r"`n` must be >= 10, got 5"),
     "unstable-theta0": (["identify", "--theta0", "1.5", "0.4", "0"],
-                        r"`theta0` is outside the model set.*unstable"),
+                        r"`theta0` is outside the model set: C does not stabilize the model's linear "
+                        r"part \(closed-loop pole radius 1.9\)"),
+    "unstable-plant-direct": (["identify", "--a", "-1.2", "--theta0", "-1.1", "0.4", "0.05",
+                               "--method", "direct"], r"needs a stable model; the Hansen scheme does not"),
+    "unstabilizing-C-for-the-plant": (["simulate", "--a", "-1.2", "--b", "0.1"],
+                                      r"does not stabilize the plant's linear part.*closed-loop pole at "
+                                      r"z = 1.1 "),
     "negative-theta0-w": (["identify", "--theta0", "0.1", "0.4", "-0.1"], r"`theta0.w` must be >= 0"),
     "fix-everything": (["identify", "--fix", "a", "b", "w"], r"`fixed` holds every parameter"),
     "fix-unknown": (["identify", "--fix", "x"], r"unknown parameter\(s\) x|invalid choice: 'x'"),

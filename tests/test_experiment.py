@@ -175,9 +175,8 @@ def test_settings_refuse_bad_values(kwargs, error, match):
 
 @pytest.mark.parametrize("theta, match", [
     ((0.2, 0.5, -0.1), r"`plant.w` must be >= 0, got -0.1"),
-    ((1.2, 0.5, 0.1), r"`plant`: the model's linear part is unstable \(pole radius 1.2\)"),
     ((0.2, 0.5), r"`plant` must have 3 values \(a, b, w\), got 2"),
-], ids=["negative-w", "unstable", "too-few"])
+], ids=["negative-w", "too-few"])
 def test_plant_refuses_bad_parameters(theta, match):
     with pytest.raises(HansenError, match=match):
         Plant(theta=theta)
@@ -199,3 +198,20 @@ def test_as_dataset_accepts_frames_and_names_a_missing_column(paper_data):
     np.testing.assert_array_equal(d.y, paper_data.y)
     with pytest.raises(DataError, match=r"missing 'r2'"):
         as_dataset({"r1": np.zeros(10)})
+
+
+
+@pytest.mark.parametrize("a, b, ok", [(-1.2, 0.5, True), (-1.0, 0.5, True), (1.2, 0.5, False),
+                                      (-1.2, 0.1, False)],
+                         ids=["unstable-stabilized", "integrator", "C-fails", "C-fails-slow"])
+def test_an_open_loop_unstable_plant_is_simulated_when_C_stabilizes_it(a, b, ok):
+    # With C = 1 the closed-loop pole of b/(z + a) is at z = −(a + b): 0.7, 0.5, −1.7, 1.1.
+    plant = Plant.first_order(a, b, 0.1)
+    if ok:
+        data = simulate(ExperimentSettings(plant=plant, n=500))
+        assert np.all(np.isfinite(data.y)) and np.max(np.abs(data.y)) < 10
+    else:
+        pole = -(a + b)
+        with pytest.raises(StabilityError, match=rf"does not stabilize the plant's linear part.*"
+                                                  rf"closed-loop pole at z = {pole:.4g} "):
+            ExperimentSettings(plant=plant)

@@ -94,7 +94,7 @@ def test_complex_roots_with_odd_degree_put_the_missing_root_of_f_at_zero():
 
 @pytest.mark.parametrize("C, P0, match", [
     (TF((2.0,), (1.0,)), PAPER_P0, r"does not stabilize P0.*\|z\| = 1\.3 >= 1"),
-    (TF((-3.0,), (1.0,)), TF((0.5,), (1.0, 0.2)), r"does not stabilize P0.*z = 1\.3\+0j"),
+    (TF((-3.0,), (1.0,)), TF((0.5,), (1.0, 0.2)), r"does not stabilize P0.*z = 1\.3 \(\|z\| = 1\.3 >= 1\)"),
     (TF((1.0,), (1.0,)), TF((0.6,), (1.0, -2.0)), r"does not stabilize P0.*\|z\| = 1\.4 >= 1"),
     # χ = z² + 0.9z − 1.6, roots 0.89 and −1.79
     (TF((3.0, -2.5), (1.0, -1.0)), PAPER_P0, r"does not stabilize P0.*\|z\| = 1\.79"),

@@ -297,8 +297,11 @@ def test_result_tables(paper_data):
 
 @pytest.mark.parametrize("kwargs, error, match", [
     (dict(theta0=[1.0, 0.4, 0.0]), HansenError,
-     r"`theta0` is outside the model set: the model's linear part is unstable \(pole radius 1\)"),
-    (dict(theta0=[-1.2, 0.4, 0.0]), HansenError, r"`theta0` is outside the model set.*pole radius 1.2"),
+     r"`theta0` is outside the model set: C does not stabilize the model's linear part "
+     r"\(closed-loop pole radius 1.4\)"),
+    (dict(theta0=[-1.2, 0.4, 0.0], method="direct"), HansenError,
+     r"`theta0` is outside the model set.*pole radius 1.2.*direct output-error predictor.*needs a "
+     r"stable model; the Hansen scheme does not"),
     (dict(theta0=[0.2, 3.0, 0.0]), HansenError, r"C does not stabilize the model's linear part"),
     (dict(theta0=[0.2, 0.4, -0.1]), HansenError, r"`theta0.w` must be >= 0, got -0.1"),
     (dict(theta0=[0.2, 0.4]), HansenError, r"`theta0` must have 3 values \(a, b, w\), got 2"),
@@ -320,3 +323,23 @@ def test_bad_arguments_are_refused(paper_data, kwargs, error, match):
     kwargs = {"theta0": THETA0, **kwargs}
     with pytest.raises(error, match=match):
         identify(paper_data, **kwargs)
+
+
+
+@pytest.mark.parametrize("a, b, theta0", [
+    (-1.2, 0.5, (-1.0, 0.4, 0.05)),   # a pole at z = 1.2; with C = 1 the loop's pole is at 0.7
+    (-1.0, 0.5, (-0.9, 0.4, 0.05)),   # an integrator: a position servo with gear backlash
+], ids=["unstable-pole", "integrator"])
+def test_the_hansen_scheme_identifies_an_open_loop_unstable_plant(a, b, theta0):
+    # The Hansen model set is "C stabilises the model's linear part", nothing more (issue 13):
+    # the predictor (5.4) runs the model in closed loop with C, so it stays stable.
+    data = simulate(ExperimentSettings(plant=Plant.first_order(a, b, 0.1)))
+    result = identify(data, theta0=theta0)
+    assert result.success, result.message
+    np.testing.assert_allclose(result.theta, [a, b, 0.1], atol=1e-8)
+
+
+def test_the_direct_method_says_why_it_cannot_run_on_an_unstable_model():
+    data = simulate(ExperimentSettings(plant=Plant.first_order(-1.2, 0.5, 0.1)))
+    with pytest.raises(HansenError, match="needs a stable model; the Hansen scheme does not"):
+        identify(data, method="direct", theta0=(-1.1, 0.4, 0.05))
