@@ -114,6 +114,7 @@ class LureLoop:
         self._z, self._p, self._y = np.empty(n), np.empty(n), np.empty(n)
         self._mode = np.empty(n, np.int8)
         self._beta = np.empty(n if self._has_output else 0)
+        self._signals = kernels.Signals(self._z, self._p, self._y, self._mode, self._beta)
         self._none = np.empty((0, n))
         self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy: allocated when first asked
 
@@ -139,8 +140,7 @@ class LureLoop:
         status, s_final = kernels.lure_loop(
             self.x, kernels.Linear(tuple(a.tolist()), tuple(b.tolist())), self._loop,
             kernels.Nonlinearity(st.nl_code, par, s_init, ds0, self.paper), self._out_args,
-            kernels.Signals(self._z, self._p, self._y, self._mode, self._beta),
-            kernels.Sensitivities(dz, dp, dy, dbeta), self.limit)
+            self._signals, kernels.Sensitivities(dz, dp, dy, dbeta), self.limit)
         diverged = status != kernels.OK
         return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
                           dy if jacobian else None, self._mode,
