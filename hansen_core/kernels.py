@@ -83,7 +83,7 @@ NO_OUTPUT = OutputRecursion(False, (0.0,), (0.0,), (1.0,), 0, 0.0)
 def model_sample(t, x, lin, loop, y, z, p):  # pragma: no cover - compiled; py_func is tested
     """``(y_t, z_t)``: the linear part (6.10), which uses p up to t−1 (strictly proper),
     then the loop ``d z = x − c y`` (5.4). Sums over past samples stop at t = 0 (at rest)."""
-    a, b, c, d = lin.a, lin.b, loop.c, loop.d
+    (a, b), (c, d) = lin, loop
     acc = 0.0
     for k in range(1, len(a) + 1):
         if k <= t:
@@ -103,14 +103,14 @@ def model_sample(t, x, lin, loop, y, z, p):  # pragma: no cover - compiled; py_f
 def output_sample(t, out, yt, zt, y, z, beta):  # pragma: no cover - compiled; py_func is tested
     """``(β_t, φ0'(z_t))``: the output recursion ``ff β = fy y − fz φ0(z)``, i.e. (5.3)
     ``β(θ) = D_l P(θ) z − N_l z``, and the slope of φ0 at this sample (for (5.5))."""
-    fy, fz, ff = out.fy, out.fz, out.ff
-    v0, _, m0 = step(out.kind, out.par, 0.0, zt)
+    _, fy, fz, ff, kind, par = out
+    v0, _, m0 = step(kind, par, 0.0, zt)
     acc = fy[0] * yt - fz[0] * v0
     for k in range(1, len(ff)):
         if k <= t:
-            v, _, _ = step(out.kind, out.par, 0.0, z[t - k])
+            v, _, _ = step(kind, par, 0.0, z[t - k])
             acc += fy[k] * y[t - k] - fz[k] * v - ff[k] * beta[t - k]
-    return acc * (1.0 / ff[0]), slope(out.kind, m0)
+    return acc * (1.0 / ff[0]), slope(kind, m0)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -125,7 +125,7 @@ def sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp):  # 
     One call per sample, the parameters looped inside: arrays handed to an inlined function
     are reference-counted per call, which once per parameter cost a factor of four.
     """
-    a, b, c, d = lin.a, lin.b, loop.c, loop.d
+    (a, b), (c, d) = lin, loop
     na, jn = len(a), len(a) + len(b)  # jn: index of the nonlinearity parameter in θ
     for j in range(dy.shape[0]):
         acc = 0.0
@@ -157,13 +157,13 @@ def sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp):  # 
 @njit(cache=True, nogil=True, inline="always")
 def output_sensitivity(t, out, sl0, z, dy, dz, dbeta):  # pragma: no cover - compiled
     """Sample t of ψ = D_l ∂y − N_l ∂z (5.5), with ``ΔN_l = N_l φ0'(z)``, every parameter."""
-    fy, fz, ff = out.fy, out.fz, out.ff
+    _, fy, fz, ff, kind, par = out
     for j in range(dy.shape[0]):
         acc = fy[0] * dy[j, t] - fz[0] * sl0 * dz[j, t]
         for k in range(1, len(ff)):
             if k <= t:
-                _, _, m = step(out.kind, out.par, 0.0, z[t - k])
-                acc += (fy[k] * dy[j, t - k] - fz[k] * slope(out.kind, m) * dz[j, t - k]
+                _, _, m = step(kind, par, 0.0, z[t - k])
+                acc += (fy[k] * dy[j, t - k] - fz[k] * slope(kind, m) * dz[j, t - k]
                         - ff[k] * dbeta[j, t - k])
         dbeta[j, t] = acc * (1.0 / ff[0])
 
@@ -201,14 +201,17 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
     with sensitivities (benchmarks/README.md). Each new combination of orders compiles
     once, in one to two seconds, and is cached on disk.
     """
-    # The arrays are unpacked once here and passed on plainly: taken from a tuple inside
-    # the loop, each access would cost a reference count (measured: 14x slower).
+    # The groups are unpacked by position, so plain tuples do as well as the named ones:
+    # LureLoop passes plain tuples, which numba's dispatcher types in C (named tuples go
+    # through Python: measured 5 µs more per call). The arrays are unpacked once here and
+    # passed on plainly: taken from a tuple inside the loop, each access would cost a
+    # reference count (measured: 14x slower).
     z, p, y, mode, beta = sig
     dz, dp, dy, dbeta = sens
-    kind, par, paper = nl.kind, nl.par, nl.paper
+    kind, par, s, ds0, paper = nl
+    active = out[0]
     nth = dz.shape[0]
-    s = nl.s0
-    ds = nl.ds0[:nth].copy()
+    ds = ds0[:nth].copy()
     for t in range(x.shape[0]):
         yt, zt = model_sample(t, x, lin, loop, y, z, p)  # (5.4)
         y[t] = yt
@@ -219,12 +222,12 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
         p[t] = pt
         mode[t] = mt
         sl0 = 1.0
-        if out.active:
+        if active:
             bt, sl0 = output_sample(t, out, yt, zt, y, z, beta)  # (5.3)
             beta[t] = bt
         if nth:
             sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp)  # (5.5)-(5.6)
-            if out.active:
+            if active:
                 output_sensitivity(t, out, sl0, z, dy, dz, dbeta)  # ψ (5.5)
     return OK, s
 

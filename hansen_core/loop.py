@@ -53,6 +53,11 @@ class OutputFilter:
                                        _coefficients(self.ff), int(self.kind), float(self.par))
 
 
+# LureLoop hands the kernel its groups as plain tuples in the order of the named ones
+# (kernels.Linear, ...): numba types plain tuples in C, named ones in Python, which cost
+# about 5 µs per call (a third of a residual at N = 2000).
+
+
 @dataclass(frozen=True)
 class LoopOutput:
     """Signals of one run. Arrays are views of the loop's work arrays: copy to keep them.
@@ -103,18 +108,18 @@ class LureLoop:
                  gradient: str = "exact", output: OutputFilter | None = None) -> None:
         self.x = np.ascontiguousarray(x, dtype=float)
         self.c, self.d = _coefficients(c), _coefficients(d)
-        self._loop = kernels.Loop(self.c, self.d)
+        self._loop = tuple(kernels.Loop(self.c, self.d))
         self.structure = structure
         self.paper = gradient == "paper"
         self.output = output
         self._has_output = output is not None
-        self._out_args = output.kernel_arguments() if output is not None else kernels.NO_OUTPUT
+        self._out_args = tuple(output.kernel_arguments() if output is not None else kernels.NO_OUTPUT)
         n = self.x.size
         self.limit = 1e10 * (float(np.max(np.abs(self.x))) + 1.0) if n else 1.0
         self._z, self._p, self._y = np.empty(n), np.empty(n), np.empty(n)
         self._mode = np.empty(n, np.int8)
         self._beta = np.empty(n if self._has_output else 0)
-        self._signals = kernels.Signals(self._z, self._p, self._y, self._mode, self._beta)
+        self._signals = tuple(kernels.Signals(self._z, self._p, self._y, self._mode, self._beta))
         self._none = np.empty((0, n))
         self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy: allocated when first asked
 
@@ -138,9 +143,9 @@ class LureLoop:
             dz = dp = dy = dbeta = self._none
             ds0 = ds0[:0]
         status, s_final = kernels.lure_loop(
-            self.x, kernels.Linear(tuple(a.tolist()), tuple(b.tolist())), self._loop,
-            kernels.Nonlinearity(st.nl_code, par, s_init, ds0, self.paper), self._out_args,
-            self._signals, kernels.Sensitivities(dz, dp, dy, dbeta), self.limit)
+            self.x, (tuple(a.tolist()), tuple(b.tolist())), self._loop,
+            (st.nl_code, par, s_init, ds0, self.paper), self._out_args,
+            self._signals, (dz, dp, dy, dbeta), self.limit)  # Linear, ..., Sensitivities
         diverged = status != kernels.OK
         return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
                           dy if jacobian else None, self._mode,
