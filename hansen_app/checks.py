@@ -50,7 +50,7 @@ def experiment_checks(factors: CoprimeFactors, data: ExperimentData,
     """
     residual = factors.bezout_residual
     bezout = Check("Bezout residual  max|N_l U_l + D_l V_l − 1|", f"{residual:.1e}",
-                   residual < BEZOUT_TOLERANCE,
+                   factors.satisfies_bezout,
                    f"must be below {BEZOUT_TOLERANCE:g} (the library's tolerance)")
     if error is None:
         stable = Check("C stabilizes P0 and the plant", "yes", True,

@@ -10,8 +10,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import HansenError
 from . import _validate
+from .errors import HansenError
 from .lti import TransferFunction, as_tf, characteristic_polynomial, require_stabilizing
 from .nonlinear import STATIC_NONLINEARITIES, static_nonlinearity
 

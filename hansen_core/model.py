@@ -35,8 +35,6 @@ def hat(name: str) -> str:
     """The label of an estimate: ``a1`` → ``â1`` (a combining circumflex on the first letter)."""
     return name[:1] + "\u0302" + name[1:]
 
-_NL_PARAM = NL_PARAMETER
-
 
 @dataclass(frozen=True)
 class ModelStructure:
@@ -69,7 +67,7 @@ class ModelStructure:
         else:
             lin = tuple(f"a{k}" for k in range(1, self.na + 1)) + tuple(
                 f"b{k}" for k in range(1, self.nb + 1))
-        nl = _NL_PARAM[self.nonlinearity]
+        nl = NL_PARAMETER[self.nonlinearity]
         return lin + ((nl,) if nl else ())
 
     @property
@@ -83,7 +81,7 @@ class ModelStructure:
     @property
     def nl_index(self) -> int | None:
         """Index of the nonlinearity parameter in θ (None for a linear model)."""
-        return self.na + self.nb if _NL_PARAM[self.nonlinearity] else None
+        return self.na + self.nb if NL_PARAMETER[self.nonlinearity] else None
 
     def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """``(a, b, nonlinearity parameter)`` from θ (the parameter is 0 for "none")."""
@@ -160,8 +158,7 @@ class ModelStructure:
 
     def open_loop_radius(self, theta: np.ndarray) -> float:
         """The largest pole magnitude of the linear part B/A (>= 1: open-loop unstable)."""
-        a = np.asarray(theta[: self.na], dtype=float)
-        return abs(float(a[0])) if a.size == 1 else poly_radius(np.concatenate([[1.0], a]))
+        return poly_radius(np.concatenate([[1.0], np.asarray(theta[: self.na], dtype=float)]))
 
     def lower_bounds(self) -> np.ndarray:
         """Box bounds of θ used to project a step (−inf except the nonlinearity parameter)."""

@@ -229,11 +229,10 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
             record = IterationRecord(it, tuple(theta.tolist()), cost, gamma, h, singular, nfev)
             history.append(record)
             stop_requested = callback is not None and bool(callback(record))
-            status = _termination(res, new_cost, delta, scale, flat, stop_requested)
-            if status is not None:
+            stop = _termination(res, new_cost, delta, scale, flat, stop_requested)
+            if stop is not None:
+                status = stop
                 break
-        else:
-            status = "max_iterations"
     message = STATUS_MESSAGES[status]
     if status == "stalled" and getattr(problem, "gradient", "exact") == "paper":
         message += (" — with the paper's memoryless gradient (6.11) the step is not always a "
