@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from urllib.parse import urlencode
 
-from helpers import (PLOTLY_SELECTOR, SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, checked_option,
-                     fill_number, go_to_page, query_params, wait_for_app_idle, wait_for_query, widget)
+from playwright.sync_api import expect
+
+from helpers import (PLOTLY_SELECTOR, SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, fill_number,
+                     go_to_page, query_params, wait_for_app_idle, wait_for_query, widget)
 
 #: Opening a page's URL directly makes Streamlit's frontend probe PAGE/_stcore/health and
 #: PAGE/_stcore/host-config first (404s logged as console errors, streamlit#7074).
@@ -25,8 +27,20 @@ def _open(page, base_url: str, path: str, query: dict[str, str], ready: str) -> 
     assert query_params(page) == query, page.url
 
 
-def _value(page, key: str) -> str:
-    return widget(page, key).locator("input").first.input_value()
+def _shows(page, key: str, want: str) -> None:
+    """The widget ``key`` shows ``want``, within a few seconds.
+
+    On a page opened from a link the frontend draws a number or text input with its
+    default for a moment (a few hundred ms, measured on 12 loads) before it applies the
+    value the script sent; Playwright's ``expect`` waits out that frame, and still fails
+    when the value never arrives.
+    """
+    expect(widget(page, key).locator("input").first).to_have_value(want, timeout=5_000)
+
+
+def _shows_option(page, key: str, want: str) -> None:
+    """The radio ``key`` has ``want`` selected, within a few seconds (see :func:`_shows`)."""
+    expect(widget(page, key).locator("label:has(input:checked)")).to_have_text(want, timeout=5_000)
 
 
 def _fill_text(page, key: str, text: str, want: dict[str, str]) -> None:
@@ -49,7 +63,7 @@ def test_overview_link_keeps_the_settings(page, streamlit_server):
     assert sidebar.get_by_text("seed 7").count() == 1
     # the settings go along to the pages, and a change there comes back with the URL
     go_to_page(page, "Experiment", expect_selector=PLOTLY_SELECTOR)
-    assert _value(page, "w_a") == "0.3000"
+    _shows(page, "w_a", "0.3000")
     fill_number(page, "seed", 8, expect_query={"a": "0.3", "seed": "8"})
     go_to_page(page, "Overview", expect_selector="text=Reproduce the paper's example")
     assert query_params(page) == {"a": "0.3", "seed": "8"}, page.url
@@ -59,10 +73,10 @@ def test_overview_link_keeps_the_settings(page, streamlit_server):
 def test_experiment_link_shows_its_settings(page, streamlit_server):
     query = {"w": "0.05", "sigma2": "5e-06", "c_num": "0.8", "p0_den": "1, 0.2"}
     _open(page, streamlit_server, "experiment", query, ready=PLOTLY_SELECTOR)
-    assert _value(page, "w_w") == "0.0500"
-    assert _value(page, "w_sigma2") == "5.00e-6"
-    assert _value(page, "w_c_num") == "0.8"
-    assert _value(page, "w_p0_den") == "1, 0.2"
+    _shows(page, "w_w", "0.0500")
+    _shows(page, "w_sigma2", "5.00e-6")
+    _shows(page, "w_c_num", "0.8")
+    _shows(page, "w_p0_den", "1, 0.2")
     assert page.locator('[data-testid="stSidebar"]').get_by_text("σ² = 5e-06").count() == 1
     fill_number(page, "seed", 3, expect_query={**query, "seed": "3"})
     assert query_params(page) == {**query, "seed": "3"}
@@ -72,10 +86,10 @@ def test_experiment_link_shows_its_settings(page, streamlit_server):
 def test_identification_link_shows_its_settings(page, streamlit_server):
     query = {"model_nl": "deadzone", "theta0_w": "0.05", "iterations": "30", "gradient": "paper"}
     _open(page, streamlit_server, "identification", query, ready="text=pause per iteration (s)")
-    assert checked_option(page, "w_model_nl") == "dead-zone"
-    assert _value(page, "w_theta0_w") == "0.0500"
-    assert _value(page, "w_iterations") == "30"
-    assert checked_option(page, "w_gradient") == "paper's (6.11)"
+    _shows_option(page, "w_model_nl", "dead-zone")
+    _shows(page, "w_theta0_w", "0.0500")
+    _shows(page, "w_iterations", "30")
+    _shows_option(page, "w_gradient", "paper's (6.11)")
     fill_number(page, "step γ", 0.5, expect_query={**query, "step": "0.5"})
     _clean(page)
 
@@ -83,9 +97,9 @@ def test_identification_link_shows_its_settings(page, streamlit_server):
 def test_your_data_link_shows_its_settings(page, streamlit_server):
     query = {"columns": "r", "c_num": "0.8", "p0_den": "1, 0.2"}
     _open(page, streamlit_server, "your_data", query, ready=".st-key-w_columns")
-    assert checked_option(page, "w_columns") == "r, u, y (r1 = r2 = r/2)"
-    assert _value(page, "w_c_num") == "0.8"
-    assert _value(page, "w_p0_den") == "1, 0.2"
+    _shows_option(page, "w_columns", "r, u, y (r1 = r2 = r/2)")
+    _shows(page, "w_c_num", "0.8")
+    _shows(page, "w_p0_den", "1, 0.2")
     widget(page, "w_columns").get_by_text("r1, r2, u, y").click()
     wait_for_query(page, {"c_num": "0.8", "p0_den": "1, 0.2"})
     _fill_text(page, "w_c_num", "0.9", {"c_num": "0.9", "p0_den": "1, 0.2"})
@@ -95,9 +109,9 @@ def test_your_data_link_shows_its_settings(page, streamlit_server):
 def test_monte_carlo_link_shows_its_settings(page, streamlit_server):
     query = {"mc_kind": "snr", "mc_snr": "40, 20", "mc_runs": "5", "mc_methods": "hansen-paper,direct"}
     _open(page, streamlit_server, "monte_carlo", query, ready=".st-key-mc_run")
-    assert checked_option(page, "w_mc_kind") == "SNR (dB)"
-    assert _value(page, "w_mc_snr") == "40, 20"
-    assert _value(page, "w_mc_runs") == "5"
+    _shows_option(page, "w_mc_kind", "SNR (dB)")
+    _shows(page, "w_mc_snr", "40, 20")
+    _shows(page, "w_mc_runs", "5")
     tags = widget(page, "w_mc_methods").locator("[data-tag]")
     tags.nth(1).wait_for(state="attached")
     labels = [tags.nth(i).get_attribute("aria-label") for i in range(tags.count())]
@@ -110,8 +124,8 @@ def test_monte_carlo_link_shows_its_settings(page, streamlit_server):
 def test_compare_link_shows_its_settings(page, streamlit_server):
     query = {"cmp_sigma2": "0.0001", "cmp_rho": "0.5", "cmp_runs": "4"}
     _open(page, streamlit_server, "compare", query, ready=".st-key-cmp_run")
-    assert _value(page, "w_cmp_sigma2") == "1.0e-4"
-    assert page.get_by_role("slider", name="pole ρ").input_value() == "0.5"
-    assert _value(page, "w_cmp_runs") == "4"
+    _shows(page, "w_cmp_sigma2", "1.0e-4")
+    expect(page.get_by_role("slider", name="pole ρ")).to_have_value("0.5", timeout=5_000)
+    _shows(page, "w_cmp_runs", "4")
     fill_number(page, "realizations K", 6, expect_query={**query, "cmp_runs": "6"})
     _clean(page)

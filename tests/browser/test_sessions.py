@@ -15,6 +15,8 @@ import re
 import unicodedata
 
 import pytest
+from playwright.sync_api import expect
+
 from helpers import (ALERT_CONTENT, ALERT_SELECTOR, DATAFRAME_SELECTOR, PLOTLY_SELECTOR,
                      SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, dataframe_rows, download,
                      drawn_traces, fill_number, go_to_page, main_button, new_session_page, open_app,
@@ -234,8 +236,9 @@ def test_the_url_is_a_shareable_link_to_the_same_settings(page, other_session, s
     other.on("response", lambda r: not_found.append(r.url) if r.status == 404 else None)
     other.goto(link)
     wait_for_app_idle(other, 60_000, expect_selector=PLOTLY_SELECTOR)
-    assert other.get_by_role("spinbutton", name="pole at z").input_value() == "0.3500"
-    assert other.get_by_role("spinbutton", name="seed").input_value() == "7"
+    # a page opened from a link shows a field's default for a moment before its value
+    expect(other.get_by_role("spinbutton", name="pole at z")).to_have_value("0.3500", timeout=5_000)
+    expect(other.get_by_role("spinbutton", name="seed")).to_have_value("7", timeout=5_000)
     sidebar = other.locator('[data-testid="stSidebar"]')
     assert sidebar.get_by_text("(z + 0.35)").count() == 1
     assert sidebar.get_by_text("seed 7").count() == 1
