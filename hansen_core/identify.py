@@ -12,13 +12,14 @@ from typing import Any
 
 from .factors import CoprimeFactors
 from .model import PAPER_THETA0, ModelStructure
+from .multistart import Minimum, multi_start
 from .optimizer import (STATUS_MESSAGES, IdentificationResult, IterationRecord, gauss_newton,
                         result_from_history)
 from .problems import DirectProblem, HansenProblem, Problem, Residual, make_problem
 
 __all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "IterationRecord",
            "IdentificationResult", "gauss_newton", "identify", "result_from_history", "default_theta0",
-           "STATUS_MESSAGES", "PAPER_THETA0", "make_problem"]
+           "STATUS_MESSAGES", "PAPER_THETA0", "make_problem", "multi_start", "Minimum"]
 
 
 def default_theta0(structure: ModelStructure) -> tuple[float, ...]:
@@ -29,7 +30,7 @@ def default_theta0(structure: ModelStructure) -> tuple[float, ...]:
 def identify(data: Any, factors: CoprimeFactors | None = None, *,
              structure: ModelStructure | None = None, theta0: Any = None,
              method: str = "hansen", gradient: str = "exact", data_filter: Any = None,
-             **options: Any) -> IdentificationResult:
+             starts: int = 1, jobs: int = 1, **options: Any) -> IdentificationResult:
     """Identify P(θ) from closed-loop data: the Hansen scheme (default) or the direct method.
 
     Parameters
@@ -45,6 +46,10 @@ def identify(data: Any, factors: CoprimeFactors | None = None, *,
     gradient : {"exact", "paper"}
         ψ by exact sensitivities (5.5)-(5.6) or the paper's (6.11), for ``"hansen"``.
     data_filter : the stable data filter L of (5.7), optional.
+    starts : int
+        1 (default): one run from θ0. K > 1: θ0 and K − 1 space-filling starts around it
+        (:func:`~hansen_core.multistart.multi_start`), the lowest V_N kept and the distinct
+        minima listed in ``result.minima``. ``jobs`` threads run them.
     **options : passed to :func:`~hansen_core.optimizer.gauss_newton`.
 
     Examples
@@ -58,4 +63,6 @@ def identify(data: Any, factors: CoprimeFactors | None = None, *,
                            data_filter=data_filter)
     if theta0 is None:
         theta0 = problem.structure.default_theta0()
+    if starts != 1:
+        return multi_start(problem, theta0, starts, jobs=jobs, **options)
     return gauss_newton(problem, theta0, **options)

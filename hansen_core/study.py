@@ -35,7 +35,8 @@ from .model import PAPER_THETA0, ModelStructure
 from .optimizer import gauss_newton
 from .problems import METHODS, make_problem
 
-__all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize"]
+__all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize",
+           "direct_refusal"]
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,10 @@ class StudySettings:
         Initial θ of every run (paper (6.12)).
     seed : int
         Entropy of the root SeedSequence.
-    iterations, tol : Gauss–Newton options.
+    iterations, step, tol, ftol, gtol, fixed : Gauss–Newton options
+        (:func:`~hansen_core.optimizer.gauss_newton`).
+    data_filter : TransferFunction, optional
+        The data filter L of (5.7) for every run.
     factors : CoprimeFactors, optional
         Explicit factors for every run (their controller must be the experiment's);
         default: computed from the experiment's controller and ``nominal``.
@@ -77,6 +81,11 @@ class StudySettings:
     iterations: int = 50
     tol: float = 1e-9
     factors: CoprimeFactors | None = None
+    step: float = 1.0
+    ftol: float = 1e-8
+    gtol: float = 1e-8
+    fixed: tuple[str, ...] = ()
+    data_filter: TransferFunction | None = None
 
     def __post_init__(self) -> None:
         levels = tuple(dict.fromkeys(_validate.real("sigma2", s, lo=0.0)
@@ -94,6 +103,15 @@ class StudySettings:
         object.__setattr__(self, "nominal", as_tf(self.nominal, "P0").renamed("P0"))
         object.__setattr__(self, "theta0", tuple(self.structure.theta(self.theta0, "theta0")))
         object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
+        object.__setattr__(self, "step", _validate.real("step", self.step, lo=0.0, hi=1.0, lo_open=True))
+        object.__setattr__(self, "ftol", _validate.real("ftol", self.ftol, lo=0.0))
+        object.__setattr__(self, "gtol", _validate.real("gtol", self.gtol, lo=0.0))
+        fixed = (self.fixed,) if isinstance(self.fixed, str) else tuple(self.fixed)
+        unknown = [n for n in fixed if n not in self.structure.param_names]
+        if unknown:
+            raise HansenError(f"`fixed` names unknown parameter(s) {', '.join(unknown)}; the parameters "
+                              f"are {', '.join(self.structure.param_names)}")
+        object.__setattr__(self, "fixed", fixed)
         if self.factors is None:
             coprime_factors(self.base.controller, self.nominal)  # refuse an unstabilizing pair now
         else:
@@ -144,20 +162,37 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     data = simulate(exp)
     factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
     rows = []
+    refusal = direct_refusal(settings.base)
     for method in settings.methods:
-        problem = make_problem(data, method, factors=factors, structure=settings.structure)
         try:
+            if method == "direct" and refusal:
+                raise HansenError(refusal)
+            problem = make_problem(data, method, factors=factors, structure=settings.structure,
+                                   data_filter=settings.data_filter)
             res = gauss_newton(problem, settings.theta0, iterations=settings.iterations,
-                               tol=settings.tol)
+                               step=settings.step, tol=settings.tol, ftol=settings.ftol,
+                               gtol=settings.gtol, fixed=settings.fixed)
             est, cost, n_iter, status, ok = res.theta, res.cost, res.n_iter, res.status, res.success
         except HansenError as exc:  # e.g. θ0 gives an unstable model loop for this method
             est = np.full(settings.structure.n_params, np.nan)
-            cost, n_iter, status, ok = np.nan, 0, f"error: {exc}", False
+            cost, n_iter, status, ok = np.nan, 0, f"{'refused' if refusal and method == 'direct' else 'error'}: {exc}", False
         row = {"method": method, "sigma2": sigma2, "snr_db": data.snr_db, "run": run, "seed": seed}
         row.update(zip(settings.structure.param_names, map(float, est)))
         row.update(cost=cost, n_iter=n_iter, status=status, success=ok)
         rows.append(row)
     return rows
+
+
+def direct_refusal(base: ExperimentSettings) -> str | None:
+    """Why the direct method cannot run on this experiment's plant, or None: its
+    output-error predictor runs the model open loop, so an open-loop unstable plant (the
+    case the Hansen scheme exists for) is outside its model set."""
+    plant = base.plant
+    radius = plant.structure.open_loop_radius(np.asarray(plant.theta, dtype=float))
+    if radius < 1.0:
+        return None
+    return (f"the plant is open-loop unstable (pole radius {radius:.4g}): the direct output-error "
+            "predictor runs the model open loop and needs a stable model; the Hansen scheme does not")
 
 
 def _chunk(settings: StudySettings, tasks: list[tuple[int, int, int]]) -> list[dict[str, Any]]:

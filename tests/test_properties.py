@@ -79,7 +79,7 @@ MODERATE = settings(max_examples=80, **_COMMON)
 EXPENSIVE = settings(max_examples=60, **_COMMON)
 EXPLICIT_ONLY = settings(max_examples=1, phases=[Phase.explicit], **_COMMON)
 
-SUCCESS_STATUSES = {"converged", "ftol", "zero_cost"}
+SUCCESS_STATUSES = {"converged"}
 
 
 # --- shared helpers ------------------------------------------------------------------------
@@ -1080,4 +1080,4 @@ def test_data_beyond_the_magnitude_bound_are_refused(value):
 def test_zero_cost_needs_an_exactly_zero_prediction_error():
     """'zero_cost' is decided on ε itself, not on V_N, which can underflow."""
     result = identify(simulate(ExperimentSettings(r_std=1e-9, n=200)), iterations=3)
-    assert result.status != "zero_cost" or result.cost == 0.0
+    assert result.termination != "zero_cost" or result.cost == 0.0

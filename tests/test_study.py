@@ -29,6 +29,7 @@ from hansen_core.experiment import ExperimentSettings, simulate
 from hansen_core.factors import coprime_factors
 from hansen_core.identify import DirectProblem, HansenProblem, gauss_newton
 from hansen_core.lti import TransferFunction as TF
+from hansen_core.model import Plant
 from hansen_core.study import (METHODS, StudyResult, StudySettings, run_study, sigma2_for_snr,
                                summarize)
 
@@ -471,3 +472,26 @@ def test_cli_bad_input_exits_2_with_one_error_line(args, message):
     assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
     assert message in lines[0]
     assert proc.stdout == ""
+
+
+def test_the_direct_method_is_refused_on_an_open_loop_unstable_plant_with_its_reason():
+    base = ExperimentSettings(plant=Plant.first_order(-1.0, 0.5, 0.1),
+                              controller=TF((0.8,), (1.0,), "C"))
+    settings = StudySettings(base=base, sigma2=(5e-6,), runs=2, methods=("hansen-exact", "direct"),
+                             nominal=TF((0.4,), (1.0, -1.0), "P0"))
+    result = run_study(settings, ThreadPoolExecutor(1))
+    direct = result.runs[result.runs["method"] == "direct"]
+    assert direct["status"].str.startswith("refused: the plant is open-loop unstable").all()
+    assert "needs a stable model; the Hansen scheme does not" in direct["status"].iloc[0]
+    assert not direct["success"].any() and direct["a"].isna().all()
+    hansen = result.runs[result.runs["method"] == "hansen-exact"]
+    assert hansen["success"].all() and (hansen["a"] + 1.0).abs().max() < 5e-3
+
+
+def test_a_study_uses_the_identification_options():
+    settings = StudySettings(sigma2=(5e-6,), runs=2, fixed=("w",), theta0=(0.1, 0.4, 0.1), step=0.5,
+                             data_filter=TF((1.0,), (1.0, -0.5), "L"))
+    result = run_study(settings, ThreadPoolExecutor(1))
+    assert (result.runs["w"] == 0.1).all()  # held at θ0
+    with pytest.raises(ValueError, match="fixed"):
+        StudySettings(fixed=("x",))
