@@ -35,13 +35,43 @@ def experiment_key(experiment: ExperimentSpec, factors: FactorSpec) -> str:
     return spec_key(experiment, factors)
 
 
-@st.cache_data(max_entries=32, show_spinner="Simulating the closed loop …")
-def prepare(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
-    """Validate the experiment and the factors, simulate, factor and compute α, β (cached)."""
+#: Experiments of more samples than this go to the cache of large experiments.
+LARGE_N = 20_000
+#: Bytes a cached :class:`Prepared` holds per sample: the experiment's r1, r2, u, y, r, e, v, p
+#: (float64) and the backlash mode (int8), 65 B, and α, β, 16 B.
+BYTES_PER_SAMPLE = 81
+#: Entries of each cache. The caches are bounded in bytes, not only in entries: at most
+#: 32 × LARGE_N × 81 B ≈ 52 MB of small experiments (the paper's N = 2000 takes 0.16 MB),
+#: and 2 × MAX_SAMPLES × 81 B ≈ 162 MB of large ones, which also leave after LARGE_TTL_S, so
+#: a server returns close to its start once the students who ran them have gone.
+SMALL_ENTRIES, LARGE_ENTRIES, LARGE_TTL_S = 32, 2, 600
+
+
+def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     f = factors.factors(experiment.controller())
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
     return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors))
+
+
+@st.cache_data(max_entries=SMALL_ENTRIES, show_spinner="Simulating the closed loop …")
+def _prepare_small(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
+    return _prepared(experiment, factors)
+
+
+@st.cache_data(max_entries=LARGE_ENTRIES, ttl=LARGE_TTL_S,
+               show_spinner="Simulating the closed loop (a large N: a few seconds) …")
+def _prepare_large(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
+    return _prepared(experiment, factors)
+
+
+def prepare(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
+    """Validate the experiment and the factors, simulate, factor and compute α, β (cached:
+    up to :data:`LARGE_N` samples in a cache of :data:`SMALL_ENTRIES`, larger experiments in
+    one of :data:`LARGE_ENTRIES` that expire after :data:`LARGE_TTL_S` seconds)."""
+    if experiment.n <= LARGE_N:
+        return _prepare_small(experiment, factors)
+    return _prepare_large(experiment, factors)
 
 
 @st.cache_data(max_entries=16, show_spinner=False)

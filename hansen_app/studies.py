@@ -2,47 +2,74 @@
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+import weakref
+from concurrent.futures import Executor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Sequence
 
 import pandas as pd
 import streamlit as st
 
-from hansen_core import METHOD_LABELS, StudyResult, StudySettings, run_study, warm_up
+from hansen_core import METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
+
+from .pool import start_pool
+
+#: Pools in which a worker died: never handed out again (see :func:`pool`).
+_broken: weakref.WeakSet = weakref.WeakSet()
 
 
-@st.cache_resource(show_spinner="Starting worker processes …")
+class StudyInterrupted(HansenError):
+    """A study lost a worker process; the pages show it like any other error (one line)."""
+
+
+def _usable(executor: Executor) -> bool:
+    """Not retired, and (where loky says so) not broken by a worker that died while idle."""
+    flags = getattr(executor, "_flags", None)
+    return executor not in _broken and getattr(flags, "broken", None) is None
+
+
+def _shut_down(executor: Executor) -> None:
+    executor.shutdown(wait=False, kill_workers=True)
+
+
+@st.cache_resource(show_spinner="Starting worker processes …", validate=_usable, on_release=_shut_down)
 def pool() -> Executor:
-    """One process pool per server, shared by all sessions, its workers started at once.
+    """One process pool per server, shared by all sessions (:func:`hansen_app.pool.start_pool`:
+    its workers hold none of the server's sockets and die with it).
 
-    ``fork`` is used because ``spawn`` and ``forkserver`` re-import the ``__main__``
-    module in each worker, which under Streamlit is the app script itself. The kernel is
-    compiled before the fork (so no compiler lock can be held) and the pool forks all its
-    workers on the first task, here, not later from a busy server.
+    A pool that lost a worker is retired by :func:`run_with_progress`; the next call
+    starts a new one. Only that pool is retired, so a session whose study ran on an
+    older broken pool never retires the new pool of another session.
     """
-    warm_up()
-    ex = ProcessPoolExecutor(max_workers=os.cpu_count() or 1,
-                             mp_context=multiprocessing.get_context("fork"))
-    ex.submit(int).result()
-    return ex
+    return start_pool()
 
 
 def run_with_progress(settings: StudySettings, label: str) -> StudyResult:
-    """Run a study on the shared pool with a progress bar; a broken pool is replaced once."""
+    """Run a study on the shared pool with a progress bar.
+
+    Raises
+    ------
+    StudyInterrupted
+        If a worker process died during the study (killed, or out of memory). The broken
+        pool is shut down and replaced on the next study.
+    """
     bar = st.progress(0.0, text=f"{label}: starting …")
 
     def report(done: int, total: int) -> None:
         bar.progress(done / total, text=f"{label}: {done} of {total} realizations")
+    executor = None
     try:
-        result = run_study(settings, pool(), progress=report)
+        executor = pool()
+        return run_study(settings, executor, progress=report)
     except BrokenProcessPool:
-        pool.clear()
-        result = run_study(settings, pool(), progress=report)
-    bar.empty()
-    return result
+        if executor is not None:
+            _broken.add(executor)
+            _shut_down(executor)
+        raise StudyInterrupted(
+            f"{label}: the study was interrupted because a worker process died (killed, or out of "
+            "memory). Press the button again: re-running starts a new pool of workers.") from None
+    finally:
+        bar.empty()
 
 
 def level_labels(runs: pd.DataFrame) -> list[str]:

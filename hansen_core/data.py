@@ -11,10 +11,18 @@ import pandas as pd
 from . import _validate
 from .errors import DataError
 
-__all__ = ["DataSet", "as_dataset", "MIN_SAMPLES"]
+__all__ = ["DataSet", "as_dataset", "MIN_SAMPLES", "MAX_SAMPLES"]
 
 #: Fewest samples accepted for identification data.
 MIN_SAMPLES = 10
+#: Most samples N of a simulated experiment, for every entry point (the library's
+#: ExperimentSettings, the command line, the dashboard's widgets and URLs): 500 times the
+#: paper's N = 2000. The bound is set by memory on a shared (classroom) server: an
+#: experiment with α and β holds about 81 bytes per sample (81 MB at this N) and an
+#: identification run peaks at about 0.8 kB per sample (0.8 GB at this N), so a few
+#: students at the limit fit in a few GB; 5·10⁶ samples peaked at 3.8 GB for one run.
+#: Measured data read from a file is not limited here (a DataSet may be longer).
+MAX_SAMPLES = 1_000_000
 
 
 @dataclass(frozen=True, eq=False)

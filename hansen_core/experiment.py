@@ -15,16 +15,17 @@ import numpy as np
 import pandas as pd
 
 from . import _validate
-from .data import MIN_SAMPLES, DataSet, as_dataset
+from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet, as_dataset
 from .errors import HansenError, StabilityError
 from .factors import PAPER_CONTROLLER
 from .lti import ONE, TransferFunction, as_tf, require_stabilizing
 from .loop import LureLoop
 from .model import PAPER_PLANT, ModelStructure, Plant
 
-# DataSet, as_dataset and MIN_SAMPLES live in :mod:`hansen_core.data`; re-exported here,
+# DataSet, as_dataset, MIN_SAMPLES and MAX_SAMPLES live in :mod:`hansen_core.data`; re-exported here,
 # where earlier versions defined them.
-__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES", "as_dataset"]
+__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES", "MAX_SAMPLES",
+           "as_dataset"]
 
 @dataclass(frozen=True)
 class ExperimentSettings:
@@ -37,7 +38,7 @@ class ExperimentSettings:
     sigma2 : float
         Variance σ² of the white noise e, ``>= 0``.
     n : int
-        Number of samples N (paper: 2000).
+        Number of samples N (paper: 2000), from :data:`MIN_SAMPLES` to :data:`MAX_SAMPLES`.
     seed : int
         Seed of :func:`numpy.random.default_rng`; the reference and the noise use two
         independent streams spawned from it, so σ² changes only the noise amplitude.
@@ -68,7 +69,7 @@ class ExperimentSettings:
         if not isinstance(self.plant, Plant):
             raise HansenError(f"`plant` must be a Plant, got {type(self.plant).__name__}")
         object.__setattr__(self, "sigma2", _validate.real("sigma2", self.sigma2, lo=0.0))
-        object.__setattr__(self, "n", _validate.integer("n", self.n, lo=MIN_SAMPLES, hi=50_000_000))
+        object.__setattr__(self, "n", _validate.integer("n", self.n, lo=MIN_SAMPLES, hi=MAX_SAMPLES))
         object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
         object.__setattr__(self, "r_std", _validate.real("r_std", self.r_std, lo=1e-9, hi=1e6))
         object.__setattr__(self, "r_pole", _validate.real("r_pole", self.r_pole, lo=0.0, hi=1.0,

@@ -12,7 +12,9 @@ Iteration history
 
 Everything read is checked: missing columns, non-numeric cells, empty cells,
 NaN/inf, too few rows and undecodable bytes are refused with a
-:class:`~hansen_core.errors.DataError` that names the row and column.
+:class:`~hansen_core.errors.DataError` that names the row and column. A clean table is
+parsed in one pass (a million rows in about a second); only a table with a problem is
+read again cell by cell to name it. Files are read at any size.
 """
 
 from __future__ import annotations
@@ -32,23 +34,22 @@ from .data import MIN_SAMPLES, DataSet
 from .optimizer import IdentificationResult
 
 __all__ = ["read_data_csv", "write_data_csv", "data_frame", "history_frame", "write_history_csv",
-           "DATA_COLUMNS", "MAX_BYTES"]
+           "DATA_COLUMNS"]
 
 DATA_COLUMNS = ("r1", "r2", "u", "y")
-#: Largest data file read (bytes); bigger uploads are refused before parsing.
-MAX_BYTES = 50 * 1024 * 1024
 
 
 def _read_bytes(source: Any) -> tuple[bytes, str]:
+    """The whole content of ``source`` and a name for the messages.
+
+    There is no size limit here: the command line reads what it wrote, at any N. A limit
+    belongs to a caller that takes files from others (the dashboard limits its uploads).
+    """
     if isinstance(source, (bytes, bytearray)):
         return bytes(source), "data"
     if isinstance(source, (str, os.PathLike)):
         path = os.fspath(source)
         try:
-            size = os.path.getsize(path)
-            if size > MAX_BYTES:
-                raise DataError(f"{path}: file is {size / 1e6:.1f} MB, more than the "
-                                f"{MAX_BYTES / 1e6:.0f} MB limit")
             with open(path, "rb") as fh:
                 return fh.read(), path
         except OSError as exc:
@@ -56,11 +57,9 @@ def _read_bytes(source: Any) -> tuple[bytes, str]:
         except (ValueError, UnicodeError):  # NUL bytes or lone surrogates in the path
             raise DataError(f"cannot read data file {path!r}: not a valid file name") from None
     if hasattr(source, "read"):
-        raw = source.read(MAX_BYTES + 1)
+        raw = source.read()
         if isinstance(raw, str):
             raw = raw.encode("utf-8")
-        if len(raw) > MAX_BYTES:
-            raise DataError(f"data file is more than the {MAX_BYTES / 1e6:.0f} MB limit")
         return raw, getattr(source, "name", "data")
     raise DataError(f"cannot read CSV data from {type(source).__name__}")
 
@@ -89,6 +88,50 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
         raise DataError(f"{name}: contains NUL bytes; this is not a CSV text file")
     if not text.strip():
         raise DataError(f"{name}: the file is empty")
+    needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
+    cols = _clean_columns(text, needed)
+    if cols is None:
+        cols = _checked_columns(text, name, needed)
+    if reference == "r":
+        r1 = r2 = 0.5 * cols["r"]
+    else:
+        r1, r2 = cols["r1"], cols["r2"]
+    return DataSet(r1=r1, r2=r2, u=cols["u"], y=cols["y"])
+
+
+def _header(text: str) -> list[str]:
+    """The names of the header row, stripped; raises csv.Error if it cannot be read."""
+    return [h.strip() for h in next(csv.reader(_io.StringIO(text.lstrip("\r\n"), newline="")), [])]
+
+
+def _clean_columns(text: str, needed: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+    """The ``needed`` columns of a clean table, parsed as floats by pandas' C parser in one
+    pass (a million rows in well under a second), or None if anything is unusual: then
+    :func:`_checked_columns` reads the table again, cell by cell, and names the problem.
+    """
+    try:
+        names = _header(text)
+        if any(names.count(c) != 1 for c in needed):
+            return None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. rows with more fields than the header
+            df = pd.read_csv(_io.StringIO(text), skipinitialspace=True, index_col=False)
+    except (csv.Error, ValueError, TypeError, OverflowError, Warning):
+        return None
+    df.columns = [str(c).strip() for c in df.columns]
+    if len(df) < MIN_SAMPLES or any(not pd.api.types.is_numeric_dtype(df[c])
+                                    or pd.api.types.is_bool_dtype(df[c]) for c in needed):
+        return None
+    cols = {c: df[c].to_numpy(dtype=float) for c in needed}
+    with np.errstate(invalid="ignore"):
+        if not all(np.all(np.abs(v) <= MAX_MAGNITUDE) for v in cols.values()):  # NaN fails too
+            return None
+    return cols
+
+
+def _checked_columns(text: str, name: str, needed: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The ``needed`` columns read as text and checked cell by cell; the first problem is
+    raised as a :class:`DataError` naming the file line, the data row and the column."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)
@@ -100,12 +143,10 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DataError(f"{name}: not a valid CSV file ({first})") from None
     try:
-        header = next(csv.reader(_io.StringIO(text.lstrip("\r\n"), newline="")), [])
+        raw_names = _header(text)
     except csv.Error as exc:
         raise DataError(f"{name}: the header row cannot be read ({exc})") from None
     df.columns = [str(c).strip() for c in df.columns]
-    needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
-    raw_names = [h.strip() for h in header]
     missing = [c for c in needed if c not in df.columns]
     if missing:
         found = ", ".join(df.columns[:8]) + (", ..." if len(df.columns) > 8 else "")
@@ -124,11 +165,7 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
     cols = {c: _numeric_column(df[c], c, name, lines) for c in needed}
     if len(df) < MIN_SAMPLES:
         raise DataError(f"{name}: has {len(df)} data rows; at least {MIN_SAMPLES} are needed")
-    if reference == "r":
-        r1 = r2 = 0.5 * cols["r"]
-    else:
-        r1, r2 = cols["r1"], cols["r2"]
-    return DataSet(r1=r1, r2=r2, u=cols["u"], y=cols["y"])
+    return cols
 
 
 def _numeric_column(col: pd.Series, label: str, name: str, lines: list[int]) -> np.ndarray:

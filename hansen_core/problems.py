@@ -14,6 +14,7 @@ import numpy as np
 
 from . import _validate
 from .data import DataSet, as_dataset
+from .errors import HansenError
 from .factors import CoprimeFactors, coprime_factors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf, poly_radius
 from .loop import GRADIENTS, LureLoop
@@ -60,6 +61,9 @@ def _check_filter(data_filter: Any) -> TransferFunction | None:
     if data_filter is None:
         return None
     L = as_tf(data_filter, "L").renamed("L").require_stable("(the data filter of (5.7))")
+    if L.is_zero:  # ε = L[β − β(θ)] would be 0 for every θ: a "fit" after no iteration
+        raise HansenError("`L` must not be zero (the data filter of (5.7) multiplies the prediction "
+                          "error); use L = 1 for no filter")
     return None if (L.order == 0 and L.num[0] / L.den[0] == 1.0) else L
 
 

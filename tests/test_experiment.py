@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hansen_core.errors import DataError, HansenError, StabilityError
-from hansen_core.experiment import DataSet, ExperimentSettings, as_dataset, simulate
+from hansen_core.experiment import MAX_SAMPLES, DataSet, ExperimentSettings, as_dataset, simulate
 from hansen_core.lti import TransferFunction as TF
 from hansen_core.model import Plant
 from hansen_core.nonlinear import backlash
@@ -156,6 +156,8 @@ def test_settings_and_data_are_immutable(paper_data):
     (dict(n=5), HansenError, r"`n` must be >= 10, got 5"),
     (dict(n=10.5), HansenError, r"`n` must be an integer, got 10.5"),
     (dict(n=True), HansenError, r"`n` must be an integer, got True"),
+    (dict(n=MAX_SAMPLES + 1), HansenError, r"`n` must be <= 1000000, got 1000001"),
+    (dict(n=10**12), HansenError, r"`n` must be <= 1000000, got 1000000000000"),
     (dict(seed=-1), HansenError, r"`seed` must be >= 0, got -1"),
     (dict(r_std=0.0), HansenError, r"`r_std` must be >= 1e-09, got 0"),
     (dict(r_pole=1.0), HansenError, r"`r_pole` must be < 1, got 1"),
@@ -166,7 +168,7 @@ def test_settings_and_data_are_immutable(paper_data):
     (dict(noise=TF((1.0,), (1.0, -1.5))), StabilityError, r"`H` must be stable.*z = 1\.5"),
     (dict(plant="x"), HansenError, r"`plant` must be a Plant, got str"),
 ], ids=["negative-sigma2", "nan-sigma2", "text-sigma2", "short-n", "fractional-n", "bool-n",
-        "negative-seed", "zero-r_std", "r_pole-1", "r1_share>1", "improper-C", "unstabilizing-C",
+        "n-above-MAX_SAMPLES", "n-10^12", "negative-seed", "zero-r_std", "r_pole-1", "r1_share>1", "improper-C", "unstabilizing-C",
         "unstable-H", "plant-not-Plant"])
 def test_settings_refuse_bad_values(kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -215,3 +217,8 @@ def test_an_open_loop_unstable_plant_is_simulated_when_C_stabilizes_it(a, b, ok)
         with pytest.raises(StabilityError, match=rf"does not stabilize the plant's linear part.*"
                                                   rf"closed-loop pole at z = {pole:.4g} "):
             ExperimentSettings(plant=plant)
+
+
+def test_the_largest_experiment_is_allowed():
+    # MAX_SAMPLES is the one bound on N of every entry point (one more: test_settings_refuse_bad_values).
+    assert ExperimentSettings(n=MAX_SAMPLES).n == MAX_SAMPLES

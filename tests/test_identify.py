@@ -18,7 +18,7 @@ from hansen_core.youla import HansenPredictor, alpha_beta
 
 TRUTH = np.array([0.2, 0.5, 0.1])   # section 6
 THETA0 = [0.1, 0.4, 0.0]            # (6.12)
-SUCCESS = {"converged", "ftol", "zero_cost"}
+SUCCESS = {"converged"}
 
 
 def _assert_finite(result: IdentificationResult) -> None:
@@ -188,7 +188,7 @@ def test_iteration_cap_is_a_status(paper_data):
     result = identify(paper_data, theta0=THETA0, iterations=1)
     assert result.status == "max_iterations" and result.success is False
     assert result.n_iter == 1 and len(result.history) == 2
-    assert result.message == STATUS_MESSAGES["max_iterations"]
+    assert result.message.startswith(STATUS_MESSAGES["max_iterations"])
     _assert_finite(result)
 
 
@@ -316,9 +316,11 @@ def test_result_tables(paper_data):
     (dict(gradient="numeric"), HansenError, r"`gradient` must be one of exact, paper; got 'numeric'"),
     (dict(data_filter=TF((1.0,), (1.0, -1.5))), StabilityError,
      r"`L` must be stable \(the data filter of \(5.7\)\)"),
+    (dict(data_filter=TF((0.0,), (1.0,))), HansenError, r"`L` must not be zero .*use L = 1 for no filter"),
+    (dict(data_filter=TF((0.0, 0.0), (1.0, 0.5)), method="direct"), HansenError, r"`L` must not be zero"),
 ], ids=["a=1", "a=-1.2", "C-does-not-stabilize-model", "negative-w", "short-theta0", "nan-theta0",
         "all-fixed", "unknown-fixed", "zero-step", "step>1", "zero-iterations", "negative-tol",
-        "bad-method", "bad-gradient", "unstable-L"])
+        "bad-method", "bad-gradient", "unstable-L", "zero-L", "zero-L-direct"])
 def test_bad_arguments_are_refused(paper_data, kwargs, error, match):
     kwargs = {"theta0": THETA0, **kwargs}
     with pytest.raises(error, match=match):

@@ -186,3 +186,54 @@ def test_history_csv_header_and_values(paper_data):
     np.testing.assert_array_equal(frame["iteration"], np.arange(len(result.history)))
     np.testing.assert_array_equal(frame[["a", "b", "w"]].to_numpy(), [r.theta for r in result.history])
     np.testing.assert_array_equal(frame["cost"], [r.cost for r in result.history])
+
+
+# ---------------------------------------------------------------- files of any size (issue 15)
+
+from hansen_core import io as hio  # noqa: E402
+
+
+@pytest.mark.parametrize("variant", [
+    lambda t: t,
+    lambda t: t.replace("\n", "\r\n"),
+    lambda t: t.replace(",", " , "),
+    lambda t: "\n\n" + t.replace("\n", "\n\n"),
+], ids=["plain", "crlf", "spaces-around-fields", "blank-lines"])
+def test_the_one_pass_reader_agrees_with_the_cell_by_cell_reader(rng, variant):
+    # The fast path (one pass of pandas' C parser) against its careful twin as the oracle.
+    text, values = _csv(rng, n=50, header="t,r1,r2,u,y,comment")
+    text = variant(text)
+    fast = hio._clean_columns(text, hio.DATA_COLUMNS)
+    careful = hio._checked_columns(text, "data", hio.DATA_COLUMNS)
+    assert fast is not None and fast.keys() == careful.keys()
+    for name in hio.DATA_COLUMNS:
+        np.testing.assert_array_equal(fast[name], careful[name])
+    np.testing.assert_array_equal(fast["u"], values[:, 3])
+
+
+@pytest.mark.parametrize("key", ["nan", "non-numeric", "empty-cell", "extra-field-mid-file",
+                                 "too-few-rows"])
+def test_the_one_pass_reader_leaves_every_unusual_table_to_the_careful_one(rng, key):
+    corrupt, _ = MALFORMED[key]
+    text, _ = _csv(rng)
+    assert hio._clean_columns(corrupt(text), hio.DATA_COLUMNS) is None
+
+
+def test_a_file_of_more_than_50_mb_is_read_from_disk(tmp_path, rng):
+    # The command line reads what it wrote at any N: no size limit on files read from a path
+    # (the dashboard limits its uploads itself). 60 MB in 20 000 rows, padded by a text column.
+    n, pad = 20_000, "x" * 3000
+    values = rng.standard_normal((n, 4))
+    path = tmp_path / "big.csv"
+    with open(path, "w") as fh:
+        fh.write("r1,r2,u,y,note\n")
+        fh.writelines(f"{a!r},{b!r},{c!r},{d!r},{pad}\n" for a, b, c, d in values.tolist())
+    assert path.stat().st_size > 60e6
+    data = read_data_csv(path)
+    assert data.n == n
+    np.testing.assert_array_equal(data.y, values[:, 3])
+
+
+def test_a_file_name_with_a_nul_byte_is_refused_as_such():
+    with pytest.raises(DataError, match=r"cannot read data file 'bad\\x00name.csv': not a valid file name"):
+        read_data_csv("bad\x00name.csv")

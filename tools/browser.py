@@ -14,6 +14,7 @@ from ``tests/``):
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -126,6 +127,17 @@ def start_streamlit(app_path: str | os.PathLike, log_path: str | os.PathLike, po
     stop_streamlit(proc)
     raise RuntimeError(f"{problem}\ncommand: {' '.join(cmd)}\n"
                        f"--- server log ({log_path}) ---\n{_read_log(log_path)}")
+
+
+@contextlib.contextmanager
+def serving(app_path: str | os.PathLike, log_path: str | os.PathLike, **options):
+    """``with serving(app, log) as base_url:`` — :func:`start_streamlit`, then
+    :func:`stop_streamlit` on leaving, whatever happens inside."""
+    proc, base_url = start_streamlit(app_path, log_path, **options)
+    try:
+        yield base_url
+    finally:
+        stop_streamlit(proc)
 
 
 def stop_streamlit(proc: subprocess.Popen, timeout: float = 15.0) -> None:

@@ -6,6 +6,8 @@
 * ``page`` (function scope) -> Playwright ``Page`` in a fresh context
   (1400x2200 viewport, downloads accepted); ``page.errors`` is a list of
   page errors and console errors collected during the test.
+* ``other_session`` (function scope) -> a factory of further pages, each in a new
+  context (a new Streamlit session), closed after the test.
 
 Helpers ``wait_for_app_idle`` and ``assert_no_streamlit_exception`` are importable from
 ``helpers.py`` next to this file (``from helpers import ...``); starting and stopping
@@ -30,9 +32,9 @@ for path in (HERE, ROOT):  # helpers.py, and tools/ as a package
     if str(path) not in sys.path:
         sys.path.insert(0, str(path))
 
-from helpers import assert_no_streamlit_exception, wait_for_app_idle  # noqa: E402,F401
+from helpers import assert_no_streamlit_exception, new_session_page, serve, wait_for_app_idle  # noqa: E402,F401
 
-from tools.browser import CHROMIUM, CHROMIUM_ARGS, REPO_ROOT, start_streamlit, stop_streamlit  # noqa: E402
+from tools.browser import CHROMIUM, CHROMIUM_ARGS, REPO_ROOT  # noqa: E402
 
 
 def pytest_configure(config):
@@ -64,15 +66,7 @@ def streamlit_server(tmp_path_factory):
     app = _app_path()
     if not app.is_file():
         pytest.fail(f"Streamlit app not found: {app} (set HANSEN_APP_PATH to override)")
-    log_path = tmp_path_factory.mktemp("streamlit") / "server.log"
-    try:
-        proc, base_url = start_streamlit(app, log_path, timeout=SERVER_START_TIMEOUT_S)
-    except RuntimeError as exc:
-        pytest.fail(str(exc), pytrace=False)
-    try:
-        yield base_url
-    finally:
-        stop_streamlit(proc)
+    yield from serve(app, tmp_path_factory.mktemp("streamlit"), timeout=SERVER_START_TIMEOUT_S)
 
 
 # ---------------------------------------------------------------- browser
@@ -137,3 +131,24 @@ def page(browser, request, tmp_path):
             except Exception:
                 pass
         context.close()
+
+
+@pytest.fixture
+def other_session(browser, request, tmp_path):
+    """A factory of pages in new browser contexts (new sessions), closed after the test;
+    on failure each one's screenshot goes next to the ``page`` fixture's."""
+    pages = []
+
+    def make():
+        pg = new_session_page(browser)
+        pages.append(pg)
+        return pg
+    yield make
+    rep = getattr(request.node, "rep_call", None)
+    for i, pg in enumerate(pages):
+        if rep is not None and rep.failed:
+            try:
+                pg.screenshot(path=str(tmp_path / f"failure_session{i + 1}.png"))
+            except Exception:
+                pass
+        pg.context.close()

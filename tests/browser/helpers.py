@@ -207,3 +207,17 @@ def widget(page, key: str):
 def checked_option(page, key: str) -> str:
     """The label of the selected option of the ``st.radio`` with key ``key``."""
     return widget(page, key).locator("label:has(input:checked)").inner_text().strip()
+
+
+def serve(app: Path, log_dir: Path, **options):
+    """Serve ``app`` for a module fixture (a generator: ``yield from serve(...)`` yields the
+    base URL); a server that does not start fails the test with its log, not a traceback."""
+    import pytest
+
+    from tools.browser import serving
+
+    try:
+        with serving(app, log_dir / "server.log", **options) as base_url:
+            yield base_url
+    except RuntimeError as exc:
+        pytest.fail(str(exc), pytrace=False)

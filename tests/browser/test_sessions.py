@@ -19,7 +19,7 @@ from playwright.sync_api import expect
 
 from helpers import (ALERT_CONTENT, ALERT_SELECTOR, DATAFRAME_SELECTOR, PLOTLY_SELECTOR,
                      SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, dataframe_rows, download,
-                     drawn_traces, fill_number, go_to_page, main_button, new_session_page, open_app,
+                     drawn_traces, fill_number, go_to_page, main_button, open_app,
                      plotly_chart, query_params, script_runs, set_slider_to_max, set_slider_to_min,
                      track_script_runs, wait_for_app_idle)
 
@@ -82,9 +82,9 @@ def _wait_for_live_iteration(page, at_least: int, timeout_ms: int = 30_000) -> i
 
 
 def _assert_stopped_result(page, alert, tmp_path, name: str) -> int:
-    """The stopped run's panel: a warning (not success), its iterations in the chart, the
-    table and the history CSV. Returns the number of iterations done."""
-    assert alert.locator(ALERT_CONTENT["warning"]).count() == 1, alert.inner_text()
+    """The stopped run's panel: information (neither success nor a fault), its iterations in
+    the chart, the table and the history CSV. Returns the number of iterations done."""
+    assert alert.locator(ALERT_CONTENT["info"]).count() == 1, alert.inner_text()
     n_iter = _n_iter(alert)
     assert 1 <= n_iter < 30, alert.inner_text()
     traces = drawn_traces(plotly_chart(page, "parameter estimates"))
@@ -99,27 +99,6 @@ def _assert_stopped_result(page, alert, tmp_path, name: str) -> int:
     assert lines[0] == "iteration,a,b,w,cost" and len(lines) == 1 + n_iter + 1, lines
     wait_for_app_idle(page)
     return n_iter
-
-
-@pytest.fixture
-def other_session(browser, request, tmp_path):
-    """A factory of pages in new browser contexts (new sessions), closed after the test;
-    on failure each one's screenshot goes next to the ``page`` fixture's."""
-    pages = []
-
-    def make():
-        pg = new_session_page(browser)
-        pages.append(pg)
-        return pg
-    yield make
-    rep = getattr(request.node, "rep_call", None)
-    for i, pg in enumerate(pages):
-        if rep is not None and rep.failed:
-            try:
-                pg.screenshot(path=str(tmp_path / f"failure_session{i + 1}.png"))
-            except Exception:
-                pass
-        pg.context.close()
 
 
 def test_two_sessions_at_once_see_only_their_own_settings_and_results(page, other_session,

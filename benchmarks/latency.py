@@ -1,0 +1,125 @@
+"""What a user waits for, measured in a real browser against a real server.
+
+Starts ``streamlit run app.py`` on 127.0.0.1 (a free port, stopped by its PID) and drives
+headless Chromium (``/usr/bin/chromium``, Playwright) through what a class does, timing
+each step from the click to the element that shows its result:
+
+* **cold start**: from the server process start to the Overview page's button (the numba
+  kernel is loaded from its on-disk cache; a first ever run compiles it, much slower);
+* **Figure 6.1 in one click**: Overview → "Reproduce the paper's example" → both charts;
+* **Run → final chart**: Identification with pause 0 → Run → the result table (paper's
+  example, warm server);
+* **N students in lockstep** (``--students``): N browser pages each click "Reproduce" at
+  the same moment on a server that has not cached the example yet; p50/p90 of their waits.
+
+    python benchmarks/latency.py                 # one user, 3 repetitions of each step
+    python benchmarks/latency.py --students 10   # and 10 in lockstep
+
+The machine is shared: read the numbers against each other and against the targets of
+issue 15 (Run → final ≤ 0.5 s, Figure 6.1 ≤ 1 s, cold start ≤ 3 s, 20 students p90 ≤ 5 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from tools.browser import (CHROMIUM, CHROMIUM_ARGS, start_streamlit, stop_streamlit,  # noqa: E402
+                           wait_for_app_idle)
+
+REPRODUCE = ".st-key-reproduce button"
+CHART = '[data-testid="stPlotlyChart"]'
+TABLE = '[data-testid="stDataFrame"]'
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def _reproduce(page, base: str) -> float:
+    page.goto(base)
+    wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
+
+    def click():
+        page.locator(REPRODUCE).click()
+        page.locator(CHART).nth(1).wait_for(state="visible", timeout=120_000)
+    return _timed(click)
+
+
+def _run(page, base: str) -> float:
+    page.goto(f"{base}/identification?pause=0")
+    wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
+
+    def click():
+        page.locator(".st-key-run button").click()
+        page.locator(TABLE).first.wait_for(state="visible", timeout=120_000)
+    return _timed(click)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--students", type=int, default=0)
+    args = ap.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    log = Path(tempfile.mkdtemp()) / "server.log"
+    t0 = time.perf_counter()
+    proc, base = start_streamlit(REPO / "app.py", log, extra_args=("--client.toolbarMode", "minimal"))
+    rows = []
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1440, "height": 900})
+            page.goto(base)
+            wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
+            rows.append(("cold start to a usable Overview", [time.perf_counter() - t0], 3.0))
+            page.close()
+            if args.students:
+                pages = [browser.new_context().new_page() for _ in range(args.students)]
+                for pg in pages:
+                    pg.goto(base)
+                for pg in pages:
+                    wait_for_app_idle(pg, 120_000, expect_selector=REPRODUCE)
+                start = time.perf_counter()
+                for pg in pages:
+                    pg.locator(REPRODUCE).click(no_wait_after=True)
+                waits = []
+                for pg in pages:
+                    pg.locator(CHART).nth(1).wait_for(state="visible", timeout=300_000)
+                    waits.append(time.perf_counter() - start)
+                waits.sort()
+                rows.append((f"{args.students} students in lockstep, p50", [waits[len(waits) // 2]], None))
+                rows.append((f"{args.students} students in lockstep, p90",
+                             [waits[min(len(waits) - 1, int(0.9 * len(waits)))]], 5.0))
+                for pg in pages:
+                    pg.context.close()
+            fig, run = [], []
+            for _ in range(args.repeat):
+                ctx = browser.new_context(viewport={"width": 1440, "height": 900})
+                pg = ctx.new_page()
+                fig.append(_reproduce(pg, base))
+                run.append(_run(pg, base))
+                ctx.close()
+            rows.append(("Figure 6.1 in one click (Overview → Reproduce)", fig, 1.0))
+            rows.append(("Run → final table (Identification, pause 0)", run, 0.5))
+    finally:
+        stop_streamlit(proc)
+    print(f"{'step':<52} {'median s':>9} {'runs':>5} {'target s':>9}  met")
+    for name, values, target in rows:
+        med = statistics.median(values)
+        met = "" if target is None else ("yes" if med <= target else "no")
+        print(f"{name:<52} {med:>9.2f} {len(values):>5} {'' if target is None else f'{target:g}':>9}  {met}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""Downloads built when they are clicked, not on every rerun.
+
+``st.download_button(data=...)`` takes a callable with no arguments (in the Streamlit 1.68
+this project runs; older versions take only str, bytes or a file): the button is drawn with no file, and the callable runs when the user clicks, in a thread
+of its own. The full-precision data CSV of a large experiment takes seconds and hundreds
+of MB to write (N = 10⁶: about 7 s and 135 MB), so building it on every rerun of a page,
+for a button that is seldom pressed, made every rerun that slow. Pass
+:func:`data_csv` instead of the text::
+
+    st.download_button("Data CSV", downloads.data_csv(data, alpha, beta), ...)
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Callable
+
+import numpy as np
+
+from hansen_core import DataSet, write_data_csv
+
+__all__ = ["data_csv"]
+
+
+def data_csv(data: DataSet, alpha: np.ndarray | None = None,
+             beta: np.ndarray | None = None) -> Callable[[], str]:
+    """A callable that writes the data CSV ``t, r1, r2, u, y[, alpha, beta]`` of ``data``
+    (:func:`hansen_core.write_data_csv`, full precision) when it is called."""
+    return partial(write_data_csv, data, None, alpha, beta)

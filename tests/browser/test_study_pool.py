@@ -1,0 +1,107 @@
+"""The study pool and the web server in a real browser (issue 15: "the first Monte Carlo study
+breaks every page already open"; "a crashed server cannot be restarted").
+
+Each test starts its own server (127.0.0.1, a free port, stopped by its own PID), so the
+pool is started by the study of the test, while the other session is already connected:
+the situation in which a pool forked inside the server left the other sessions waiting
+for ever.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from helpers import (DATAFRAME_SELECTOR, PLOTLY_SELECTOR, PROGRESS_SELECTOR, assert_no_streamlit_exception,
+                     fill_number, go_to_page, main_button, open_app, wait_for_app_idle)
+
+from tools.browser import REPO_ROOT, start_streamlit, stop_streamlit
+from tools.processes import LOKY_WORKER, alive, children
+
+#: Realizations per level of the long study: 3 levels × 2 estimators × 600: several seconds on two
+#: cores, long enough for the other session to do its work meanwhile.
+LONG_K = 600
+#: The other session's work must be drawn within this while the study runs (the bug: never).
+OTHER_SESSION_MS = 40_000
+
+
+@pytest.fixture
+def server(tmp_path):
+    """A fresh server: ``(process, base_url, port)``; stopped (or found dead) at the end."""
+    proc, url = start_streamlit(REPO_ROOT / "app.py", tmp_path / "server.log")
+    try:
+        yield proc, url, int(url.rsplit(":", 1)[1])
+    finally:
+        stop_streamlit(proc)
+
+
+def _start_study(page, base_url: str, k: int) -> None:
+    open_app(page, base_url)
+    go_to_page(page, "Monte Carlo", expect_selector=".st-key-mc_run")
+    fill_number(page, "realizations K per level", k, expect_query={"mc_runs": str(k)})
+    main_button(page, "Run study").click()
+
+
+def test_a_session_keeps_working_while_another_runs_a_study(server, other_session, tmp_path):
+    _, url, _ = server
+    student, runner = other_session(), other_session()
+    open_app(student, url)  # connected before the pool exists
+
+    _start_study(runner, url, LONG_K)
+    runner.locator(PROGRESS_SELECTOR).wait_for(state="visible", timeout=60_000)
+    runner.wait_for_function(  # the pool is up and realizations are coming back
+        """() => Array.from(document.querySelectorAll('[data-testid="stProgress"]'))
+                 .some(e => / [1-9]\\d* of \\d+ realizations/.test(e.innerText))""", timeout=60_000)
+
+    # The student reproduces the paper's example and opens the Experiment page, with charts.
+    main_button(student, "Reproduce the paper's example").click()
+    wait_for_app_idle(student, OTHER_SESSION_MS, expect_selector=DATAFRAME_SELECTOR)
+    student.locator(PLOTLY_SELECTOR).nth(1).wait_for(state="visible", timeout=OTHER_SESSION_MS)
+    go_to_page(student, "Experiment", expect_selector=PLOTLY_SELECTOR, timeout_ms=OTHER_SESSION_MS)
+    student.locator(f"{PLOTLY_SELECTOR} .js-plotly-plot .scatterlayer .trace").first.wait_for(
+        state="attached", timeout=OTHER_SESSION_MS)
+    assert runner.locator(PROGRESS_SELECTOR).is_visible(), "the study ended before the student's work"
+    assert_no_streamlit_exception(student)
+
+    # and the study finishes with its boxes and table
+    wait_for_app_idle(runner, 180_000, expect_selector=DATAFRAME_SELECTOR)
+    assert runner.locator(PLOTLY_SELECTOR).count() == 1
+    assert runner.locator(PROGRESS_SELECTOR).count() == 0
+    runner.screenshot(path=str(tmp_path / "study.png"))
+    student.screenshot(path=str(tmp_path / "student.png"))
+    assert_no_streamlit_exception(runner)
+    assert student.errors == [] and runner.errors == []
+
+
+def test_after_kill_9_of_the_server_its_workers_exit_and_a_server_restarts_on_the_port(
+        server, other_session, tmp_path):
+    proc, url, port = server
+    page = other_session()
+    _start_study(page, url, 2)
+    wait_for_app_idle(page, 120_000, expect_selector=DATAFRAME_SELECTOR)
+    family = children(proc.pid)
+    workers = [pid for pid, cmd in family.items() if LOKY_WORKER in cmd]
+    assert len(workers) == (os.cpu_count() or 1), family
+    page.context.close()
+
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    start = time.monotonic()
+    while any(alive(pid) for pid in family) and time.monotonic() - start < 5:
+        time.sleep(0.05)
+    left = [pid for pid in family if alive(pid)]
+    for pid in left:  # only if the test fails: do not leave them behind
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"still running 5 s after kill -9 of the server: {[family[p] for p in left]}"
+
+    again, again_url = start_streamlit(REPO_ROOT / "app.py", tmp_path / "restart.log", port=port, timeout=30)
+    try:
+        assert again_url == url
+        fresh = other_session()
+        open_app(fresh, again_url)
+        assert_no_streamlit_exception(fresh)
+    finally:
+        stop_streamlit(again)
