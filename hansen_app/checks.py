@@ -1,20 +1,26 @@
-"""The Experiment page's checks: what passes, what fails, and why.
+"""The pages' checks: what passes, what fails, and why.
 
 Pure functions of core results, so the decision is made (and tested) here and the page
 only draws it. The Bezout threshold is the library's
-(:data:`hansen_core.factors.BEZOUT_TOLERANCE`).
+(:data:`hansen_core.factors.BEZOUT_TOLERANCE`), the stability radius too
+(:data:`hansen_core.lti.STABILITY_RADIUS`), and the direct method's refusal of an
+open-loop unstable model is the library's own message
+(:meth:`hansen_core.DirectProblem.infeasibility`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hansen_core import CoprimeFactors, ExperimentData, StabilityError
+from hansen_core import (CoprimeFactors, DataSet, ExperimentData, Plant, StabilityError, StudySettings,
+                         TransferFunction, make_problem)
 from hansen_core.factors import BEZOUT_TOLERANCE
+from hansen_core.lti import STABILITY_RADIUS, characteristic_polynomial
 
-__all__ = ["Check", "experiment_checks"]
+__all__ = ["Check", "experiment_checks", "LoopPoles", "loop_poles", "direct_refusal", "without_direct",
+           "study_settings_note"]
 
 
 @dataclass(frozen=True)
@@ -63,3 +69,104 @@ def experiment_checks(factors: CoprimeFactors, data: ExperimentData,
     stuck = Check("nonlinearity stuck / in its dead band", f"{np.mean(data.mode == 0):.0%} of samples",
                   None, "fraction of samples where the backlash (or dead-zone) output does not follow u")
     return bezout, stable, stuck
+
+
+def _z(p: complex) -> str:
+    p = complex(p)
+    return f"{p.real:.3g}" if abs(p.imag) < 1e-12 else f"{p.real:.3g}{p.imag:+.3g}j"
+
+
+def _where(poles: np.ndarray, kind: str = "") -> str:
+    """``"a pole at z = 1, on the unit circle"`` for those of ``poles`` on or outside it."""
+    out = poles[np.abs(poles) >= STABILITY_RADIUS]
+    parts = [f"z = {_z(p)}" + (", on the unit circle" if abs(abs(p) - 1.0) < 1e-6
+                                else f" (|z| = {abs(p):.3g})" if abs(complex(p).imag) >= 1e-12 else "")
+             for p in out]
+    return (f"a {kind}pole at " if len(parts) == 1 else f"{kind}poles at ") + "; ".join(parts)
+
+
+@dataclass(frozen=True)
+class LoopPoles:
+    """The plant's open-loop poles and the closed-loop poles of its linear part with C.
+
+    Attributes
+    ----------
+    open_loop : ndarray of complex
+        Poles of the plant's linear part B/A (roots of A).
+    closed_loop : ndarray of complex
+        Roots of χ = n·nc + d·dc (:func:`hansen_core.lti.characteristic_polynomial`).
+    """
+
+    open_loop: np.ndarray
+    closed_loop: np.ndarray
+
+    @staticmethod
+    def _stable(poles: np.ndarray) -> bool:
+        return not poles.size or float(np.max(np.abs(poles))) < STABILITY_RADIUS
+
+    @property
+    def plant_stable(self) -> bool:
+        return self._stable(self.open_loop)
+
+    @property
+    def loop_stable(self) -> bool:
+        return self._stable(self.closed_loop)
+
+    def caption(self) -> str:
+        """One line: which poles are on or outside the unit circle, and what that means."""
+        largest = (f"largest |z| = {np.max(np.abs(self.closed_loop)):.3g}" if self.closed_loop.size
+                   else "no poles")
+        if not self.loop_stable:
+            return (f"The loop is unstable ({_where(self.closed_loop, 'closed-loop ')}): C does not "
+                    "stabilise the plant.")
+        if self.plant_stable:
+            return f"No pole is outside the unit circle: the plant is stable and the loop is stable ({largest})."
+        return (f"The plant is open-loop unstable ({_where(self.open_loop)}); the loop is stable "
+                f"(all closed-loop poles inside the unit circle, {largest}).")
+
+
+def loop_poles(plant: Plant, controller: TransferFunction) -> LoopPoles:
+    """The poles of ``plant``'s linear part and of its loop with ``controller``, without
+    refusing an unstable loop (the page shows it)."""
+    linear = plant.structure.linear_part(plant.theta)
+    chi = characteristic_polynomial(controller, linear)
+    return LoopPoles(linear.poles(), np.roots(chi) if chi.size > 1 else np.zeros(0, complex))
+
+
+def direct_refusal(data: DataSet, plant: Plant) -> str | None:
+    """Why the direct method is left out of a study of ``plant`` (None when it can run).
+
+    To fit an open-loop unstable plant the direct method's model would have to be open-loop
+    unstable, and its output-error predictor runs the model open loop: the library refuses
+    that model (:meth:`hansen_core.DirectProblem.infeasibility`), and its reason is quoted.
+    """
+    reason = make_problem(data, "direct", structure=plant.structure).infeasibility(np.asarray(plant.theta))
+    if reason is None:
+        return None
+    return f"The direct method is left out: to fit this plant its model would be open-loop unstable — {reason}."
+
+
+def without_direct(study: StudySettings, refusal: str | None) -> StudySettings | None:
+    """``study`` without the direct method when ``refusal`` says why it cannot run; None when
+    nothing would be left to run."""
+    if refusal is None or "direct" not in study.methods:
+        return study
+    rest = tuple(m for m in study.methods if m != "direct")
+    return replace(study, methods=rest) if rest else None
+
+
+def study_settings_note(ident) -> tuple[str, str | None]:
+    """What a study takes from the Identification page, and a warning when a setting there
+    is not used: ``(caption, warning or None)``.
+
+    The studies (:class:`hansen_core.StudySettings`) use the model P(θ), θ[0] and every
+    Gauss–Newton option (γ, the stopping tests, fixed parameters, the data filter L); the
+    gradient is the estimator's, and each run has one start.
+    """
+    caption = ("The study uses the experiment and factors of the Experiment page and, from the "
+               "Identification page, the model P(θ), θ[0], the step γ, the stopping tests, the "
+               "fixed parameters and the data filter L; the gradient is chosen by the estimator.")
+    if ident.starts > 1:
+        return caption, (f"The Identification page asks for {ident.starts} starts: each run of the "
+                         "study uses one, from θ[0].")
+    return caption, None

@@ -155,6 +155,11 @@ def multi(container, label: str, group_name: str, name: str, options: Sequence[s
     return tuple(n for n in getattr(group(group_name), name) if n in options)
 
 
+def load(new: Settings) -> None:
+    """Replace all settings at once (a lesson loaded in one click); widgets reseed from them."""
+    st.session_state[SETTINGS] = new
+
+
 def reset(names: Sequence[str]) -> None:
     """Back to the paper's values for the groups ``names`` (an on_click callback)."""
     for name in names:

@@ -6,6 +6,12 @@ from typing import Any
 
 import streamlit as st
 
+from hansen_core import HansenError
+
+from .checks import direct_refusal
+from .compute import prepare
+from .settings import Settings
+
 
 def explain(markdown: str) -> None:
     """The collapsed "What am I looking at?" box every page has."""
@@ -27,3 +33,13 @@ def keep_last_good(name: str, value: Any, error: Exception | None) -> tuple[Any,
     if old is not None:
         st.info("Showing the last valid settings' results until the input above is fixed.")
     return old, old is not None
+
+
+def direct_refusal_of(settings: Settings) -> str | None:
+    """Why the direct method cannot identify the current experiment's plant (None if it can,
+    or if the settings are invalid: the study itself then reports them)."""
+    try:
+        prepared = prepare(settings.experiment, settings.factors)
+    except HansenError:
+        return None
+    return direct_refusal(prepared.data, prepared.data.settings.plant)

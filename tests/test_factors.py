@@ -31,6 +31,26 @@ PAIRS = {
     "unstable-P0": (TF((1.0,), (1.0,)), TF((0.6,), (1.0, -1.2))),
 }
 
+# Open-loop unstable nominal models that C stabilises (issue 13): the Hansen scheme needs
+# C to stabilise P0, not P0 to be stable. The comment gives χ and its roots.
+UNSTABLE_PAIRS = {
+    # the servo lesson: an integrator under proportional control, χ = z − 0.68
+    "integrator-P": (TF((0.8,), (1.0,)), TF((0.4,), (1.0, -1.0))),
+    # integrator under PI control, χ = z² − 1.68z + 0.76: a complex pair (|z| = 0.872) for
+    # deg P0 = 1, so f = z (the padding rule) and D_l = (z − 1)/z
+    "integrator-PI-complex": (TF((0.8, -0.6), (1.0, -1.0)), TF((0.4,), (1.0, -1.0))),
+    # integrator under PI control, χ = z² − 1.1z + 0.3 = (z − 0.5)(z − 0.6)
+    "integrator-PI-real": (TF((2.25, -1.75), (1.0, -1.0)), TF((0.4,), (1.0, -1.0))),
+    # a pole at z = 1.2 and a first-order C: χ = z² − 0.92z, roots 0.92 and 0
+    "unstable-pole-first-order-C": (TF((0.8, -0.4), (1.0, -0.2)), TF((0.6,), (1.0, -1.2))),
+    # a fast unstable pole, z = 3, under C = 1.3: χ = z − 0.4
+    "fast-unstable-pole": (TF((1.3,), (1.0,)), TF((2.0,), (1.0, -3.0))),
+    # a complex pair outside the unit circle (|z| = 1.14) under C = 1: χ = (z − 0.2)(z − 0.3)
+    "unstable-complex-pair": (TF((1.0,), (1.0,)), TF((1.7, -1.24), (1.0, -2.2, 1.3))),
+    # an integrator and a pole at z = 1.5 under C = 1: χ = (z − 0.4)(z − 0.5)
+    "integrator-and-unstable-pole": (TF((1.0,), (1.0,)), TF((1.6, -1.3), (1.0, -2.5, 1.5))),
+}
+
 
 def _poly_identity_residual(f) -> float:
     """max |coefficients of num(N_l U_l + D_l V_l) − den(...)| / max |den|, from the raw
@@ -64,7 +84,8 @@ def test_characteristic_polynomial_of_the_paper_loop():
                                rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("C, P0", PAIRS.values(), ids=PAIRS.keys())
+@pytest.mark.parametrize("C, P0", [*PAIRS.values(), *UNSTABLE_PAIRS.values()],
+                         ids=[*PAIRS, *UNSTABLE_PAIRS])
 def test_bezout_identity_and_factorization(C, P0):
     f = coprime_factors(C, P0)
     assert f.bezout_residual <= 1e-12                    # sup over the unit circle
@@ -84,6 +105,33 @@ def test_bezout_identity_and_factorization(C, P0):
     # the rule of DESIGN.md: N_l, D_l share a monic f of degree deg P0; U_l, V_l share g
     assert f.N_l.den == f.D_l.den and f.U_l.den == f.V_l.den
     assert len(f.N_l.den) - 1 == P0.order and f.N_l.den[0] == 1.0
+
+
+@pytest.mark.parametrize("C, P0", UNSTABLE_PAIRS.values(), ids=UNSTABLE_PAIRS.keys())
+def test_an_unstable_nominal_model_puts_its_unstable_poles_into_the_zeros_of_D_l(C, P0):
+    # P0 = D_l⁻¹ N_l with D_l = d/f: the zeros of D_l are the poles of P0, on or outside the
+    # unit circle here, while D_l itself (its poles, the roots of f) stays stable.
+    f = coprime_factors(C, P0)
+    assert np.max(np.abs(P0.poles())) >= 1.0                 # the case is open-loop unstable
+    zeros, poles = np.sort_complex(f.D_l.zeros()), np.sort_complex(P0.poles())
+    np.testing.assert_allclose(zeros, poles, rtol=1e-12, atol=1e-12)
+    assert f.D_l.is_stable and f.D_l.spectral_radius() < 1.0
+    # f·g = χ (times z^k when f had to be padded with roots at z = 0): the denominators of
+    # the factors are the closed-loop poles, all inside the unit circle
+    chi, fg = characteristic_polynomial(C, P0), np.polymul(f.D_l.den, f.V_l.den)
+    np.testing.assert_allclose(fg, np.concatenate([chi, np.zeros(fg.size - chi.size)]),
+                               rtol=0, atol=1e-12)
+
+
+def test_the_servo_lessons_factors_in_closed_form():
+    # C = 0.8, P0 = 0.4/(z − 1): χ = z − 0.68, so D_l = (z − 1)/(z − 0.68), N_l = 0.4/(z − 0.68),
+    # U_l = 0.8, V_l = 1; Bezout: (0.32 + z − 1)/(z − 0.68) = 1.
+    f = coprime_factors(*UNSTABLE_PAIRS["integrator-P"])
+    np.testing.assert_allclose(f.D_l.num, [1.0, -1.0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(f.D_l.den, [1.0, -0.68], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(f.N_l.num, [0.4], rtol=0, atol=1e-15)
+    assert (f.U_l.num, f.U_l.den, f.V_l.num, f.V_l.den) == ((0.8,), (1.0,), (1.0,), (1.0,))
+    assert f.bezout_residual <= 1e-15
 
 
 def test_complex_roots_with_odd_degree_put_the_missing_root_of_f_at_zero():

@@ -9,12 +9,15 @@ from hansen_core.errors import HansenError
 from hansen_core.experiment import ExperimentSettings, simulate
 from hansen_core.factors import coprime_factors, explicit_factors
 from hansen_core.lti import TransferFunction as TF
+from hansen_core.model import Plant
 from hansen_core.youla import HansenPredictor, alpha_beta
 
 TRUTH = np.array([0.2, 0.5, 0.1])
 C_FIRST = TF((0.8, -0.4), (1.0, -0.2), "C")
 C_INT = TF((0.3, -0.2), (1.0, -1.0), "C")
 C_COMPLEX = TF((0.5, 0.5), (1.0, -0.5), "C")     # χ with P0 has only a complex pair
+C_SERVO = TF((0.8,), (1.0,), "C")                # the servo lesson's proportional control
+C_PI = TF((0.8, -0.6), (1.0, -1.0), "C")         # PI control
 UNIT = TF((1.0, 0.5), (1.0, 0.2))                # a unit: stable with a stable inverse
 
 
@@ -43,6 +46,9 @@ FACTOR_CASES = {
                                                               TF((0.5, 0.05), (0.5, 0.35)), 1.0, 1.0)),
     "second-order-P0": (None, lambda: coprime_factors(1.0, TF((0.1, 0.05), (1.0, -1.2, 0.5)))),
     "unstable-P0": (None, lambda: coprime_factors(1.0, TF((0.6,), (1.0, -1.2)))),
+    # open-loop unstable nominal models (issue 13): an integrator under P, a pole at 1.2 under PI
+    "servo-integrating-P0": (C_SERVO, lambda: coprime_factors(C_SERVO, TF((0.4,), (1.0, -1.0)))),
+    "unstable-P0-PI": (C_PI, lambda: coprime_factors(C_PI, TF((0.6,), (1.0, -1.2)))),
 }
 
 
@@ -102,17 +108,34 @@ FD_CASES = {
 }
 
 
-def _predictor(case, gradient="exact", n=400, seed=7):
+# Open-loop unstable plants and models (issue 13), each with its true plant (a, b, w): the
+# predictor (5.4) runs the model in closed loop with C, so ψ stays bounded although the
+# model's own pole is on or outside the unit circle. With â = −1 the model output drifts
+# while the backlash is stuck (y_t − y_{t−1} = b̂ p_{t−1} with p frozen).
+UNSTABLE_FD_CASES = {
+    "integrator-truth": ("servo-integrating-P0", [-1.0, 0.5, 0.1], (-1.0, 0.5, 0.1)),
+    "integrator-stable-model": ("servo-integrating-P0", [-0.95, 0.45, 0.07], (-1.0, 0.5, 0.1)),
+    "integrator-unstable-model": ("servo-integrating-P0", [-1.05, 0.55, 0.12], (-1.0, 0.5, 0.1)),
+    "pole-1.2-truth": ("unstable-P0", [-1.2, 0.5, 0.1], (-1.2, 0.5, 0.1)),
+    "pole-1.2-offset": ("unstable-P0", [-1.15, 0.55, 0.08], (-1.2, 0.5, 0.1)),
+    "pole-1.2-PI": ("unstable-P0-PI", [-1.2, 0.5, 0.1], (-1.2, 0.5, 0.1)),
+}
+PAPER_PLANT = (0.2, 0.5, 0.1)
+
+
+def _predictor(case, gradient="exact", n=400, seed=7, plant=PAPER_PLANT):
     controller, make = FACTOR_CASES[case]
     f = make()
-    d = simulate(_settings(controller, n=n, seed=seed, sigma2=1e-6))
+    d = simulate(_settings(controller, n=n, seed=seed, sigma2=1e-6, plant=Plant.first_order(*plant)))
     alpha, _ = alpha_beta(d, f)
     return HansenPredictor(alpha, f, gradient=gradient)
 
 
-@pytest.mark.parametrize("case, theta", FD_CASES.values(), ids=FD_CASES.keys())
-def test_exact_psi_matches_central_differences(case, theta, central_difference):
-    predictor = _predictor(case)
+@pytest.mark.parametrize("case, theta, plant",
+                         [(*c, PAPER_PLANT) for c in FD_CASES.values()] + list(UNSTABLE_FD_CASES.values()),
+                         ids=[*FD_CASES, *UNSTABLE_FD_CASES])
+def test_exact_psi_matches_central_differences(case, theta, plant, central_difference):
+    predictor = _predictor(case, plant=plant)
     theta = np.array(theta)
     base = predictor(theta)
     psi, mode = base.psi.copy(), base.mode.copy()
@@ -133,7 +156,23 @@ def test_exact_psi_matches_central_differences(case, theta, central_difference):
     # invariant to the scale of each parameter. O(h²) truncation and O(eps/h) rounding
     # leave about 1e-10, so 1e-6 is a wide margin that a wrong term would not meet.
     err = np.linalg.norm(psi - fd, axis=0) / np.linalg.norm(fd, axis=0)
-    assert np.all(err <= 1e-6), err
+    assert np.all(err <= 1e-6), err  # measured: 1e-11 to 6e-10, unstable cases included
+
+
+@pytest.mark.parametrize("theta", [[-1.0, 0.5, 0.1], [-1.0, 0.45, 0.07]], ids=["truth", "offset"])
+def test_an_integrating_model_drifts_while_its_backlash_is_stuck(theta):
+    # â = −1: y_{t+1} − y_t = b̂ p_t, and p_t = p_{t−1} while stuck, so on every stuck
+    # sample the output keeps the slope it had (a ramp, not a decay towards a constant).
+    pred = _predictor("servo-integrating-P0", n=2000, plant=(-1.0, 0.5, 0.1))(np.array(theta))
+    dy = np.diff(pred.y)
+    stuck = np.flatnonzero(pred.mode[1:-1] == 0) + 1           # samples t with y_{t+1} defined
+    assert stuck.size > 0.1 * pred.y.size
+    np.testing.assert_allclose(dy[stuck], dy[stuck - 1], rtol=0, atol=1e-13)
+    assert np.median(np.abs(dy[stuck])) > 1e-3 * np.max(np.abs(pred.y))  # it does drift
+    # and the closed model loop keeps ψ bounded: no growth from the first half to the second
+    half = pred.y.size // 2
+    growth = np.max(np.abs(pred.psi[half:]), axis=0) / np.max(np.abs(pred.psi[:half]), axis=0)
+    assert np.all(growth < 2.0), growth
 
 
 def test_exact_psi_at_zero_width_matches_one_sided_differences():
