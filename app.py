@@ -7,6 +7,7 @@ import streamlit as st
 
 from hansen_app import state
 from hansen_app.compute import warm_up
+from hansen_app.display import projector_toggle
 from hansen_app.sidebar import summary
 
 st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
@@ -14,21 +15,22 @@ st.set_page_config(page_title="Hansen scheme · closed-loop identification", pag
 state.init()
 
 PAGES = {
-    "Learn": [st.Page("pages/overview.py", title="Overview", icon=":material/school:", default=True)],
+    "Learn": [st.Page("views/overview.py", title="Overview", icon=":material/school:", default=True)],
     "Identify": [
-        st.Page("pages/experiment.py", title="Experiment", icon=":material/tune:"),
-        st.Page("pages/identification.py", title="Identification", icon=":material/query_stats:"),
-        st.Page("pages/your_data.py", title="Your data", icon=":material/upload_file:"),
+        st.Page("views/experiment.py", title="Experiment", icon=":material/tune:"),
+        st.Page("views/identification.py", title="Identification", icon=":material/query_stats:"),
+        st.Page("views/your_data.py", title="Your data", icon=":material/upload_file:"),
     ],
     "Study": [
-        st.Page("pages/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),
-        st.Page("pages/compare.py", title="Compare methods", icon=":material/compare:"),
+        st.Page("views/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),
+        st.Page("views/compare.py", title="Compare methods", icon=":material/compare:"),
     ],
 }
 page = st.navigation(PAGES)
 
 with st.sidebar:
     st.markdown(f"**You are on:** {page.title}")
+    projector_toggle()
     summary()
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
         st.warning(problem)

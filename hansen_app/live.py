@@ -1,38 +1,49 @@
 """The identification view shared by the Identification and Your-data pages.
 
 Controls for θ[0] and Gauss–Newton, a live run (progress bar and convergence chart each
-iteration, a Stop button), recovery of interrupted runs, and the result panel.
+iteration, a Stop button), step mode (one Gauss–Newton step per click), recovery of
+interrupted runs, and the result panel.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_core import (HansenError, IdentificationResult, gauss_newton, hat, result_from_history,
-                         write_history_csv)
+from hansen_core import (HansenError, IdentificationResult, gauss_newton, hat, multi_start,
+                         result_from_history, write_history_csv)
 
-from . import compute, figures, state
+from . import compute, display, figures, state, validation_view
 from .settings import NONLINEARITY_LABEL, IdentSpec, Settings, spec_key
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
+FTOLS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
+#: How a status is shown: converged is the only success; a stop by the user is information.
+STATUS_BOX = {"converged": st.success, "stopped": st.info}
+#: Step mode: the suffix of its store and the keys of its buttons.
+STEPS, STEP_NEXT, STEP_RESET = "_steps", "step_next", "step_reset"
 
 
 def _bounds(name: str, order: int) -> tuple[float, float]:
-    if name.startswith("a"):
-        return (-0.999, 0.999) if order == 1 else (-1.999, 1.999)
+    if name.startswith("a"):  # wide: an open-loop unstable model is in the Hansen model set
+        return (-5.0, 5.0)
     if name.startswith("b"):
         return (-10.0, 10.0)
     return (0.0, 5.0) if name == "w" else (1e-3, 10.0)
 
 
-def controls() -> tuple[float, bool]:
-    """Model, θ[0] and Gauss–Newton options bound to the settings; returns (pause, run clicked)."""
+def controls(step_store: str | None = None) -> tuple[float, bool]:
+    """Model, θ[0] and Gauss–Newton options bound to the settings; returns (pause, run clicked).
+
+    With ``step_store`` (the store of :func:`steps`) the Run column also has the step-mode
+    buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
+    """
     c0, c1, c2, c3, c4 = st.columns([1, 1, 1, 1.1, 1.1], gap="small")
     with c0:
         st.markdown("**Model P(θ)** (6.10)")
@@ -54,8 +65,21 @@ def controls() -> tuple[float, bool]:
         st.markdown("**Gauss–Newton** (5.9)")
         state.number(st, "step γ", "ident", "step", step=0.05, format="%.2f")
         state.number(st, "most iterations", "ident", "iterations", step=5)
-        state.select_slider(st, "tolerance on the relative change of θ", "ident", "tol", TOLERANCES,
-                            format_func=lambda t: f"{t:.0e}")
+        with st.expander("stopping tests and starts"):
+            state.select_slider(st, "xtol: relative step", "ident", "tol", TOLERANCES,
+                                format_func=lambda t: f"{t:.0e}",
+                                help="converged when the Gauss–Newton step is below this relative to θ")
+            state.select_slider(st, "ftol: relative decrease of V_N", "ident", "ftol", FTOLS,
+                                format_func=lambda t: f"{t:.0e}" if t else "0 (off)",
+                                help="converged when V_N fell by less than this fraction and the "
+                                     "Gauss–Newton model predicts no more")
+            state.select_slider(st, "gtol: first-order optimality", "ident", "gtol", FTOLS,
+                                format_func=lambda t: f"{t:.0e}" if t else "0 (off)",
+                                help="converged when ε is this close to orthogonal to every column of ψ")
+            state.number(st, "starts", "ident", "starts", step=1,
+                         help="1: from θ[0] only. K > 1: θ[0] and K − 1 space-filling starts around "
+                              "it; the lowest V_N is kept and the distinct minima are listed — V_N of "
+                              "a backlash model can have several local minima")
     with c3:
         st.markdown("**Gradient ψ** (5.5)–(5.6)")
         state.choice(st, "variant", "ident", "gradient", ("exact", "paper"),
@@ -71,6 +95,16 @@ def controls() -> tuple[float, bool]:
         pause = state.slider(st, "pause per iteration (s)", "view", "pause", 0.0, 1.0, 0.05,
                              help="slows the live chart down so a class can follow the iterations")
         run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch")
+        if step_store is not None:
+            walked = st.session_state.get(step_store + STEPS)
+            done = bool(walked and walked["result"] is not None
+                        and walked["ident_key"] == spec_key(state.group("ident")))
+            st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:", width="stretch",
+                      disabled=done, help="one Gauss–Newton step (5.9) from the current point "
+                                          "(θ[0] at first), drawn on the cost surface")
+            st.button("Reset steps", key=STEP_RESET, icon=":material/restart_alt:", width="stretch",
+                      disabled=not walked, help="back to θ[0]", on_click=st.session_state.pop,
+                      args=(step_store + STEPS, None))
         st.button("Stop", key="stop", icon=":material/stop:", width="stretch")
         st.caption("Stop keeps the iterations done so far.")
     return pause, run
@@ -102,20 +136,24 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
 
         def show(record) -> bool:
             live["records"].append(record)
-            frame = pd.DataFrame([{"iteration": r.iteration, **dict(zip(names, r.theta)), "cost": r.cost}
-                                  for r in live["records"]])
+            frame = _frame(live["records"], names)
             progress.progress(min(1.0, record.iteration / options["iterations"]),
                               text=f"iteration {record.iteration}: V_N = {record.cost:.3e}  "
                                    f"(stops on convergence, at most {options['iterations']})")
-            chart.plotly_chart(figures.convergence(frame, names, truth,
-                                                   iterations=max(10, record.iteration + 1)),
-                               key=f"live_{run_id}_{record.iteration}")
+            display.chart(figures.convergence(frame, names, truth, iterations=max(10, record.iteration + 1)),
+                          chart, key=f"live_{run_id}_{record.iteration}")
             if pause:
                 time.sleep(pause)
             return False
 
         compute.ensure_compiled(problem, ident.theta0())
-        result = gauss_newton(problem, ident.theta0(), callback=show, **options)
+        if ident.starts > 1:
+            def each(done: int, total: int) -> None:
+                progress.progress(done / total, text=f"start {done} of {total} finished")
+            result = multi_start(problem, ident.theta0(), ident.starts, progress=each, **options)
+            live["records"] = list(result.history)
+        else:
+            result = gauss_newton(problem, ident.theta0(), callback=show, **options)
         st.session_state.pop(live_key, None)
         st.session_state[store] = {**live, "result": result}
         progress.empty()
@@ -125,55 +163,171 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         st.error(f"{exc}", icon=":material/error:")
 
 
+def _frame(records, names: tuple[str, ...]) -> pd.DataFrame:
+    """Iteration records as the convergence chart takes them: iteration, θ, cost."""
+    return pd.DataFrame([{"iteration": r.iteration, **dict(zip(names, r.theta)), "cost": r.cost}
+                         for r in records])
+
+
+def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
+          **meta: Any) -> dict[str, Any] | None:
+    """Step mode: one Gauss–Newton step (5.9) per click of "Next iteration", shown with its
+    status (:func:`steps_chart` draws the steps so far); "Reset steps" goes back to θ[0].
+
+    Each click runs :func:`hansen_core.gauss_newton` with ``iterations=1`` from the last
+    point and keeps its accepted iterate. A call that ends otherwise (converged, stalled,
+    diverged, not identifiable) or the iteration limit of the settings ends step mode with
+    that call's result over the whole path. Steps of other settings (``ident`` or ``meta``,
+    e.g. the experiment key) are dropped. Returns the steps (``records``, ``note``,
+    ``result`` once ended) or None.
+    """
+    key = store + STEPS
+    walked = st.session_state.get(key)
+    if walked is not None and (walked["ident_key"] != spec_key(ident)
+                               or any(walked.get(k) != v for k, v in meta.items())):
+        st.info("The settings changed: step mode starts again from θ[0].", icon=":material/history:")
+        st.session_state.pop(key)
+        walked = None
+    if st.session_state.get(STEP_NEXT) and problem is not None:
+        try:
+            walked = _step(walked, problem, ident, truth, meta)
+        except HansenError as exc:
+            st.error(f"{exc}", icon=":material/error:")
+        else:
+            st.session_state[key] = walked
+            if walked["result"] is not None:
+                st.rerun()  # this step ended step mode: redraw the controls with Next disabled
+    if walked is not None:
+        _step_status(walked, ident.iterations)
+    return walked
+
+
+def _step_note(record, before: float) -> str:
+    """What one step did, in words: γ, halvings, V_N before and after."""
+    change = f"V_N {before:.4g} → {record.cost:.4g}"
+    if record.step == 0.0:  # the optimizer's probe: see gauss_newton
+        return (f"Step {record.iteration}: no Gauss–Newton step lowered V_N, a probe next to θ did "
+                f"({change}): a kink of V_N where backlash modes switch, which ψ does not see.")
+    halved = (f"γ = {record.step:g} after {record.halvings} halving{'s' if record.halvings != 1 else ''}"
+              if record.halvings else f"the full step γ = {record.step:g}")
+    singular = "; H was singular: the minimum-norm step" if record.singular else ""
+    return f"Step {record.iteration}: {halved}, {change}{singular}."
+
+
+def _step(walked: dict[str, Any] | None, problem, ident: IdentSpec, truth: Mapping[str, float],
+          meta: Mapping[str, Any]) -> dict[str, Any]:
+    options = ident.options()
+    limit = options.pop("iterations")
+    if walked is None:
+        compute.ensure_compiled(problem, ident.theta0())
+        walked = {"records": [], "names": problem.structure.param_names, "fixed": options["fixed"],
+                  "truth": dict(truth), "ident_key": spec_key(ident), **meta, "nfev": 0, "note": "",
+                  "result": None}
+    if walked["result"] is not None:
+        return walked
+    records = list(walked["records"])
+    result = gauss_newton(problem, records[-1].theta if records else ident.theta0(), iterations=1,
+                          **options)
+    offset = walked["nfev"]
+    if not records:
+        records.append(result.history[0])
+    notes = []
+    for record in result.history[1:]:
+        before = records[-1].cost
+        records.append(replace(record, iteration=len(records), nfev=offset + record.nfev))
+        notes.append(_step_note(records[-1], before))
+    nfev = offset + result.nfev
+    ended = result.status != "max_iterations" or len(records) > limit
+    final = replace(result, history=tuple(records), n_iter=len(records) - 1, nfev=nfev) if ended else None
+    if not notes:
+        notes.append("No step: the point already meets a stopping test.")
+    return {**walked, "records": records, "nfev": nfev, "note": " ".join(notes), "result": final}
+
+
+def _step_status(walked: dict[str, Any], limit: int) -> None:
+    st.markdown("**Step mode**")
+    records, result = walked["records"], walked["result"]
+    if result is None:
+        st.info(f"{walked['note']} Press **Next iteration** for step {len(records)} "
+                f"(at most {limit}).", icon=":material/skip_next:")
+    else:
+        STATUS_BOX.get(result.status, st.warning)(
+            f"Step mode ended: {result.message} — after {result.n_iter} step(s) and {result.nfev} "
+            f"predictor runs; V_N = {result.cost:.3e}.",
+            icon=":material/check_circle:" if result.success else ":material/warning:")
+        st.caption(walked["note"])
+
+
+def steps_chart(walked: Mapping[str, Any]) -> None:
+    """The convergence chart (Figure 6.1) of the steps so far."""
+    names = walked["names"]
+    display.chart(figures.convergence(_frame(walked["records"], names), names, walked["truth"],
+                                        iterations=max(10, len(walked["records"]))), key="fig_steps")
+
+
+def matching_result(store: str, settings: Settings, current: Mapping[str, Any]) -> IdentificationResult | None:
+    """The stored run if it was made with these settings and data (``current`` as in
+    :func:`show_result`), else None."""
+    saved = st.session_state.get(store)
+    if saved is None or not _matches(saved, settings, current):
+        return None
+    return saved["result"]
+
+
+def _matches(saved: Mapping[str, Any], settings: Settings, current: Mapping[str, Any]) -> bool:
+    return all(saved.get(k) == v for k, v in current.items()) and saved["ident_key"] == spec_key(settings.ident)
+
+
 def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], problem,
-                extra_downloads: Callable[[Any], None] | None = None) -> IdentificationResult | None:
+                extra_downloads: Callable[[Any], None] | None = None,
+                after_estimate: Callable[[], None] | None = None) -> IdentificationResult | None:
     """Termination message, convergence chart, estimate table, β against β(θ̂), downloads.
 
     ``current`` holds the keys that must match the stored run for its β plot to be drawn
     (e.g. the experiment key); ``problem`` gives β(θ̂) and ε for the current data (None
-    when the current settings do not make one).
+    when the current settings do not make one). ``after_estimate`` draws a section after
+    the estimate and the starts' end points (the cost surface).
     """
     saved = st.session_state.get(store)
     if saved is None:
         return None
     result: IdentificationResult = saved["result"]
     same_data = all(saved.get(k) == v for k, v in current.items())
-    if not same_data or saved["ident_key"] != spec_key(settings.ident):
+    if not _matches(saved, settings, current):
         st.info("The settings changed since this run; the results below are from the earlier "
                 "settings. Press **Run** to update them.", icon=":material/history:")
-    (st.success if result.success else st.warning)(
+    STATUS_BOX.get(result.status, st.warning)(
         f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
-        f"V_N = {result.cost:.3e}.")
+        f"V_N = {result.cost:.3e}.",
+        icon=":material/check_circle:" if result.success else ":material/warning:")
+    for warning in result.warnings:
+        st.warning(warning, icon=":material/warning:")
     truth = saved["truth"]
     names = result.param_names
-    st.plotly_chart(figures.convergence(result.to_frame(), names, truth), key=f"fig_convergence_{store}")
-    true = np.array([truth.get(n, np.nan) for n in names])
-    table = pd.DataFrame({"parameter": [hat(n) for n in names], "estimate": result.theta})
-    if np.isfinite(result.std_errors).any():
-        table["std. error"] = result.std_errors
-    if result.fixed:
-        table["fixed"] = [n in result.fixed for n in names]
-    if truth:
-        table.insert(1, "true", true)
-        table.insert(3, "error", result.theta - true)
-    left, right = st.columns([0.5, 0.5])
-    with left:
-        st.markdown("**Estimate**")
-        st.dataframe(table, hide_index=True, key=f"result_table_{store}",
-                     column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
-                                    "true": st.column_config.NumberColumn(format="%.4f"),
-                                    "error": st.column_config.NumberColumn(format="%.2e"),
-                                    "std. error": st.column_config.NumberColumn(
-                                        format="%.1e", help="approximate; assumes white ε")})
-        st.caption("Standard errors from λ̂ (Σψψᵀ)⁻¹ with λ̂ the residual variance: an order of "
-                   "magnitude, since the noise in β is filtered, not white.")
-    with right:
-        if same_data and problem is not None and problem.structure.param_names == names:
-            beta_hat, eps = problem.prediction(result.theta)
-            st.plotly_chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
-                            key=f"fig_prediction_{store}")
-        else:
-            st.caption("β(θ̂) is drawn for the data the run used; run again to see it for these.")
+    display.chart(figures.convergence(result.to_frame(), names, truth), key=f"fig_convergence_{store}")
+    # The table takes the page's width, so that its interval column never scrolls away.
+    st.markdown("**Estimate**")
+    st.dataframe(estimate_table(result, truth), hide_index=True, key=f"result_table_{store}",
+                 column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
+                                "true": st.column_config.NumberColumn(format="%.4f"),
+                                "error": st.column_config.NumberColumn(format="%.2e")})
+    st.caption("± std. error and the 95 % interval θ̂ ± 1.96 σ̂ from the sandwich covariance "
+               "with a Newey–West middle, which holds for the coloured ε of the scheme "
+               "(calibrated over 200 seeded runs: benchmarks/calibration.py). At low SNR the "
+               "scheme's own bias (section 4.2 b) makes the interval miss the truth more often.")
+    if result.minima:
+        st.markdown("**End points of the starts** (lowest V_N first)")
+        st.dataframe(minima_table(result), hide_index=True, key=f"minima_table_{store}")
+    if after_estimate is not None:
+        after_estimate()
+    fits = same_data and problem is not None and problem.structure.param_names == names
+    if fits:
+        beta_hat, eps = problem.prediction(result.theta)
+        display.chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
+                        key=f"fig_prediction_{store}")
+    else:
+        st.caption("β(θ̂) and the validation are drawn for the data the run used; run again to "
+                   "see them for these.")
     st.subheader("Export")
     d1, d2, d3 = st.columns(3)
     d1.download_button("Iteration history CSV", write_history_csv(result), file_name="hansen_history.csv",
@@ -188,4 +342,32 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     if extra_downloads is not None:
         with d2:
             extra_downloads(saved)
+    if fits:
+        validation_view.show(problem, result, store)
     return result
+
+
+def estimate_table(result: IdentificationResult, truth: Mapping[str, float]) -> pd.DataFrame:
+    """θ̂ with its std. error and 95 % interval as text, "—" and the reason where there is none."""
+    names = result.param_names
+    notes = result.std_error_notes
+    intervals = result.intervals(0.95)
+    table = pd.DataFrame({
+        "parameter": [hat(n) for n in names], "estimate": result.theta,
+        "± std. error": [f"{s:.2e}" if n in intervals else f"— ({notes.get(n, 'none')})"
+                         for n, s in zip(names, result.std_errors)],
+        "95 % interval": [f"[{intervals[n][0]:.5g}, {intervals[n][1]:.5g}]" if n in intervals else "—"
+                          for n in names]})
+    if truth:
+        true = np.array([truth.get(n, np.nan) for n in names])
+        if np.isfinite(true).all():
+            table.insert(1, "true", true)
+            table.insert(3, "error", result.theta - true)
+    return table
+
+
+def minima_table(result: IdentificationResult) -> pd.DataFrame:
+    """The distinct end points of a multi-start run."""
+    rows = [{"V_N": f"{m.cost:.6g}", **{hat(n): f"{x:.6g}" for n, x in zip(result.param_names, m.theta)},
+             "status": m.status.replace("_", " "), "starts": m.count} for m in result.minima]
+    return pd.DataFrame(rows)

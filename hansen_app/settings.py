@@ -22,7 +22,7 @@ IdentSpec          model P(θ) (6.10), θ[0] (6.12), Gauss–Newton options, gra
 StudySpec          Monte Carlo: noise levels, realizations K, estimators
 CompareSpec        Compare methods: σ², pole ρ of the coloured noise, K
 UploadSpec         Your data: the columns of the uploaded file
-ViewSpec           display only (pause of the live chart); kept per session, never shared
+ViewSpec           display only: pause of the live chart (per session), projector mode
 Settings           all groups together: the URL of the whole dashboard
 =================  ======================================================================
 """
@@ -35,9 +35,10 @@ import re
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping, Sequence
 
-from hansen_core import (METHODS, NONLINEARITIES, CoprimeFactors, ExperimentSettings, HansenError,
-                         ModelStructure, Plant, StudySettings, TransferFunction, coprime_factors,
-                         explicit_factors, make_problem, sigma2_for_snr)
+from hansen_core import (MAX_SAMPLES, METHODS, MIN_SAMPLES, NONLINEARITIES, CoprimeFactors,
+                         ExperimentSettings, HansenError, ModelStructure, Plant, StudySettings,
+                         TransferFunction, coprime_factors, explicit_factors, make_problem,
+                         sigma2_for_snr)
 
 __all__ = ["ExperimentSpec", "FactorSpec", "IdentSpec", "StudySpec", "CompareSpec", "UploadSpec",
            "ViewSpec", "Settings", "parse_coefficients", "parse_levels", "spec_key",
@@ -87,6 +88,8 @@ def setting(default: Any, url: str, *, choices: Sequence[Any] | None = None, lo:
 
 
 def _format(value: Any) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, tuple):
@@ -94,10 +97,19 @@ def _format(value: Any) -> str:
     return str(value)
 
 
+def _bound(value: float) -> str:
+    """A bound as people read it: ``1000000`` for an integer, ``0.99`` or ``1e-06`` for a float."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
+
+
 def _parse(meta: Mapping[str, Any], raw: Any) -> Any:
     """One URL value as the field's type; ValueError with the reason if it is not valid."""
     kind, choices = meta["kind"], meta["choices"]
     text = str(raw)
+    if kind is bool:
+        if text.strip().lower() not in ("0", "1", "true", "false"):
+            raise ValueError("is not 0 or 1")
+        return text.strip().lower() in ("1", "true")
     if kind is int:
         try:
             value: Any = int(text)
@@ -118,9 +130,9 @@ def _parse(meta: Mapping[str, Any], raw: Any) -> Any:
     if choices is not None and any(v not in choices for v in items):
         raise ValueError(f"is not one of {', '.join(map(str, choices))}")
     if meta["lo"] is not None and value < meta["lo"]:
-        raise ValueError(f"must be >= {meta['lo']:g}")
+        raise ValueError(f"must be >= {_bound(meta['lo'])}")
     if meta["hi"] is not None and value > meta["hi"]:
-        raise ValueError(f"must be <= {meta['hi']:g}")
+        raise ValueError(f"must be <= {_bound(meta['hi'])}")
     return value
 
 
@@ -218,7 +230,7 @@ class ExperimentSpec(_Spec):
     h_den: str = setting("1", "h_den")
     r_std: float = setting(0.1, "r_std", lo=1e-6, hi=100.0)
     r_pole: float = setting(0.0, "r_pole", lo=0.0, hi=0.99)
-    n: int = setting(2000, "n", lo=10, hi=2_000_000)
+    n: int = setting(2000, "n", lo=MIN_SAMPLES, hi=MAX_SAMPLES)  # the library's bounds on N
     seed: int = setting(0, "seed", lo=0, hi=2**31 - 1)
     c_num: str = setting("1", "c_num")
     c_den: str = setting("1", "c_den")
@@ -315,8 +327,11 @@ class IdentSpec(_Spec):
         Step γ of (5.9), in (0, 1].
     iterations : int
         Most Gauss–Newton iterations.
-    tol : float
-        Tolerance on the relative change of θ.
+    tol, ftol, gtol : float
+        The Gauss–Newton stopping tests (:func:`hansen_core.gauss_newton`): the relative
+        step, the relative decrease of V_N, the first-order optimality.
+    starts : int
+        Gauss–Newton runs from θ[0] and space-filling starts around it (1: θ[0] only).
     gradient : {"exact", "paper"}
         ψ by exact sensitivities or by the paper's (6.11).
     fix : tuple of str
@@ -335,6 +350,9 @@ class IdentSpec(_Spec):
     step: float = setting(1.0, "step", lo=0.01, hi=1.0)
     iterations: int = setting(50, "iterations", lo=1, hi=1000)
     tol: float = setting(1e-9, "tol", lo=1e-15, hi=1.0)
+    ftol: float = setting(1e-8, "ftol", lo=0.0, hi=1.0)
+    gtol: float = setting(1e-8, "gtol", lo=0.0, hi=1.0)
+    starts: int = setting(1, "starts", lo=1, hi=64)
     gradient: str = setting("exact", "gradient", choices=("exact", "paper"))
     fix: tuple[str, ...] = setting((), "fix", kind=tuple)
     l_num: str = setting("1", "l_num")
@@ -379,7 +397,15 @@ class IdentSpec(_Spec):
 
     def options(self) -> dict[str, Any]:
         """Keyword arguments of :func:`hansen_core.gauss_newton`."""
-        return {"iterations": self.iterations, "step": self.step, "tol": self.tol, "fixed": self.fixed()}
+        return {"iterations": self.iterations, "step": self.step, "tol": self.tol, "ftol": self.ftol,
+                "gtol": self.gtol, "fixed": self.fixed()}
+
+    def study_options(self) -> dict[str, Any]:
+        """What a study (:class:`hansen_core.StudySettings`) takes from this run: the model,
+        θ[0] and every Gauss–Newton option, the data filter L included."""
+        return dict(theta0=self.theta0(), structure=self.structure(), iterations=self.iterations,
+                    tol=self.tol, ftol=self.ftol, gtol=self.gtol, step=self.step, fixed=self.fixed(),
+                    data_filter=self.data_filter())
 
     def problem(self, data, factors: CoprimeFactors):
         """The Hansen problem of this model, gradient and data filter for ``data``."""
@@ -420,13 +446,12 @@ class StudySpec(_Spec):
 
     def study_settings(self, base: ExperimentSettings, factors: CoprimeFactors,
                        ident: IdentSpec) -> StudySettings:
-        """The core's study of ``base`` with these levels, K and estimators; the model, θ[0],
-        iterations and tolerance of ``ident``."""
+        """The core's study of ``base`` with these levels, K and estimators; the model, θ[0]
+        and Gauss–Newton options of ``ident`` (:meth:`IdentSpec.study_options`)."""
         values = self.levels()
         sigma2 = values if self.kind == "sigma2" else sigma2_for_snr(base, values)
         return StudySettings(base=base, sigma2=tuple(sigma2), runs=self.runs, methods=self.methods,
-                             factors=factors, theta0=ident.theta0(), structure=ident.structure(),
-                             iterations=ident.iterations, tol=ident.tol)
+                             factors=factors, **ident.study_options())
 
 
 @dataclass(frozen=True)
@@ -438,7 +463,7 @@ class CompareSpec(_Spec):
     sigma2 : float
         Variance σ² of e.
     rho : float
-        Pole ρ of the coloured noise H = 1/(1 − ρ z⁻¹).
+        Pole ρ of the coloured noise H = z/(z − ρ) (descending powers of z).
     runs : int
         Realizations K per noise model.
     """
@@ -451,7 +476,7 @@ class CompareSpec(_Spec):
     METHODS = ("hansen-exact", "direct")
 
     def noise_models(self) -> dict[str, TransferFunction]:
-        """``{"white": H = 1, "coloured": H = 1/(1 − ρ z⁻¹)}``."""
+        """``{"white": H = 1, "coloured": H = z/(z − ρ)}``."""
         return {"white": TransferFunction((1.0,), (1.0,), "H"),
                 "coloured": TransferFunction((1.0, 0.0), (1.0, -self.rho), "H")}
 
@@ -460,8 +485,7 @@ class CompareSpec(_Spec):
         """One study per noise model, each with the Hansen scheme and the direct method."""
         return {key: StudySettings(base=replace(base, noise=noise), sigma2=(self.sigma2,),
                                    runs=self.runs, methods=self.METHODS, factors=factors,
-                                   theta0=ident.theta0(), structure=ident.structure(),
-                                   iterations=ident.iterations, tol=ident.tol)
+                                   **ident.study_options())
                 for key, noise in self.noise_models().items()}
 
 
@@ -474,12 +498,15 @@ class UploadSpec(_Spec):
 
 @dataclass(frozen=True)
 class ViewSpec(_Spec):
-    """Display options of one session, never put into a shared link.
+    """Display options.
 
-    ``pause``: seconds between two iterations of the live chart.
+    ``pause``: seconds between two iterations of the live chart (one session's, never put
+    into a shared link). ``projector``: larger fonts and thicker lines, the inputs collapsed
+    (URL ``projector=1``, so a link opens the dashboard ready for the back row).
     """
 
     pause: float = setting(0.15, "pause", lo=0.0, hi=1.0, shared=False)
+    projector: bool = setting(False, "projector")
 
 
 @dataclass(frozen=True)

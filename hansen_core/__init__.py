@@ -10,7 +10,7 @@ signals α and β (4.2), the model-based predictor of the Youla–Kučera parame
 {'a': 0.2, 'b': 0.5, 'w': 0.1}
 """
 
-from .data import DataSet
+from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet
 from .errors import DataError, HansenError, StabilityError
 from .experiment import ExperimentData, ExperimentSettings, simulate
 from .factors import CoprimeFactors, coprime_factors, explicit_factors
@@ -19,9 +19,13 @@ from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import ModelStructure, Plant, hat
 from .nonlinear import NONLINEARITIES, backlash, deadzone, saturation
-from .optimizer import (STATUS_MESSAGES, IdentificationResult, IterationRecord, gauss_newton,
-                        result_from_history)
+from .multistart import Minimum, multi_start
+from .optimizer import (STATUS_MESSAGES, TERMINATION_MESSAGES, IdentificationResult, IterationRecord,
+                        gauss_newton, result_from_history)
 from .problems import METHOD_LABELS, METHODS, DirectProblem, HansenProblem, make_problem
+from .validation import Validation, validate
+from .report import report_html
+from .surface import CostSurface, cost_surface, step_directions
 from .study import StudyResult, StudySettings, run_study, sigma2_for_snr
 from .warmup import warm_up
 from .youla import HansenPredictor, alpha_beta
@@ -30,11 +34,12 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DataError", "HansenError", "StabilityError",
-    "DataSet", "ExperimentData", "ExperimentSettings", "simulate",
+    "DataSet", "MIN_SAMPLES", "MAX_SAMPLES", "ExperimentData", "ExperimentSettings", "simulate",
     "CoprimeFactors", "coprime_factors", "explicit_factors",
     "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "make_problem",
     "IdentificationResult", "IterationRecord", "STATUS_MESSAGES", "gauss_newton",
-    "result_from_history", "identify",
+    "result_from_history", "identify", "TERMINATION_MESSAGES", "multi_start", "Minimum",
+    "Validation", "validate", "report_html", "CostSurface", "cost_surface", "step_directions",
     "TransferFunction", "ModelStructure", "Plant", "hat",
     "NONLINEARITIES", "backlash", "deadzone", "saturation",
     "HansenPredictor", "alpha_beta",

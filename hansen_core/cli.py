@@ -1,4 +1,4 @@
-"""The command line: ``python -m hansen_core {simulate,identify,study} ...``.
+"""The command line: ``python -m hansen_core {simulate,identify,report,study} ...``.
 
 Bad input exits with code 2 and one line on stderr beginning ``error:``.
 """
@@ -11,19 +11,25 @@ import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
+from .data import DataSet
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
-from .factors import coprime_factors
+from .factors import CoprimeFactors, coprime_factors
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import NONLINEARITIES, PAPER_THETA0, ModelStructure, Plant
-from .optimizer import gauss_newton
+from .multistart import multi_start
+from .optimizer import IdentificationResult, gauss_newton
 from .problems import METHODS, make_problem
+from .report import SURFACE_POINTS, plotly_js, report_html
 from .study import StudySettings, run_study, sigma2_for_snr
+from .surface import MAX_GRID, MIN_GRID
+from .validation import validate
 
 __all__ = ["main", "build_parser"]
 
@@ -120,28 +126,17 @@ def _settings(args: argparse.Namespace) -> ExperimentSettings:
         noise=TransferFunction(tuple(args.noise_num), tuple(args.noise_den), "H"))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m hansen_core",
-                     description="Nonlinear closed-loop identification with the Hansen scheme.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    sim = sub.add_parser("simulate", help="simulate the closed loop and write a data CSV",
-                         description="Simulate u = r2 + C(r1 − y), y = b/(z+a) backlash(u) + H e "
-                                     "and write columns t, r1, r2, u, y.")
-    _experiment_options(sim)
-    sim.add_argument("--out", metavar="FILE", help="data CSV to write (default: standard output)")
-
-    ide = sub.add_parser("identify", help="identify θ = [a, b, w] by the Hansen scheme",
-                         description="Simulate (or read --data) and identify θ = [â, b̂, ŵ] of "
-                                     "P(θ) = b̂/(z+â) ∘ backlash(ŵ) (6.10) by Gauss–Newton (5.7)-(5.10).")
-    _experiment_options(ide)
-    g = ide.add_argument_group("factors (6.5)-(6.7) and data")
+def _identify_options(p: argparse.ArgumentParser):
+    """The options of ``identify`` (and of ``report``, which takes the same): the experiment,
+    the factors and data, the identification. Returns the identification group."""
+    _experiment_options(p)
+    g = p.add_argument_group("factors (6.5)-(6.7) and data")
     _nominal_options(g)
     g.add_argument("--data", metavar="FILE.csv",
                    help="read r1, r2, u, y from this CSV instead of simulating")
     g.add_argument("--reference", choices=("r1r2", "r"), default="r1r2",
                    help="columns of --data: r1 and r2, or one r split as r1 = r2 = r/2; default r1r2")
-    g = ide.add_argument_group("identification (5.7)-(5.10)")
+    g = p.add_argument_group("identification (5.7)-(5.10)")
     g.add_argument("--theta0", type=_number("--theta0"), nargs="+", default=None, metavar="THETA",
                    help="initial θ[0] in the order of the model's parameters; default 0.1 0.4 0 "
                         "(6.12) for the paper's model, else 0.1 (a's), 0.4 (b's), 0 (w) or 1 (c)")
@@ -164,13 +159,69 @@ def build_parser() -> argparse.ArgumentParser:
                    help="most Gauss–Newton steps (5.9); default 50")
     g.add_argument("--step", type=_number("--step"), default=1.0, help="step size γ in (0, 1] of (5.9); default 1")
     g.add_argument("--tol", type=_number("--tol"), default=1e-9,
-                   help="stop when the relative change of θ is below this; default 1e-9")
+                   help="xtol: converged when the Gauss–Newton step is below this relative to θ; "
+                        "default 1e-9")
+    g.add_argument("--ftol", type=_number("--ftol"), default=1e-8,
+                   help="converged when the achieved and the predicted decrease of V_N are both "
+                        "below this fraction of V_N; default 1e-8")
+    g.add_argument("--gtol", type=_number("--gtol"), default=1e-8,
+                   help="converged when the largest cosine between ε and a column of ψ is below "
+                        "this; default 1e-8")
+    g.add_argument("--starts", type=_count("--starts"), default=1,
+                   help="Gauss–Newton runs from θ0 and K − 1 space-filling starts around it; the "
+                        "lowest V_N is kept and the distinct minima listed; default 1")
+    g.add_argument("--validate", action="store_true",
+                   help="validate the estimate: fit %% of β and of y, autocorrelation of ε and its "
+                        "cross-correlation with α, with 99 %% bands")
     g.add_argument("--gradient", choices=("exact", "paper"), default="exact",
                    help="ψ by exact sensitivities (5.5)-(5.6), or the paper's memoryless (6.11); default exact")
     g.add_argument("--fix", nargs="+", default=[], metavar="NAME",
                    help="hold these parameters at their initial value (e.g. --fix w)")
+    return g
+
+
+def _sections(p: argparse.ArgumentParser) -> dict[str, list[tuple[str, str]]]:
+    """The option groups of ``p`` as the report's settings sections: the first word of the
+    group's title → (option, dest) of each option in it."""
+    return {group.title.split(" ")[0]: [(a.option_strings[-1], a.dest) for a in group._group_actions]
+            for group in p._action_groups if group.title.split(" ")[0] in ("experiment", "factors",
+                                                                           "identification")}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m hansen_core",
+                     description="Nonlinear closed-loop identification with the Hansen scheme.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="simulate the closed loop and write a data CSV",
+                         description="Simulate u = r2 + C(r1 − y), y = b/(z+a) backlash(u) + H e "
+                                     "and write columns t, r1, r2, u, y.")
+    _experiment_options(sim)
+    sim.add_argument("--out", metavar="FILE", help="data CSV to write (default: standard output)")
+
+    ide = sub.add_parser("identify", help="identify θ = [a, b, w] by the Hansen scheme",
+                         description="Simulate (or read --data) and identify θ = [â, b̂, ŵ] of "
+                                     "P(θ) = b̂/(z+â) ∘ backlash(ŵ) (6.10) by Gauss–Newton (5.7)-(5.10).")
+    g = _identify_options(ide)
     g.add_argument("--json", action="store_true", help="print one JSON object with theta, history, status")
     g.add_argument("--out", metavar="FILE", help="write the iteration history CSV (iteration, a, b, w, cost)")
+
+    rep = sub.add_parser("report", help="identify as `identify` does and write one self-contained HTML report",
+                         description="Identify as `identify` does (the same options) and write one HTML "
+                                     "file that opens offline: settings, estimates with standard errors "
+                                     "and 95 % intervals, convergence (Figure 6.1), α and β, the "
+                                     "validation and the cost surface; each figure downloads as PNG and SVG.")
+    _identify_options(rep)
+    g = rep.add_argument_group("report")
+    g.add_argument("--out", metavar="FILE.html", required=True, help="the HTML file to write")
+    g.add_argument("--surface", nargs=2, metavar=("NAME", "NAME"),
+                   help="the two parameters of the cost surface; default the first two free ones")
+    g.add_argument("--grid", type=_count("--grid"), default=SURFACE_POINTS,
+                   help=f"grid points per axis of the cost surface; default {SURFACE_POINTS}")
+    for action in rep._actions:
+        if action.dest == "validate":
+            action.help = "accepted as in identify; the report always holds the validation"
+    rep.set_defaults(sections=_sections(rep))
 
     stu = sub.add_parser("study", help="Monte Carlo: accuracy against σ², gradient variants, direct method",
                          description="Run K realizations per noise level and identify each with the "
@@ -245,7 +296,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_identify(args: argparse.Namespace) -> int:
+@dataclass(frozen=True)
+class _Fit:
+    """What ``identify`` and ``report`` compute from the same options."""
+
+    factors: CoprimeFactors
+    data: DataSet
+    truth: dict[str, float] | None
+    problem: Any
+    result: IdentificationResult
+
+
+def _fit(args: argparse.Namespace) -> _Fit:
+    """The data (simulated or read), the problem and the Gauss–Newton result of ``args``."""
     factors = coprime_factors(
         TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"), _nominal(args))
     if args.nominal_nonlinearity:
@@ -267,8 +330,19 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     problem = make_problem(data, args.method, factors=factors, structure=structure,
                            gradient=args.gradient, data_filter=data_filter)
     theta0 = args.theta0 if args.theta0 is not None else structure.default_theta0()
-    result = gauss_newton(problem, theta0, iterations=args.iterations, step=args.step,
-                          tol=args.tol, fixed=args.fix)
+    options = dict(iterations=args.iterations, step=args.step, tol=args.tol, ftol=args.ftol,
+                   gtol=args.gtol, fixed=args.fix)
+    if args.starts != 1:
+        result = multi_start(problem, theta0, args.starts, jobs=min(2, os.cpu_count() or 1), **options)
+    else:
+        result = gauss_newton(problem, theta0, **options)
+    return _Fit(factors, data, truth, problem, result)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    fit = _fit(args)
+    factors, data, truth, problem, result = fit.factors, fit.data, fit.truth, fit.problem, fit.result
+    checked = validate(problem, result) if args.validate else None
     if args.out:
         _write(write_history_csv(result), args.out)
     if args.json:
@@ -277,9 +351,33 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         out["n_samples"] = data.n
         if truth is not None:
             out["truth"] = truth
+        if checked is not None:
+            out["validation"] = checked.to_json_dict()
         sys.stdout.write(json.dumps(out, allow_nan=False, default=_json_default) + "\n")
     else:
         sys.stdout.write(_report(result, truth, factors.bezout_residual))
+        if checked is not None:
+            sys.stdout.write("\nvalidation\n" + checked.summary() + "\n")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    plotly_js()  # without plotly, fail before the identification, not after it
+    if not MIN_GRID <= args.grid <= MAX_GRID:
+        raise HansenError(f"--grid must be in {MIN_GRID} … {MAX_GRID}, got {args.grid}")
+    fit = _fit(args)
+    settings: dict[str, dict[str, Any]] = {
+        section: {option: getattr(args, dest) for option, dest in options}
+        for section, options in args.sections.items()}
+    if args.data:  # the simulation's options do not apply to measured data
+        settings["experiment"] = {"--data": args.data, "--reference": args.reference}
+    settings["factors"] = {k: v for k, v in settings["factors"].items() if k not in ("--data", "--reference")}
+    settings["identification"]["--theta0"] = list(fit.result.history[0].theta)  # the default, resolved
+    settings["identification"]["Bezout residual"] = fit.factors.bezout_residual
+    text = report_html(fit.problem, fit.result, settings, truth=fit.truth,
+                       surface_params=args.surface, surface_points=args.grid)
+    _write(text, args.out)
+    sys.stdout.write(f"{fit.result.message}; report written to {args.out}\n")
     return 0
 
 
@@ -291,15 +389,28 @@ def _json_default(value: Any) -> Any:
 
 def _report(result, truth: dict[str, float] | None, residual: float) -> str:
     lines = [f"{result.message} after {result.n_iter} iteration(s), {result.nfev} predictor runs",
-             f"V_N = {result.cost:.6g}   (Bezout residual of the factors {residual:.2g})", "",
-             f"{'param':>6} {'estimate':>14} {'std.err':>10}" + (f" {'true':>10} {'error':>11}" if truth else "")]
+             f"V_N = {result.cost:.6g}   (Bezout residual of the factors {residual:.2g})"]
+    lines += [f"warning: {w}" for w in result.warnings]
+    lines += ["", f"{'param':>6} {'estimate':>14} {'std.err':>10} {'low95':>12} {'high95':>12}"
+              + (f" {'true':>10} {'error':>11}" if truth else "")]
+    notes = result.std_error_notes
+    intervals = result.intervals(0.95)
     for k, v, s in zip(result.param_names, result.theta, result.std_errors):
-        row = f"{k:>6} {v:>14.8f} {s:>10.2g}"
+        if k in intervals:
+            lo, hi = intervals[k]
+            row = f"{k:>6} {v:>14.8f} {s:>10.2g} {lo:>12.6g} {hi:>12.6g}"
+        else:
+            row = f"{k:>6} {v:>14.8f} {'—':>10} {'(' + notes.get(k, 'none') + ')':>25}"
         if truth and k in truth:
             row += f" {truth[k]:>10.6g} {v - truth[k]:>11.3e}"
         elif truth:
             row += f" {'—':>10} {'—':>11}"
         lines.append(row)
+    if result.minima:
+        lines += ["", "end points of the starts (lowest V_N first)"]
+    for m in result.minima:
+        theta = "  ".join(f"{n}={x:.6g}" for n, x in zip(result.param_names, m.theta))
+        lines.append(f"  V_N = {m.cost:.6g}  {theta}  {m.status}, reached by {m.count} start(s)")
     return "\n".join(lines) + "\n"
 
 
@@ -307,7 +418,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        commands = {"simulate": _cmd_simulate, "identify": _cmd_identify, "study": _cmd_study}
+        commands = {"simulate": _cmd_simulate, "identify": _cmd_identify, "report": _cmd_report,
+                    "study": _cmd_study}
         return commands[args.command](args)
     except HansenError as exc:
         sys.stderr.write(f"error: {exc}\n")

@@ -7,6 +7,8 @@ import from this file; shared helpers are therefore handed out as fixtures.
 * ``central_difference``: the central finite-difference Jacobian used to check
   analytic sensitivities.
 * ``max_rel_diff``: ``max|a − b| / max|b|``, the "equal to rounding" measure.
+* ``clear_streamlit_caches``: empty ``st.cache_data`` before and after a test (the
+  dashboard's AppTest modules use it through ``pytestmark``).
 * ``paper_data`` / ``paper_factors``: the noise-free experiment of the paper's
   section 6 and its factors (6.7) (pure functions of fixed settings, computed once).
 """
@@ -73,3 +75,13 @@ def paper_data():
 def paper_factors():
     """The factors (6.7) of C = 1 and P0 = 0.6/(z + 0.1)."""
     return coprime_factors()
+
+
+@pytest.fixture
+def clear_streamlit_caches():
+    """Empty Streamlit's data caches around a test, so no AppTest sees another's results."""
+    import streamlit as st  # the library's tests do not need streamlit
+
+    st.cache_data.clear()
+    yield
+    st.cache_data.clear()

@@ -2,32 +2,31 @@
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-import streamlit as st
 from streamlit.testing.v1 import AppTest
 
+from hansen_app import compute, downloads
 from hansen_app.checks import experiment_checks
 from hansen_app.compute import prepare
 from hansen_app.settings import (CompareSpec, ExperimentSpec, FactorSpec, IdentSpec, Settings, StudySpec,
                                  UploadSpec, ViewSpec)
 from hansen_app.studies import bias_table, largest_bias
-from hansen_core import HansenError, IterationRecord, write_data_csv
+from hansen_app.uploads import UPLOAD_LIMIT_BYTES, code_span, size_problem
+from hansen_core import MAX_SAMPLES, HansenError, IterationRecord, write_data_csv
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
-PAGES = ("pages/overview.py", "pages/experiment.py", "pages/identification.py", "pages/your_data.py",
-         "pages/monte_carlo.py", "pages/compare.py")
+PAGES = ("views/overview.py", "views/experiment.py", "views/identification.py", "views/your_data.py",
+         "views/monte_carlo.py", "views/compare.py")
 TRUTH = np.array([0.2, 0.5, 0.1])
 
 
-@pytest.fixture(autouse=True)
-def _clear_caches():
-    st.cache_data.clear()
-    yield
-    st.cache_data.clear()
+#: Each test starts with empty Streamlit caches (the fixture is in tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("clear_streamlit_caches")
 
 
 @pytest.fixture
@@ -49,7 +48,7 @@ def test_every_page_runs_with_defaults(app, page):
 
 
 def _run_identification(at: AppTest) -> AppTest:
-    at.switch_page("pages/identification.py").run()
+    at.switch_page("views/identification.py").run()
     at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
     assert not at.exception
@@ -69,23 +68,23 @@ def test_identification_with_defaults_converges_to_the_truth(app):
 
 def test_results_survive_a_page_change(app):
     at = _run_identification(app)
-    at.switch_page("pages/overview.py").run()
-    at.switch_page("pages/identification.py").run()
+    at.switch_page("views/overview.py").run()
+    at.switch_page("views/identification.py").run()
     assert not at.exception
     np.testing.assert_allclose(at.dataframe[0].value["estimate"], TRUTH, atol=1e-8)
 
 
 def test_settings_survive_a_page_change(app):
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     app.number_input(key="w_a").set_value(0.35).run()
-    app.switch_page("pages/identification.py").run()
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/identification.py").run()
+    app.switch_page("views/experiment.py").run()
     assert app.number_input(key="w_a").value == pytest.approx(0.35)
     assert app.session_state["_settings"].experiment.a == pytest.approx(0.35)
 
 
 def test_unstabilized_nominal_model_shows_an_error_and_keeps_the_last_results(app):
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     assert app.get("plotly_chart")
     app.text_input(key="w_p0_den").input("1, -3").run()
     assert not app.exception
@@ -101,16 +100,16 @@ def test_unstabilized_nominal_model_shows_an_error_and_keeps_the_last_results(ap
     ("w_p0_num", "", "nominal model P0 numerator"),
 ], ids=["non-numeric", "unstable-noise-filter", "empty"])
 def test_invalid_coefficients_name_the_problem(app, key, text, message):
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     app.text_input(key=key).input(text).run()
     assert not app.exception
     assert any(message in e for e in _errors(app)), _errors(app)
 
 
 def test_identification_page_reports_an_invalid_experiment_without_exception(app):
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     app.text_input(key="w_p0_den").input("1, -3").run()
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     assert not app.exception
     assert any("does not stabilize" in e for e in _errors(app))
 
@@ -120,7 +119,7 @@ def test_url_parameters_open_the_same_experiment():
     at.query_params["a"] = "0.3"
     at.query_params["sigma2"] = "5e-06"
     at.run()
-    at.switch_page("pages/experiment.py").run()
+    at.switch_page("views/experiment.py").run()
     assert at.number_input(key="w_a").value == pytest.approx(0.3)
     assert at.number_input(key="w_sigma2").value == pytest.approx(5e-6)
 
@@ -131,7 +130,7 @@ def test_a_shared_link_reopens_the_same_settings(app):
     AppTest does not expose what a script writes into st.query_params, so the link is
     rebuilt with the same function the app uses; the browser tests check the real URL.
     """
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     app.number_input(key="w_w").set_value(0.2).run()
     app.text_input(key="w_c_num").input("0.8").run()
     link = app.session_state["_settings"].to_query()
@@ -139,7 +138,7 @@ def test_a_shared_link_reopens_the_same_settings(app):
     other = AppTest.from_file(APP, default_timeout=60)
     other.query_params.update(link)
     other.run()
-    other.switch_page("pages/experiment.py").run()
+    other.switch_page("views/experiment.py").run()
     assert other.number_input(key="w_w").value == pytest.approx(0.2)
     assert other.text_input(key="w_c_num").value == "0.8"
 
@@ -154,7 +153,7 @@ def test_bad_url_parameter_is_reported_not_raised():
 
 def test_an_interrupted_run_keeps_its_iterations(app):
     """A run stopped by the Stop button or a page change leaves its records in session state."""
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     records = [IterationRecord(0, (0.1, 0.4, 0.0), 1e-4, 0.0, 0),
                IterationRecord(1, (0.15, 0.45, 0.05), 1e-5, 1.0, 0)]
     app.session_state["_ident_result_live"] = {
@@ -164,7 +163,7 @@ def test_an_interrupted_run_keeps_its_iterations(app):
     assert not app.exception
     result = app.session_state["_ident_result"]["result"]
     assert result.status == "stopped" and result.n_iter == 1
-    assert any("stopped by the user — after 1 iteration" in w.value for w in app.warning)
+    assert any("stopped by the user — after 1 iteration" in w.value for w in app.info)
 
 
 def test_overview_reproduces_the_paper_example(app):
@@ -183,10 +182,10 @@ def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatc
     calls = []
     real = compute.simulate
     monkeypatch.setattr(compute, "simulate", lambda s: calls.append(s) or real(s))
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     n = len(calls)
     app.slider(key="w_pause").set_value(0.5).run()
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     assert len(calls) == n, "same experiment: served from st.cache_data"
     app.number_input(key="w_seed").set_value(7).run()
     assert len(calls) == n + 1
@@ -200,11 +199,11 @@ def _export_paper_data(sigma2: float = 5e-6) -> bytes:
 
 def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
     at = app
-    at.switch_page("pages/experiment.py").run()
+    at.switch_page("views/experiment.py").run()
     at.number_input(key="w_sigma2").set_value(5e-6).run()
     at = _run_identification(at)
     in_place = at.session_state["_ident_result"]["result"].theta
-    at.switch_page("pages/your_data.py").run()
+    at.switch_page("views/your_data.py").run()
     at.file_uploader(key="upload_file").upload("exported.csv", _export_paper_data(), "text/csv").run()
     assert not at.exception and not _errors(at)
     at.slider(key="w_pause").set_value(0.0).run()
@@ -225,7 +224,7 @@ def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
     (b"\xff\xfe\x00\x01garbage", "not UTF-8"),
 ], ids=["empty", "missing-column", "semicolons", "non-numeric", "nan", "too-few-rows", "binary"])
 def test_malformed_uploads_are_refused_with_their_reason(app, content, message):
-    app.switch_page("pages/your_data.py").run()
+    app.switch_page("views/your_data.py").run()
     app.file_uploader(key="upload_file").upload("bad.csv", content, "text/csv").run()
     assert not app.exception
     errors = _errors(app)
@@ -238,7 +237,7 @@ def test_upload_with_a_single_reference_column(app):
     from io import StringIO
     frame = pd.read_csv(StringIO(_export_paper_data(0.0).decode()))
     frame = frame.assign(r=frame.r1 + frame.r2)[["r", "u", "y"]]
-    app.switch_page("pages/your_data.py").run()
+    app.switch_page("views/your_data.py").run()
     app.radio(key="w_columns").set_value("r").run()
     app.file_uploader(key="upload_file").upload("r.csv", frame.to_csv(index=False).encode(), "text/csv").run()
     app.slider(key="w_pause").set_value(0.0).run()
@@ -248,7 +247,7 @@ def test_upload_with_a_single_reference_column(app):
 
 
 def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     app.radio(key="w_model_nl").set_value("none").run()
     app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
@@ -258,11 +257,11 @@ def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
 
 
 def test_second_order_plant_and_model(app):
-    app.switch_page("pages/experiment.py").run()
+    app.switch_page("views/experiment.py").run()
     app.radio(key="w_plant_order").set_value(2).run()
     app.number_input(key="w_a2").set_value(0.1).run()
     app.number_input(key="w_b2").set_value(0.2).run()
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     app.radio(key="w_model_order").set_value(2).run()
     app.number_input(key="w_theta0_b2").set_value(0.1).run()
     app.slider(key="w_pause").set_value(0.0).run()
@@ -274,7 +273,7 @@ def test_second_order_plant_and_model(app):
 
 
 def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
-    app.switch_page("pages/monte_carlo.py").run()
+    app.switch_page("views/monte_carlo.py").run()
     app.number_input(key="w_mc_runs").set_value(3).run()
     app.text_input(key="w_mc_sigma2").input("5e-6, 5e-5").run()
     app.button(key="mc_run").click().run()
@@ -286,7 +285,7 @@ def test_monte_carlo_page_runs_a_tiny_study_and_shows_the_table(app):
 
 
 def test_monte_carlo_page_refuses_bad_levels(app):
-    app.switch_page("pages/monte_carlo.py").run()
+    app.switch_page("views/monte_carlo.py").run()
     app.text_input(key="w_mc_sigma2").input("5e-6, lots").run()
     app.button(key="mc_run").click().run()
     assert not app.exception
@@ -294,7 +293,7 @@ def test_monte_carlo_page_refuses_bad_levels(app):
 
 
 def test_compare_page_shows_the_direct_method_bias_under_coloured_noise(app):
-    app.switch_page("pages/compare.py").run()
+    app.switch_page("views/compare.py").run()
     app.number_input(key="w_cmp_runs").set_value(4).run()
     app.button(key="cmp_run").click().run()
     assert not app.exception and not _errors(app)
@@ -312,7 +311,7 @@ def test_changing_the_model_after_a_run_keeps_the_old_result_without_error(app):
 
 
 def test_a_bad_data_filter_is_reported_on_the_page(app):
-    app.switch_page("pages/identification.py").run()
+    app.switch_page("views/identification.py").run()
     app.text_input(key="w_l_den").input("1, -1.5").run()
     assert not app.exception
     assert any("`L` must be stable" in e for e in _errors(app))
@@ -329,7 +328,8 @@ NON_DEFAULT = {
                           dl_num="1, 0.2", dl_den="1, 0.6", ul_num="0.8", ul_den="1, 0", vl_num="1, -0.2",
                           vl_den="1, 0", p0_nl="saturation", p0_nl_par=0.3),
     "ident": IdentSpec(model_order=2, model_nl="saturation", theta0_a=0.15, theta0_a2=0.05, theta0_b=0.3,
-                       theta0_b2=0.1, theta0_w=1.5, step=0.5, iterations=20, tol=1e-6, gradient="paper",
+                       theta0_b2=0.1, theta0_w=1.5, step=0.5, iterations=20, tol=1e-6, ftol=1e-10, gtol=1e-6, starts=4,
+                       gradient="paper",
                        fix=("a1", "c"), l_num="0.5", l_den="1, -0.5"),
     "study": StudySpec(kind="snr", sigma2_levels="1e-6", snr_levels="40, 20", runs=5,
                        methods=("hansen-paper",)),
@@ -374,6 +374,7 @@ def test_display_only_settings_stay_out_of_the_url():
     ("a", "abc", "`a`='abc' is not a number; using 0.2"),
     ("n", "1e3", "`n`='1e3' is not an integer; using 2000"),
     ("n", "3", "`n`='3' must be >= 10; using 2000"),
+    ("n", "1000000000000", "`n`='1000000000000' must be <= 1000000; using 2000"),
     ("sigma2", "nan", "`sigma2`='nan' is not a finite number"),
     ("gradient", "newton", "`gradient`='newton' is not one of exact, paper; using exact"),
     ("plant_nl", "hysteresis", "`plant_nl`='hysteresis' is not one of backlash, deadzone"),
@@ -397,23 +398,23 @@ def test_bad_url_values_of_the_study_pages_are_reported_and_replaced():
     assert not at.exception
     warnings = [w.value for w in at.warning]
     assert any("`mc_runs`" in w for w in warnings) and any("`cmp_rho`" in w for w in warnings), warnings
-    at.switch_page("pages/monte_carlo.py").run()
+    at.switch_page("views/monte_carlo.py").run()
     assert at.number_input(key="w_mc_runs").value == 20
-    at.switch_page("pages/compare.py").run()
+    at.switch_page("views/compare.py").run()
     assert at.slider(key="w_cmp_rho").value == pytest.approx(0.9)
 
 
 @pytest.mark.parametrize(("page", "query", "widgets"), [
-    ("pages/monte_carlo.py", {"mc_kind": "snr", "mc_snr": "40, 20", "mc_runs": "5",
+    ("views/monte_carlo.py", {"mc_kind": "snr", "mc_snr": "40, 20", "mc_runs": "5",
                               "mc_methods": "hansen-paper,direct"},
      {("radio", "w_mc_kind"): "snr", ("text_input", "w_mc_snr"): "40, 20",
       ("number_input", "w_mc_runs"): 5, ("multiselect", "w_mc_methods"): ["hansen-paper", "direct"]}),
-    ("pages/compare.py", {"cmp_sigma2": "0.0001", "cmp_rho": "0.5", "cmp_runs": "4"},
+    ("views/compare.py", {"cmp_sigma2": "0.0001", "cmp_rho": "0.5", "cmp_runs": "4"},
      {("number_input", "w_cmp_sigma2"): 1e-4, ("slider", "w_cmp_rho"): 0.5,
       ("number_input", "w_cmp_runs"): 4}),
-    ("pages/your_data.py", {"columns": "r", "c_num": "0.8", "p0_den": "1, 0.2"},
+    ("views/your_data.py", {"columns": "r", "c_num": "0.8", "p0_den": "1, 0.2"},
      {("radio", "w_columns"): "r", ("text_input", "w_c_num"): "0.8", ("text_input", "w_p0_den"): "1, 0.2"}),
-    ("pages/identification.py", {"model_nl": "deadzone", "theta0_w": "0.05", "fix": "a", "step": "0.5"},
+    ("views/identification.py", {"model_nl": "deadzone", "theta0_w": "0.05", "fix": "a", "step": "0.5"},
      {("radio", "w_model_nl"): "deadzone", ("number_input", "w_theta0_w"): 0.05,
       ("number_input", "w_step"): 0.5}),
 ], ids=["monte_carlo", "compare", "your_data", "identification"])
@@ -430,12 +431,12 @@ def test_a_link_opens_each_page_with_its_settings(page, query, widgets):
 
 
 def test_changing_a_study_widget_changes_the_settings(app):
-    app.switch_page("pages/monte_carlo.py").run()
+    app.switch_page("views/monte_carlo.py").run()
     app.radio(key="w_mc_kind").set_value("snr").run()
     app.text_input(key="w_mc_snr").input("25").run()
     app.multiselect(key="w_mc_methods").set_value(["direct"]).run()
     assert app.session_state["_settings"].study == StudySpec(kind="snr", snr_levels="25", methods=("direct",))
-    app.switch_page("pages/compare.py").run()
+    app.switch_page("views/compare.py").run()
     app.slider(key="w_cmp_rho").set_value(0.6).run()
     assert app.session_state["_settings"].to_query() == {
         "mc_kind": "snr", "mc_snr": "25", "mc_methods": "direct", "cmp_rho": "0.6"}
@@ -514,3 +515,77 @@ def test_bias_table_pivots_the_summary_by_method_label():
     assert list(table.columns) == [METHOD_LABELS["hansen-exact"], METHOD_LABELS["direct"]]
     assert table.loc["b", "direct method"] == pytest.approx(5e-3)
     assert largest_bias(result) == pytest.approx({"hansen-exact": 2e-4, "direct": 3e-2})
+
+
+# ---------------------------------------------------------------- a classroom server (issue 15)
+
+
+def test_a_zero_data_filter_is_refused_on_the_page_naming_l(app):
+    app.switch_page("views/identification.py").run()
+    app.text_input(key="w_l_num").input("0").run()
+    assert not app.exception
+    assert any("`L` must not be zero" in e for e in _errors(app)), _errors(app)
+    app.button(key="run").click().run()  # and Run does not report a "fit" after no iteration
+    assert "_ident_result" not in app.session_state
+
+
+def test_a_link_with_n_above_the_limit_says_so_and_runs_the_default():
+    at = AppTest.from_file(APP, default_timeout=60)
+    at.query_params["n"] = "1000000000000"
+    at.run()
+    at.switch_page("views/experiment.py").run()
+    assert not at.exception
+    problems = at.session_state["_url_problems"]
+    assert problems == [f"URL parameter `n`='1000000000000' must be <= {MAX_SAMPLES}; using 2000"]
+    assert at.number_input(key="w_n").value == 2000
+    assert ExperimentSpec.meta("n")["hi"] == MAX_SAMPLES
+
+
+def test_the_experiment_caches_are_bounded_in_bytes():
+    small = compute.SMALL_ENTRIES * compute.LARGE_N * compute.BYTES_PER_SAMPLE
+    large = compute.LARGE_ENTRIES * MAX_SAMPLES * compute.BYTES_PER_SAMPLE
+    assert small <= 60e6 and large <= 170e6, (small, large)
+    # the stated size of an entry is what st.cache_data stores (the pickled Prepared)
+    n = 50_000
+    stored = len(pickle.dumps(prepare(ExperimentSpec(n=n), FactorSpec())))
+    assert stored == pytest.approx(n * compute.BYTES_PER_SAMPLE, rel=0.02)
+
+
+#: A file name that Markdown would turn into a link, code, emphasis and math.
+HOSTILE_NAME = "[x](https://example.com) `tick` ``two`` *b* $a$ _c_.csv"
+
+
+def test_an_uploaded_file_name_is_shown_verbatim(app):
+    at = app.switch_page("views/your_data.py").run()
+    at.file_uploader(key="upload_file").upload(HOSTILE_NAME, _export_paper_data(), "text/csv").run()
+    assert not at.exception and not _errors(at)
+    shown = [m.value for m in at.markdown if "samples" in m.value]
+    assert shown == [f"{code_span(HOSTILE_NAME)}: 2000 samples"], shown
+
+
+def test_a_refused_upload_names_the_file_verbatim(app):
+    at = app.switch_page("views/your_data.py").run()
+    at.file_uploader(key="upload_file").upload(HOSTILE_NAME, b"r1,r2,u\n" + b"1,2,3\n" * 20, "text/csv").run()
+    assert _errors(at) == [f"{code_span(HOSTILE_NAME)}: missing column(s) y; found r1, r2, u"]
+
+
+def test_an_upload_above_the_limit_gets_the_apps_message(app):
+    at = app.switch_page("views/your_data.py").run()
+    big = b"r1,r2,u,y\n" + b"0.1,0.2,0.3,0.4\n" * (UPLOAD_LIMIT_BYTES // 16 + 1)
+    at.file_uploader(key="upload_file").upload("big.csv", big, "text/csv").run()
+    assert not at.exception
+    assert _errors(at) == [size_problem("big.csv", len(big))]
+
+
+def test_the_data_csv_is_not_built_on_a_rerun(app, monkeypatch):
+    # The download button gets downloads.data_csv(...), a callable Streamlit runs on a click.
+    calls = []
+    monkeypatch.setattr(downloads, "write_data_csv",
+                        lambda *args: calls.append(args) or write_data_csv(*args))
+    at = app.switch_page("views/your_data.py").run()
+    at.file_uploader(key="upload_file").upload("d.csv", _export_paper_data(), "text/csv").run()
+    at.slider(key="w_pause").set_value(0.0).run()
+    at.button(key="run").click().run()
+    assert not at.exception and at.session_state["_upload_result"]["result"].success
+    at.slider(key="w_pause").set_value(0.1).run()  # a rerun with the result and its downloads
+    assert at.get("download_button") and calls == []

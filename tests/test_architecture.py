@@ -16,8 +16,9 @@ CORE = Path(__file__).resolve().parent.parent / "hansen_core"
 #: The layers, bottom first; a module may import only modules of lower layers.
 LAYERS = [
     ["errors"], ["_validate"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
-    ["factors"], ["data"], ["experiment"], ["youla"], ["problems"], ["optimizer"], ["identify"],
-    ["study", "io"], ["warmup", "cli"], ["__init__"], ["__main__"],
+    ["factors"], ["data"], ["experiment"], ["youla"], ["problems", "diagnostics"], ["optimizer"],
+    ["multistart", "validation", "surface"], ["identify"],
+    ["study", "io", "report"], ["warmup", "cli"], ["__init__"], ["__main__"],
 ]
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 

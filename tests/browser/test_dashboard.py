@@ -96,7 +96,7 @@ def test_overview_reproduces_the_paper_example(page, streamlit_server, tmp_path)
 def test_experiment_refuses_a_nominal_model_that_c_does_not_stabilize(page, streamlit_server, tmp_path):
     open_app(page, streamlit_server)
     go_to_page(page, "Experiment", expect_selector=PLOTLY_SELECTOR)
-    _drawn(page.locator(PLOTLY_SELECTOR).first, 2)
+    _drawn(plotly_chart(page, "output y"), 2)  # the signals (the pole map above has markers only)
 
     # C = 1 puts the closed-loop pole of 0.6/(z - 3) at z = 2.4.
     field = page.get_by_label("P0 denominator")
@@ -109,7 +109,7 @@ def test_experiment_refuses_a_nominal_model_that_c_does_not_stabilize(page, stre
 
     # The last good experiment stays on screen.
     assert page.get_by_text("Showing the last valid settings' results").is_visible()
-    _drawn(page.locator(PLOTLY_SELECTOR).first, 2)
+    _drawn(plotly_chart(page, "output y"), 2)
     assert page.get_by_role("button", name="Data CSV").is_visible()
 
     page.screenshot(path=str(tmp_path / "experiment_error.png"))

@@ -101,7 +101,7 @@ def test_compare_methods_shows_white_and_coloured_noise_side_by_side(page, strea
     assert page.locator(PROGRESS_SELECTOR).count() == 0
 
     assert page.get_by_role("heading", name="white noise, H = 1").count() == 1
-    assert page.get_by_role("heading", name="coloured noise, H = 1/(1 − 0.9 z⁻¹)").count() == 1
+    assert page.get_by_role("heading", name="coloured noise, H = z/(z − 0.9)").count() == 1
     charts = page.locator(PLOTLY_SELECTOR)
     assert charts.count() == 2
     for i in range(2):

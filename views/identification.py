@@ -2,10 +2,11 @@
 
 import streamlit as st
 
-from hansen_app import live, state
+from hansen_app import downloads, live, report_view, state, surface_view
 from hansen_app.compute import experiment_key, prepare
+from hansen_app.settings import spec_key
 from hansen_app.widgets import explain, keep_last_good
-from hansen_core import HansenError, write_data_csv
+from hansen_core import HansenError
 
 STORE = "_ident_result"
 
@@ -31,6 +32,10 @@ noise; with noise the paper's gradient can stop short of the minimum.
 the estimate settle with a residual ε that the model cannot explain.
 
 **The chart** is Figure 6.1: ŵ solid, â dashed, b̂ dotted; true values as thin dashed lines.
+
+**The cost surface** shows V_N (5.7) over two parameters, the others held at θ̂ or at the truth,
+with the Gauss–Newton path projected on it. **Next iteration** takes one step at a time from
+θ[0] and draws it there; **Reset steps** goes back to θ[0].
 """)
 
 settings = state.settings()
@@ -40,10 +45,10 @@ except HansenError as exc:
     prepared, error = None, exc
 prepared, _ = keep_last_good("experiment", prepared, error)
 if prepared is None:
-    st.page_link("pages/experiment.py", label="Fix the experiment", icon=":material/tune:")
+    st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
 
-pause, run = live.controls()
+pause, run = live.controls(step_store=STORE)
 live.recover(STORE)
 settings = state.settings()  # with the controls' changes
 
@@ -52,20 +57,39 @@ try:  # one problem for the run and the result plots; a bad data filter L is rep
 except HansenError as exc:
     prob = None
     st.error(f"{exc}", icon=":material/error:")
+truth = prepared.data.settings.plant.true_theta(settings.ident.structure())
 if run and prob is not None:
-    live.run(STORE, prob, settings.ident, prepared.data.settings.plant.true_theta(settings.ident.structure()),
-             pause, exp_key=prepared.key)
+    live.run(STORE, prob, settings.ident, truth, pause, exp_key=prepared.key)
+current = {"exp_key": experiment_key(settings.experiment, settings.factors)}
+steps = live.steps(STORE, prob, settings.ident, truth, exp_key=prepared.key)
+fitting = live.matching_result(STORE, settings, current)
+problem_key = current["exp_key"] + spec_key(settings.ident)
+
+
+def cost_surface():
+    surface_view.section(prob, problem_key, result=fitting, steps=steps["records"] if steps else (),
+                         truth=truth, fixed=settings.ident.fixed())
+
+
+if steps is not None:  # the surface right below the step's status, then the chart of the steps
+    if prob is not None:
+        cost_surface()
+    live.steps_chart(steps)
 
 
 def data_download(saved):
-    st.download_button("Data CSV (with α, β)",
-                       write_data_csv(prepared.data, alpha=prepared.alpha, beta=prepared.beta),
+    st.download_button("Data CSV (with α, β)", downloads.data_csv(prepared.data, prepared.alpha, prepared.beta),
                        file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_data_ident", icon=":material/download:")
+    # the report needs the problem the run was fitted on: the same data and identification settings
+    same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
+    report_view.report_button(prob if same else None, saved["result"], report_view.sections(settings),
+                              key="ident", truth=saved["truth"])
 
 
-if live.show_result(STORE, settings,
-                    current={"exp_key": experiment_key(settings.experiment, settings.factors)},
-                    problem=prob, extra_downloads=data_download) is None:
-    st.info("Press **Run** to start from θ[0]. The experiment is the one on the "
-            "Experiment page (default: the paper's example).")
+surface_here = steps is None and fitting is not None and prob is not None
+if live.show_result(STORE, settings, current=current, problem=prob, extra_downloads=data_download,
+                    after_estimate=cost_surface if surface_here else None) is None and steps is None:
+    st.info("Press **Run** to start from θ[0], or **Next iteration** to take one Gauss–Newton "
+            "step at a time. The experiment is the one on the Experiment page (default: the "
+            "paper's example).")

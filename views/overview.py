@@ -2,10 +2,14 @@
 
 import streamlit as st
 
-from hansen_app import diagrams, figures
+from hansen_app import diagrams, figures, state
 from hansen_app.compute import identify_cached, prepare
+from hansen_app.display import chart
+from hansen_app.lessons import LESSONS
 from hansen_app.settings import ExperimentSpec, FactorSpec, IdentSpec
 from hansen_app.widgets import explain
+
+LOADED = "_lesson_loaded"
 
 st.title("Closed-loop identification with the Hansen scheme")
 st.markdown("""
@@ -31,13 +35,11 @@ open-loop problem, and R is parametrized by a model P(θ) so that θ can be read
 ŵ solid, â dashed, b̂ dotted, the true values as thin dashed lines.
 """)
 
-c1, c2 = st.columns(2)
-with c1:
-    st.markdown("**The closed loop (Figure 1.1)**")
-    st.graphviz_chart(diagrams.CLOSED_LOOP, width="stretch")
-with c2:
-    st.markdown("**Plant described through its Youla–Kučera parameter R (Figure 4.1)**")
-    st.graphviz_chart(diagrams.YOULA, width="stretch")
+# One above the other, each the page's width: side by side they were scaled to 7 px text.
+st.markdown("**The closed loop (Figure 1.1)**")
+st.graphviz_chart(diagrams.CLOSED_LOOP, width="stretch")
+st.markdown("**Plant described through its Youla–Kučera parameter R (Figure 4.1)**")
+st.graphviz_chart(diagrams.YOULA, width="stretch")
 
 st.markdown("**The key equations**")
 st.caption("Signals of R from the data (4.2), (6.8)")
@@ -45,8 +47,33 @@ st.latex(r"\alpha = U_l r_1 + V_l r_2,\qquad \beta = -N_l u + D_l y")
 st.caption("The model-based predictor of the Youla–Kučera parameter (5.2)")
 st.latex(r"\beta(\theta) = \bigl(D_l P(\theta) - N_l\bigr)\bigl(V_l + U_l P(\theta)\bigr)^{-1}\alpha")
 st.caption("The Gauss–Newton step (5.9) with the Hessian estimate (5.10), ψ = ∂β(θ)/∂θ")
-st.latex(r"\theta_{i+1} = \theta_i - \gamma\, H_i^{-1} V_N'(\theta_i),\qquad "
-         r"H_i = \frac{1}{N}\sum_{t=1}^{N} \psi_t(\theta_i)\,\psi_t(\theta_i)^{\mathsf T}")
+# Two lines, so a phone's width holds each (one line was cut at 390 px).
+st.latex(r"\theta_{i+1} = \theta_i - \gamma\, H_i^{-1} V_N'(\theta_i),")
+st.latex(r"H_i = \frac{1}{N}\sum_{t=1}^{N} \psi_t(\theta_i)\,\psi_t(\theta_i)^{\mathsf T}")
+
+st.divider()
+st.subheader("Lessons")
+st.caption("Each lesson loads a prepared experiment into every page — the plant, the controller, the "
+           "factors, the model and the studies — and says what to look at.")
+
+
+def _load(key: str) -> None:
+    state.load(LESSONS[key].apply(state.settings()))
+    st.session_state[LOADED] = key
+
+
+pick = st.selectbox("lesson", list(LESSONS), format_func=lambda k: LESSONS[k].title, key="lesson_pick")
+lesson = LESSONS[pick]
+with st.container(border=True):
+    st.markdown(lesson.story)
+    st.button("Load this lesson", type="primary", key="load_lesson", on_click=_load, args=(pick,),
+              icon=":material/school:")
+    if st.session_state.get(LOADED) == pick:
+        if state.settings() == lesson.apply(state.settings()):
+            st.success(f"Loaded: {lesson.title}. Every page now uses its settings.", icon=":material/check:")
+            st.page_link(lesson.next_page, label=lesson.next_label, icon=":material/arrow_forward:")
+        else:
+            st.caption("The settings have changed since this lesson was loaded; load it again to start over.")
 
 st.divider()
 st.subheader("The paper's example (section 6, Figure 6.1)")
@@ -65,10 +92,10 @@ if st.session_state.get("_overview_example"):
         prep = prepare(experiment, factors)
         result = identify_cached(experiment, factors, ident)
         truth = prep.data.settings.plant.true_theta(ident.structure())
-        col.plotly_chart(figures.convergence(result.to_frame(), result.param_names, truth,
+        chart(figures.convergence(result.to_frame(), result.param_names, truth,
                                              title=f"σ² = {sigma2:g}" + (
                                                  f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")),
-                         key=f"fig_example_{sigma2}")
+              col, key=f"fig_example_{sigma2}")
         for name, value in result.theta_dict().items():
             rows.append({"σ²": sigma2, "parameter": name, "true": truth[name], "estimate": value,
                          "error": value - truth[name]})

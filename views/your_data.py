@@ -6,15 +6,13 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_app import figures, live, state
+from hansen_app import display, downloads, figures, live, state
 from hansen_app.settings import spec_key
+from hansen_app.uploads import UPLOAD_LIMIT_MB, code_span, size_problem
 from hansen_app.widgets import explain
-from hansen_core import HansenError, read_data_csv, write_data_csv
-from hansen_core.io import MAX_BYTES
+from hansen_core import HansenError, read_data_csv
 
 STORE, DATA = "_upload_result", "_upload_data"
-#: Same limit as server.maxUploadSize in .streamlit/config.toml, checked again here.
-UPLOAD_LIMIT_MB = 5
 
 st.title("Your data")
 st.caption("Upload closed-loop measurements, choose the controller, the nominal model and the "
@@ -35,7 +33,7 @@ with c1:
     layout = state.choice(st, "columns of the file", "upload", "layout", ("r1r2", "r"), horizontal=True,
                           format_func={"r1r2": "r1, r2, u, y", "r": "r, u, y  (r1 = r2 = r/2)"}.get)
     upload = st.file_uploader("data CSV", type=["csv", "txt"], key="upload_file",
-                              help=f"at most {UPLOAD_LIMIT_MB} MB")
+                              max_upload_size=UPLOAD_LIMIT_MB, help=f"at most {UPLOAD_LIMIT_MB} MB")
 with c2:
     st.markdown("**Controller and nominal model** (shared with the Experiment page)")
     a1, a2 = st.columns(2)
@@ -50,14 +48,15 @@ with c2:
 if upload is not None:
     raw = upload.getvalue()
     digest = hashlib.sha256(raw).hexdigest()
-    if len(raw) > UPLOAD_LIMIT_MB * 1024 * 1024 or len(raw) > MAX_BYTES:
-        st.error(f"`{upload.name}` is {len(raw) / 1e6:.1f} MB; the limit is {UPLOAD_LIMIT_MB} MB.")
+    too_large = size_problem(upload.name, len(raw))
+    if too_large:
+        st.error(too_large, icon=":material/error:")
     elif st.session_state.get(DATA, {}).get("key") != (digest, layout):
         try:
             data = read_data_csv(raw, reference=layout)
             st.session_state[DATA] = {"key": (digest, layout), "name": upload.name, "data": data}
         except HansenError as exc:
-            st.error(f"`{upload.name}`: {str(exc).removeprefix('data: ')}", icon=":material/error:")
+            st.error(f"{code_span(upload.name)}: {str(exc).removeprefix('data: ')}", icon=":material/error:")
 
 loaded = st.session_state.get(DATA)
 if loaded is None:
@@ -66,13 +65,13 @@ if loaded is None:
     st.stop()
 
 data = loaded["data"]
-st.markdown(f"**{loaded['name']}**: {data.n} samples")
+st.markdown(f"{code_span(loaded['name'])}: {data.n} samples")
 p1, p2 = st.columns([0.35, 0.65])
 with p1:
     st.dataframe(pd.DataFrame({"r1": data.r1, "r2": data.r2, "u": data.u, "y": data.y}).head(200),
                  height=300, key="upload_preview")
 with p2:
-    st.plotly_chart(figures.signals(np.arange(data.n), data.r1 + data.r2, data.u, data.y),
+    display.chart(figures.signals(np.arange(data.n), data.r1 + data.r2, data.u, data.y),
                     key="fig_upload_signals")
 
 try:
@@ -98,7 +97,7 @@ if run and prob is not None:
 def data_download(saved):
     if prob is None:
         return
-    st.download_button("Data CSV (with α, β)", write_data_csv(data, alpha=prob.alpha, beta=prob.beta),
+    st.download_button("Data CSV (with α, β)", downloads.data_csv(data, prob.alpha, prob.beta),
                        file_name="hansen_your_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_upload_data", icon=":material/download:")
 

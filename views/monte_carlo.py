@@ -3,8 +3,10 @@
 import streamlit as st
 
 from hansen_app import figures, state
+from hansen_app.checks import study_settings_note, without_direct
 from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_with_progress, summary_table
-from hansen_app.widgets import explain
+from hansen_app.display import ROW_PX, chart, inputs, study_size
+from hansen_app.widgets import direct_refusal_of, explain
 from hansen_core import METHOD_LABELS, METHODS, HansenError
 
 RESULT = "_mc_result"
@@ -24,42 +26,60 @@ the **Experiment** page (same settings, new seeds from one `SeedSequence`) are i
 * The **direct method** fits P(θ) to (u, y) and ignores the feedback. With white noise it is
   fine; with coloured noise under feedback it is biased — see **Compare methods**.
 """)
+DIRECT_WINS = (
+    "**Why the direct method can win here.** With white noise (H = 1, the default) the direct "
+    "method's noise model — white output error — is the true one, so it is consistent: unbiased "
+    "for large N, and with a smaller spread than the Hansen scheme, which fits R from α and β and "
+    "pays for the detour. The direct method is biased when its noise model is wrong, e.g. coloured "
+    "noise under feedback: see **Compare methods**, or set H on the Experiment page.")
 
-c1, c2, c3 = st.columns([0.4, 0.3, 0.3], gap="medium")
-with c1:
-    state.choice(st, "noise levels given as", "study", "kind", ("sigma2", "snr"), horizontal=True,
-                 format_func={"sigma2": "σ²", "snr": "SNR (dB)"}.get)
-    state.text(st, "levels (comma separated)", "study", state.group("study").levels_field)
-with c2:
-    state.number(st, "realizations K per level", "study", "runs", step=10)
+with inputs("Study settings"):
+    c1, c2, c3 = st.columns([0.35, 0.4, 0.25], gap="medium")
+    with c1:
+        state.choice(st, "noise levels given as", "study", "kind", ("sigma2", "snr"), horizontal=True,
+                     format_func={"sigma2": "σ²", "snr": "SNR (dB)"}.get)
+        state.text(st, "levels (comma separated)", "study", state.group("study").levels_field)
+    with c2:
+        state.number(st, "realizations K per level", "study", "runs", step=10)
+    # the page's width: in a column its chips were cut ("direct meth…")
     state.multi(st, "estimators", "study", "methods", METHODS, widget="multiselect",
                 format_func=METHOD_LABELS.get)
+settings = state.settings()
+uses, ignored = study_settings_note(settings.ident)
 with c3:
     st.markdown("&nbsp;")
     go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:")
-    st.caption("Experiment, factors and θ[0] are those of the Experiment and Identification pages.")
+st.caption(uses)
+if ignored:
+    st.warning(ignored, icon=":material/warning:")
+refusal = direct_refusal_of(settings) if "direct" in settings.study.methods else None
+if refusal:
+    st.info(refusal, icon=":material/info:")
 
 if go:
-    settings = state.settings()
     try:
-        study = settings.study.study_settings(settings.experiment.settings(), settings.coprime_factors(),
-                                              settings.ident)
-        st.session_state[RESULT] = run_with_progress(study, "Monte Carlo")
+        study = without_direct(settings.study.study_settings(settings.experiment.settings(),
+                                                             settings.coprime_factors(), settings.ident),
+                               refusal)
+        if study is not None:
+            st.session_state[RESULT] = run_with_progress(study, "Monte Carlo")
     except HansenError as exc:
         st.error(str(exc), icon=":material/error:")
 
 result = st.session_state.get(RESULT)
 if result is None:
-    st.info("Choose the levels and press **Run study**. 20 realizations × 3 levels × 2 estimators "
-            "take a few seconds.")
+    st.info(f"Choose the levels and press **Run study**. {study_size(settings)}", icon=":material/info:")
     st.stop()
 
 runs_df = result.runs.assign(level=level_labels(result.runs))
-st.plotly_chart(figures.study_boxes(runs_df, result.truth, result.settings.structure.param_names),
-                key="fig_mc_boxes")
+chart(figures.study_boxes(runs_df, result.truth, result.settings.structure.param_names), key="fig_mc_boxes")
+if "direct" in result.settings.methods and result.settings.base.noise.order == 0:  # white noise
+    st.info(DIRECT_WINS, icon=":material/lightbulb:")
 summary = result.summary
 st.markdown("**Bias, standard deviation and RMSE** per estimator, noise level and parameter")
-st.dataframe(summary_table(summary), hide_index=True, key="mc_summary", height=38 * (len(summary) + 1),
+table = summary_table(summary)
+st.dataframe(table, hide_index=True, key="mc_summary", row_height=ROW_PX,  # every row, no blank ones
+             height=ROW_PX * (len(table) + 1) + 3,
              column_config={c: st.column_config.NumberColumn(format=f) for c, f in SUMMARY_FORMAT.items()})
 failed = int((~result.runs["success"]).sum())
 if failed:

@@ -1,0 +1,180 @@
+"""How the pages show what they know: transfer functions with common factors cancelled, the
+Experiment page's checks, projector mode, and the size of a run before it starts.
+
+Display only: the library computes with the factors as they are (their products keep a
+common pole, which is harmless there); a reader is shown them with common factors cancelled.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+import numpy as np
+import streamlit as st
+
+from hansen_core import (ExperimentSettings, HansenError, ModelStructure, StabilityError, TransferFunction,
+                         coprime_factors, gauss_newton, make_problem, simulate)
+from hansen_core.lti import require_stabilizing
+
+from . import figures, state
+from .checks import Check
+
+__all__ = ["reduced", "loop_fails", "show_checks", "ROW_PX", "projector_on", "projector_toggle", "inputs",
+           "chart", "seconds_per_sample", "run_estimate", "study_size"]
+
+
+def reduced(tf: TransferFunction, tol: float = 1e-6) -> TransferFunction:
+    """``tf`` with the roots its numerator and denominator share cancelled (display only).
+
+    A numerator root and a denominator root cancel when they are closer than
+    ``tol · max(1, |root|)``; the gain is kept, e.g. ``(0.6z + 0.42)/(z² + 0.8z + 0.07)``
+    → ``0.6/(z + 0.1)``.
+    """
+    num, den = np.asarray(tf.num, float), np.asarray(tf.den, float)
+    zeros, poles = list(np.roots(num)), list(np.roots(den))
+    kept_zeros = []
+    for z in zeros:
+        near = [i for i, p in enumerate(poles) if abs(p - z) <= tol * max(1.0, abs(z))]
+        if near:
+            poles.pop(min(near, key=lambda i: abs(poles[i] - z)))
+        else:
+            kept_zeros.append(z)
+    if len(kept_zeros) == len(zeros):
+        return tf
+    new_num = num[0] * np.real(np.poly(kept_zeros)) if kept_zeros else num[:1]
+    new_den = den[0] * np.real(np.poly(poles)) if poles else den[:1]
+    return TransferFunction(tuple(new_num), tuple(new_den), tf.name)
+
+
+def loop_fails(settings, poles, error: Exception | None) -> bool:
+    """Whether ``error`` (why the current settings could not be prepared) says that C does
+    not stabilize the plant or P0 — what the check "C stabilizes P0 and the plant" tests —
+    rather than that some other input is invalid (an unstable H, letters in a coefficient)."""
+    if not isinstance(error, StabilityError):
+        return False
+    if poles is not None and not poles.loop_stable:
+        return True
+    if settings.factors.mode != "computed":
+        return False
+    try:
+        require_stabilizing(settings.experiment.controller(), settings.factors.nominal(), "P0")
+    except StabilityError:
+        return True
+    except HansenError:
+        return False
+    return False
+
+
+def show_checks(checks: Sequence[Check], error: Exception | None, loop_failed: bool) -> None:
+    """The checks as metrics in one row.
+
+    With invalid settings (``error``) the factors and data at hand are the last valid
+    ones, so a check of them would describe other settings: each says "not checked" and
+    why — except the stability check when ``loop_failed`` (then its "no" is the finding).
+    """
+    if error is not None:
+        checks = [c if loop_failed and c.label.startswith("C stabilizes")
+                  else Check(c.label, "not checked", None, f"not checked: {error}") for c in checks]
+    for col, check in zip(st.columns(len(checks)), checks):
+        if check.passed is None:
+            col.metric(check.label, check.value, help=check.reason)
+        else:
+            col.metric(check.label, check.value, delta="pass" if check.passed else "fail",
+                       delta_color="normal" if check.passed else "inverse", delta_arrow="off",
+                       help=check.reason)
+    unchecked = [c for c in checks if c.value == "not checked"]
+    if unchecked:
+        st.caption(f"Not checked: {error}")
+
+
+# ---------------------------------------------------------------- projector mode and sizes
+
+#: Pixel height of one st.dataframe row (and of its header): a table's height that shows
+#: every row and no blank one is ``ROW_PX * (rows + 1) + 3`` (the border).
+ROW_PX = 35
+
+#: Projector mode: larger text everywhere (the theme sizes text in rem), thicker lines.
+PROJECTOR_CSS = """<style>
+html { font-size: 125%; }
+[data-testid="stMarkdownContainer"] p, [data-testid="stMarkdownContainer"] li,
+[data-testid="stWidgetLabel"] p, [data-testid="stCaptionContainer"] { font-size: 1.1rem; }
+[data-testid="stMetricValue"] { font-size: 2.4rem; }
+/* larger text must wrap where Streamlit would cut it with an ellipsis */
+[data-testid="stMetricLabel"], [data-testid="stMetricLabel"] *, [data-testid="stMetricValue"],
+[data-testid="stMetricValue"] *, button[data-testid^="stBaseButton"] div {
+    white-space: normal !important; overflow: visible !important; text-overflow: clip !important; }
+h1 { font-size: 3rem !important; }
+</style>"""
+
+
+def projector_on() -> bool:
+    """Whether the session shows the dashboard in projector mode (URL ``projector=1``)."""
+    return bool(state.group("view").projector)
+
+
+def projector_toggle() -> None:
+    """The sidebar's toggle of projector mode, bound to :class:`~hansen_app.settings.ViewSpec`,
+    and the page's larger fonts when it is on (CSS through ``st.html``: a ``<style>`` only
+    takes no room on the page)."""
+    st.toggle("Projector mode", key=state.bind("view", "projector"), on_change=state.commit,
+              args=("view", "projector"),
+              help="Larger fonts and thicker lines for the back row; the inputs fold into an "
+                   "expander. Kept in the URL.")
+    if projector_on():
+        st.html(PROJECTOR_CSS)
+
+
+def inputs(title: str):
+    """The container of a page's inputs: folded into an expander in projector mode, so the
+    results fill the screen; a plain container otherwise."""
+    if projector_on():
+        return st.expander(title, expanded=False, icon=":material/tune:")
+    return st.container()
+
+
+def chart(fig, container=None, **kwargs) -> None:
+    """``st.plotly_chart`` of ``fig``, enlarged in projector mode (:func:`figures.projector`);
+    the Streamlit theme (light or dark) gives the colours of the background and the text."""
+    if projector_on():
+        fig = figures.projector(fig)
+    (container or st).plotly_chart(fig, theme="streamlit", **kwargs)
+
+
+@st.cache_resource(show_spinner="Measuring this machine's speed…")
+def seconds_per_sample() -> float:
+    """Seconds per sample of one identification (simulation and Gauss–Newton), measured once
+    per process on the paper's example at N = 20 000 (about 0.3 s)."""
+    n = 20_000
+    start = time.perf_counter()
+    problem = make_problem(simulate(ExperimentSettings(n=n)), "hansen-exact", factors=coprime_factors())
+    gauss_newton(problem, ModelStructure(1, 1, "backlash").default_theta0())
+    return (time.perf_counter() - start) / n
+
+
+#: Samples × runs from which a run is announced with its estimated duration.
+LONG_RUN_SAMPLES = 500_000
+
+
+def run_estimate(n: int, runs: int = 1) -> float | None:
+    """Estimated seconds of ``runs`` identifications of ``n`` samples on one core; None when
+    the work is small (below :data:`LONG_RUN_SAMPLES`), so nothing is measured then."""
+    if n * runs < LONG_RUN_SAMPLES:
+        return None
+    return n * runs * seconds_per_sample()
+
+
+def study_size(settings) -> str:
+    """What a Monte Carlo study of ``settings`` runs: "K realizations × L levels × M
+    estimators = T identifications of N samples", and its duration when it is long."""
+    study = settings.study
+    try:
+        levels = len(study.levels())
+    except HansenError:
+        return "Fix the noise levels first."
+    methods, n = len(study.methods), settings.experiment.n
+    total = study.runs * levels * methods
+    text = (f"{study.runs} realizations × {levels} level{'s' * (levels != 1)} × {methods} "
+            f"estimator{'s' * (methods != 1)} = {total} identifications of N = {n} samples")
+    seconds = run_estimate(n, total)
+    return text + (f": about {seconds:.0f} s on one core." if seconds else ": a few seconds.")

@@ -1,0 +1,200 @@
+"""Lessons: prepared experiments a student loads in one click from the Overview page.
+
+A :class:`Lesson` is a title, a short story of what to look at, the settings it loads
+(a whole :class:`~hansen_app.settings.Settings`) and the page to go to next. It is data,
+no streamlit: the Overview page draws the picker, and tests check each lesson's claim on
+numbers. To add one, append a :class:`Lesson` to :data:`LESSONS`; its numbers are checked
+in ``tests/test_lessons.py`` (which also says over which seeds they hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from .settings import CompareSpec, ExperimentSpec, FactorSpec, IdentSpec, Settings, StudySpec
+
+__all__ = ["LESSONS", "Lesson", "lesson"]
+
+
+@dataclass(frozen=True)
+class Lesson:
+    """One prepared experiment.
+
+    Attributes
+    ----------
+    key : str
+        Short identifier (the picker's value).
+    title : str
+        What the picker shows.
+    story : str
+        Markdown: what the lesson is about and what to look at, page by page.
+    settings : Settings
+        What loading the lesson puts into the session: experiment, factors, model,
+        θ[0], study and comparison settings. The display options of the session stay.
+    next_page, next_label : str
+        The page to go to next (path relative to ``app.py``) and the link's text.
+    """
+
+    key: str
+    title: str
+    story: str
+    settings: Settings = field(default_factory=Settings)
+    next_page: str = "views/experiment.py"
+    next_label: str = "Go to the Experiment page"
+
+    def apply(self, current: Settings) -> Settings:
+        """The lesson's settings, with the display options of ``current`` kept."""
+        return replace(self.settings, view=current.view)
+
+
+#: A position servo with gear backlash: u drives a motor whose angle integrates its speed,
+#: y_t = y_{t−1} + b p_{t−1}, through a gear with play w, under proportional control C = 0.8.
+#: The closed-loop pole is at z = −(a + bC) = 0.6; the nominal model is an integrator too.
+SERVO = Lesson(
+    key="servo",
+    title="A position servo with gear backlash (an open-loop unstable plant)",
+    story="""
+A motor turns a load through a gear with play: the plant is an **integrator**
+P = 0.5/(z − 1) ∘ backlash(0.1) — the angle is the sum of past speeds — under
+**proportional control** C = 0.8. On its own the plant has a pole **on** the unit circle
+(z = 1): it is not stable, and a model of it run open loop drifts without bound. The loop is
+stable: its pole is at z = 1 − 0.5·0.8 = 0.6. The nominal model for the coprime factors is an
+integrator as well, P0 = 0.4/(z − 1), so D_l = (z − 1)/(z − 0.68) has its zero on the circle
+and stays stable.
+
+* **Experiment**: the pole plot shows the plant's pole at z = 1 (×) and the loop's at 0.6 (○).
+  While the backlash is stuck its output p is frozen and y keeps ramping at the same rate:
+  the integrator at work.
+* **Identification**: from θ[0] = [0.1, 0.4, 0] â crosses from a stable model to the
+  integrator, â → −1; the Hansen scheme recovers a = −1, b = 0.5, w = 0.1 (σ² = 5·10⁻⁶,
+  SNR ≈ 28 dB: close, not exact).
+* **Monte Carlo**: the accuracy against σ²; the direct method is left out, and the page says
+  why — its output-error predictor runs the model open loop.
+""",
+    settings=Settings(experiment=ExperimentSpec(a=-1.0, b=0.5, w=0.1, sigma2=5e-6, c_num="0.8"),
+                      factors=FactorSpec(p0_num="0.4", p0_den="1, -1")),
+    next_page="views/experiment.py",
+    next_label="See the poles on the Experiment page",
+)
+
+#: The paper's example (section 6): its settings are the dashboard's defaults.
+FIGURE_6_1 = Lesson(
+    key="figure-6.1",
+    title="The paper's example: Figure 6.1",
+    story="""
+The example of section 6: P = 0.5/(z + 0.2) ∘ backlash(0.1) under C = 1, the nominal model
+P0 = 0.6/(z + 0.1) with its factors (6.7), N = 2000 samples, θ[0] = [0.1, 0.4, 0] (6.12).
+
+* **Identification**: press Run and watch Figure 6.1 being drawn — ŵ solid, â dashed, b̂ dotted.
+  Without noise the estimates reach the true values.
+* Then set σ² = 5·10⁻⁶ on the **Experiment** page (the paper's SNR of about 24 dB) and run again:
+  close, but not exact — *the accuracy decreases with σ² increasing*.
+* **Monte Carlo** measures that statement for several σ².
+""",
+    settings=Settings(),
+    next_page="views/identification.py",
+    next_label="Run it on the Identification page",
+)
+
+#: The direct method under white and coloured noise (Compare methods): the defaults of the
+#: page with K = 10 realizations per noise model.
+COLOURED_NOISE = Lesson(
+    key="coloured-noise",
+    title="Coloured noise breaks the direct method (white noise does not)",
+    story="""
+Under feedback the plant input u depends on past noise. On the **Compare methods** page press
+**Compare**: ten realizations with white noise and ten with coloured noise v = e/(1 − 0.9 z⁻¹)
+(σ² = 5·10⁻⁵), each identified by the Hansen scheme and by the direct method. With **white**
+noise both are nearly unbiased — the direct method even a little less biased, because its
+output-error noise model is then the right one, so it is consistent. With **coloured** noise that
+model is wrong: read the *largest |bias|* line under each table — the direct â is off by about
+0.04, at least ten times the Hansen scheme's bias, which stays as small as with white noise.
+""",
+    settings=Settings(compare=CompareSpec(sigma2=5e-5, rho=0.9, runs=10)),
+    next_page="views/compare.py",
+    next_label="Compare the methods",
+)
+
+#: A linear model b/(z + a) of the paper's backlash plant, at the paper's noise level.
+LINEAR_MODEL = Lesson(
+    key="linear-model",
+    title="A wrong model: a linear model of the backlash plant",
+    story="""
+The plant has a backlash, but this lesson fits a **linear** model b̂/(z + â) (nonlinearity
+*none*) to the paper's data at σ² = 5·10⁻⁶. On the **Identification** page press **Run**: it
+converges — a converged fit is not yet a right model. Look at V_N and at the **Validation**
+panel: β is fitted to about 74 % and y, re-simulated, to about 66 %. Now choose the
+nonlinearity *backlash* and run again: V_N falls about 25-fold and the fits rise to about 95 %
+and 93 % — what the linear model left in ε was the backlash.
+""",
+    settings=Settings(experiment=ExperimentSpec(sigma2=5e-6), ident=IdentSpec(model_nl="none")),
+    next_page="views/identification.py",
+    next_label="Fit the linear model on the Identification page",
+)
+
+#: Monte Carlo from a high to a very low SNR, the Hansen scheme and the direct method.
+LOW_SNR = Lesson(
+    key="low-snr",
+    title="Low SNR: the Hansen scheme's own bias (section 4.2 b)",
+    story="""
+The scheme's conversion to an open-loop problem linearises R around its trajectory and assumes a
+high SNR (section 4.2 b); the noise enters α as well (4.3). On the **Monte Carlo** page press
+**Run study**: ten realizations at σ² = 5·10⁻⁶, 5·10⁻⁴ and 5·10⁻³ (SNR about 25, 6 and −2 dB),
+by the Hansen scheme and by the direct method. At 25 dB the Hansen bias is about 10⁻³ or less,
+inside the spread; at −2 dB b̂ and ŵ come out 0.05–0.08 too small — more than their std, so
+more realizations would not remove it. The direct method, whose white-noise model is right
+here, stays far less biased: its weakness is coloured noise (see that lesson).
+""",
+    settings=Settings(study=StudySpec(sigma2_levels="5e-6, 5e-4, 5e-3", runs=10,
+                                      methods=("hansen-exact", "direct"))),
+    next_page="views/monte_carlo.py",
+    next_label="Run the study on the Monte Carlo page",
+)
+
+#: The paper's gradient (6.11) at the paper's noise level; seed 1, where its run stalls
+#: (with other seeds it reaches the iteration limit; it converges with none of seeds 0–19).
+PAPER_GRADIENT = Lesson(
+    key="paper-gradient",
+    title="The paper's gradient (6.11) stalls where the exact one converges",
+    story="""
+The paper's gradient (6.11) sets the backlash derivative to zero while the backlash is stuck;
+the exact sensitivities carry it through. On the **Identification** page the variant is the
+*paper's (6.11)*, at σ² = 5·10⁻⁶: press **Run** and read the status — **stalled** after about two
+dozen iterations, because near the minimum its step is not always downhill (with another seed
+it may run into the iteration limit instead). Choose *exact sensitivities* and run again:
+**converged** in 6 iterations, at the same θ̂ to about 10⁻⁵ — the exact gradient can tell that
+it has arrived.
+""",
+    settings=Settings(experiment=ExperimentSpec(sigma2=5e-6, seed=1), ident=IdentSpec(gradient="paper")),
+    next_page="views/identification.py",
+    next_label="Run both gradients on the Identification page",
+)
+
+#: The paper's example without noise, from a θ[0] whose backlash is wider than the excitation.
+LOCAL_MINIMA = Lesson(
+    key="local-minima",
+    title="A trap with local minima: one start is not enough",
+    story="""
+V_N of a backlash model is not one bowl. This lesson starts the paper's example (no noise) from
+θ[0] = (−0.5, 1.0, 0.3): on the **Identification** page press **Run** — the status is **not
+identifiable**: ŵ = 0.3 is wider than the excitation, so the model's backlash never moves and
+V_N does not depend on θ there. Open *stopping tests and starts*, set **starts** to 16 and run
+again: the best start ends at the truth (0.2, 0.5, 0.1), and the table of end points lists
+where the other starts stopped.
+""",
+    settings=Settings(ident=IdentSpec(theta0_a=-0.5, theta0_b=1.0, theta0_w=0.3)),
+    next_page="views/identification.py",
+    next_label="Fall into the trap on the Identification page",
+)
+
+#: The lessons in the order the picker shows them.
+LESSONS: dict[str, Lesson] = {x.key: x for x in (FIGURE_6_1, COLOURED_NOISE, LINEAR_MODEL, LOW_SNR,
+                                                 PAPER_GRADIENT, LOCAL_MINIMA, SERVO)}
+
+
+def lesson(key: str) -> Lesson:
+    """The lesson ``key``; a ``KeyError`` names the known ones."""
+    try:
+        return LESSONS[key]
+    except KeyError:
+        raise KeyError(f"no lesson {key!r}; known: {', '.join(LESSONS)}") from None

@@ -1,0 +1,75 @@
+"""The HTML report of an identification run as a download button (issue 14, item 6).
+
+The report is :func:`hansen_core.report.report_html`: one self-contained file (plotly.js
+embedded, nothing fetched) with the settings, the estimates with standard errors and 95 %
+intervals, the status and warnings, and the convergence, α/β, validation and cost-surface
+figures, each downloadable as PNG and SVG in the browser.
+
+The file is about 5 MB and takes a few hundred predictor runs (the cost surface), so it is
+built on click, not on every rerun: ``st.download_button(data=...)`` takes a callable with
+no arguments in Streamlit 1.68 and runs it, in a thread of its own, when the button is
+pressed (see :mod:`hansen_app.downloads`). On the Identification page::
+
+    report_view.report_button(prob, saved["result"], report_view.sections(settings),
+                              key="ident", truth=saved["truth"])
+"""
+
+from __future__ import annotations
+
+import copy
+import html
+from typing import Any, Callable, Mapping
+
+import streamlit as st
+
+from hansen_core import HansenError, IdentificationResult
+from hansen_core.report import report_html
+
+__all__ = ["report_button", "report_data", "sections"]
+
+
+def sections(settings: Any) -> dict[str, dict[str, Any]]:
+    """The report's settings tables from the dashboard's :class:`~hansen_app.settings.Settings`:
+    the experiment, the factors and the identification, under their URL parameter names."""
+    return {"experiment": settings.experiment.to_dict(), "factors": settings.factors.to_dict(),
+            "identification": settings.ident.to_dict()}
+
+
+def report_data(problem: Any, result: IdentificationResult, settings: Mapping[str, Any],
+                truth: Mapping[str, float] | None = None) -> Callable[[], str]:
+    """A callable that writes the HTML report of ``result`` on ``problem`` when it is called.
+
+    The problem is copied first: its predictor reuses work arrays, and the callable runs in
+    a thread of its own while the page may rerun with the original. A report that cannot be
+    written (no plotly) comes back as a short page that says why, not as a broken download.
+    """
+    settings = {k: dict(v) if isinstance(v, Mapping) else v for k, v in settings.items()}
+    truth = dict(truth) if truth else None
+
+    def build() -> str:
+        try:
+            return report_html(copy.deepcopy(problem), result, settings, truth=truth)
+        except HansenError as exc:
+            return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>No report</title></head>"
+                    f"<body><p>The report could not be written: {html.escape(str(exc))}</p></body></html>")
+    return build
+
+
+def report_button(problem: Any, result: IdentificationResult, settings: Mapping[str, Any], key: str,
+                  *, truth: Mapping[str, float] | None = None) -> None:
+    """``st.download_button("Report (HTML)")`` of :func:`report_data`, built on click.
+
+    ``problem`` must be the problem ``result`` was fitted on (the report draws α, β, the
+    validation and the cost surface from its data); with no problem (the current settings
+    make none) the button is drawn disabled with the reason.
+    """
+    if problem is None or problem.structure.param_names != result.param_names:
+        st.download_button("Report (HTML)", "", file_name="hansen_report.html", mime="text/html",
+                           disabled=True, key=f"dl_report_{key}", icon=":material/download:",
+                           help="Run again: the report needs the data of the run.")
+        return
+    st.download_button("Report (HTML)", report_data(problem, result, settings, truth),
+                       file_name="hansen_report.html", mime="text/html", on_click="ignore",
+                       key=f"dl_report_{key}", icon=":material/download:",
+                       help="One HTML file that opens offline: settings, estimates, convergence, α/β, "
+                            "validation and the cost surface; each figure downloads as PNG and SVG.")
