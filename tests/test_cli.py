@@ -359,3 +359,39 @@ def test_help_cites_the_equations(capsys):
     assert code == 0
     for text in ("--theta0", "(6.12)", "--gradient", "(6.11)", "--sigma2", "--fix", "--json"):
         assert text in out, text
+
+
+def _independent_servo(n: int, seed: int, sigma2: float) -> pd.DataFrame:
+    """Closed-loop data of an integrator with gear backlash, y = 0.5/(z − 1) ∘ backlash(0.1),
+    under C = 0.8 with the reference split r1 = r2 = r/2 (u = r2 + C (r1 − y), Figure 1.1),
+    written here sample by sample in plain Python — nothing of hansen_core's simulator — as
+    another program would. The backlash starts centred
+    (p = 0), the integrator at rest; y(t) = y(t−1) + 0.5 p(t−1) + v(t)."""
+    rng = np.random.default_rng(seed)
+    r = 0.1 * rng.standard_normal(n)
+    v = np.sqrt(sigma2) * rng.standard_normal(n)
+    w, b, k = 0.1, 0.5, 0.8
+    u, y = np.zeros(n), np.zeros(n)
+    p, x = 0.0, 0.0  # backlash output, integrator state (noise-free output)
+    for t in range(n):
+        y[t] = x + v[t]
+        u[t] = r[t] / 2 + k * (r[t] / 2 - y[t])
+        if u[t] - w / 2 > p:
+            p = u[t] - w / 2
+        elif u[t] + w / 2 < p:
+            p = u[t] + w / 2
+        x += b * p
+    return pd.DataFrame({"t": np.arange(n), "r": r, "u": u, "y": y})
+
+
+@pytest.mark.parametrize("sigma2", [0.0, 5e-6])
+def test_an_unstable_plant_from_another_program_is_identified_and_says_so(tmp_path, capsys, sigma2):
+    path = tmp_path / "servo.csv"
+    _independent_servo(2000, 3, sigma2).to_csv(path, index=False, float_format="%.17g")
+    code, out, err = _run(["identify", "--data", path, "--reference", "r", "--controller-num", "0.8",
+                           "--nominal-num", "0.4", "--nominal-den", "1", "-1", "--json"], capsys)
+    obj = json.loads(out)
+    assert code == 0 and err == "" and obj["converged"], obj["message"]
+    theta = np.array([obj["theta"][k] for k in "abw"])
+    tol = 1e-8 if sigma2 == 0 else 5e-3
+    assert np.abs(theta - [-1.0, 0.5, 0.1]).max() < tol, theta
