@@ -18,8 +18,11 @@ plotly installed :func:`plotly_js` raises :class:`~hansen_core.errors.HansenErro
 command line turns into one line and exit code 2. The same dicts would serve
 ``plotly.graph_objects.Figure(fig)`` in the dashboard.
 
->>> from hansen_core import simulate, coprime_factors, make_problem, gauss_newton  # doctest: +SKIP
->>> html = report_html(problem, gauss_newton(problem, [0.1, 0.4, 0.0]))           # doctest: +SKIP
+>>> from hansen_core import ExperimentSettings, coprime_factors, gauss_newton, make_problem, simulate
+>>> problem = make_problem(simulate(ExperimentSettings(sigma2=5e-6)), factors=coprime_factors())
+>>> page = report_html(problem, gauss_newton(problem, [0.1, 0.4, 0.0]))
+>>> page.startswith("<!DOCTYPE html>"), "converged" in page
+(True, True)
 """
 
 from __future__ import annotations
