@@ -150,6 +150,28 @@ DIAGRAM_TEXT_JS = """() => Array.from(document.querySelectorAll('[data-testid="s
                                                        .filter(h => h > 0)))"""
 
 
+def _click_until(page, button, ready: str) -> None:
+    """Click ``button`` and wait for ``ready``. A page error is reported with its text. If
+    neither comes within 120 s and the app is idle, the click is taken as lost (seen once in
+    30 runs on a loaded machine, a study page at 390 px in projector mode) and repeated once,
+    saying so in the output; a second miss fails."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for attempt in (1, 2):
+        button.wait_for(state="visible", timeout=60_000)
+        button.click()
+        try:
+            wait_for_app_idle(page, 120_000, expect_selector=ready)
+            return
+        except PlaywrightTimeout:
+            alerts = page.locator('[data-testid="stAlertContentError"]')
+            if alerts.count():
+                raise AssertionError("the page shows an error: " + alerts.first.inner_text()) from None
+            if attempt == 2:
+                raise
+            print(f"no result 120 s after the click on {page.url}: clicking once more")
+
+
 def _open(page, base_url: str, name: str) -> None:
     path, button, ready = PAGES[name]
     page.goto(f"{base_url}/{path}")
@@ -157,8 +179,7 @@ def _open(page, base_url: str, name: str) -> None:
     if button:
         if "projector=1" in path:  # the inputs, the button among them, are folded
             page.locator("details summary", has_text="settings").click()
-        main_button(page, button).click()
-        wait_for_app_idle(page, 120_000, expect_selector=ready)
+        _click_until(page, main_button(page, button), ready)
     else:
         page.wait_for_selector(ready, state="visible", timeout=60_000)
     page.wait_for_timeout(600)  # plotly and the graphviz renderer lay out after the script run
