@@ -14,10 +14,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hansen_core import (CoprimeFactors, DataSet, ExperimentData, Plant, StabilityError, StudySettings,
-                         TransferFunction, make_problem)
+from hansen_core import (CoprimeFactors, ExperimentData, Plant, StabilityError, StudySettings,
+                         TransferFunction)
 from hansen_core.factors import BEZOUT_TOLERANCE
 from hansen_core.lti import STABILITY_RADIUS, characteristic_polynomial
+from hansen_core.study import direct_refusal as study_direct_refusal
 
 __all__ = ["Check", "experiment_checks", "LoopPoles", "loop_poles", "direct_refusal", "without_direct",
            "study_settings_note"]
@@ -133,17 +134,13 @@ def loop_poles(plant: Plant, controller: TransferFunction) -> LoopPoles:
     return LoopPoles(linear.poles(), np.roots(chi) if chi.size > 1 else np.zeros(0, complex))
 
 
-def direct_refusal(data: DataSet, plant: Plant) -> str | None:
-    """Why the direct method is left out of a study of ``plant`` (None when it can run).
-
-    To fit an open-loop unstable plant the direct method's model would have to be open-loop
-    unstable, and its output-error predictor runs the model open loop: the library refuses
-    that model (:meth:`hansen_core.DirectProblem.infeasibility`), and its reason is quoted.
-    """
-    reason = make_problem(data, "direct", structure=plant.structure).infeasibility(np.asarray(plant.theta))
+def direct_refusal(plant: Plant) -> str | None:
+    """Why the direct method is left out of a study of ``plant`` (None when it can run):
+    the library's own reason (:func:`hansen_core.study.direct_refusal`), quoted."""
+    reason = study_direct_refusal(plant)
     if reason is None:
         return None
-    return f"The direct method is left out: to fit this plant its model would be open-loop unstable — {reason}."
+    return f"The direct method is left out: {reason}."
 
 
 def without_direct(study: StudySettings, refusal: str | None) -> StudySettings | None:

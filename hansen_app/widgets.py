@@ -42,4 +42,4 @@ def direct_refusal_of(settings: Settings) -> str | None:
         prepared = prepare(settings.experiment, settings.factors)
     except HansenError:
         return None
-    return direct_refusal(prepared.data, prepared.data.settings.plant)
+    return direct_refusal(prepared.data.settings.plant)

@@ -30,8 +30,8 @@ from . import _validate
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import PAPER_NOMINAL, CoprimeFactors, coprime_factors
-from .lti import TransferFunction, as_tf
-from .model import PAPER_THETA0, ModelStructure
+from .lti import STABILITY_RADIUS, TransferFunction, as_tf
+from .model import PAPER_THETA0, ModelStructure, Plant
 from .optimizer import gauss_newton
 from .problems import METHODS, make_problem
 
@@ -162,7 +162,7 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     data = simulate(exp)
     factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
     rows = []
-    refusal = direct_refusal(settings.base)
+    refusal = direct_refusal(settings.base.plant)
     for method in settings.methods:
         try:
             if method == "direct" and refusal:
@@ -183,13 +183,13 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     return rows
 
 
-def direct_refusal(base: ExperimentSettings) -> str | None:
-    """Why the direct method cannot run on this experiment's plant, or None: its
-    output-error predictor runs the model open loop, so an open-loop unstable plant (the
-    case the Hansen scheme exists for) is outside its model set."""
-    plant = base.plant
+def direct_refusal(plant: Plant) -> str | None:
+    """Why the direct method cannot identify ``plant``, or None: its output-error predictor
+    runs the model open loop, so an open-loop unstable plant (the case the Hansen scheme
+    exists for) is outside its model set — the rule of :meth:`DirectProblem.infeasibility`,
+    with the same stability radius. The one place the studies and the pages ask."""
     radius = plant.structure.open_loop_radius(np.asarray(plant.theta, dtype=float))
-    if radius < 1.0:
+    if radius < STABILITY_RADIUS:
         return None
     return (f"the plant is open-loop unstable (pole radius {radius:.4g}): the direct output-error "
             "predictor runs the model open loop and needs a stable model; the Hansen scheme does not")

@@ -129,10 +129,10 @@ def test_the_servo_lessons_claim_the_hansen_scheme_recovers_the_plant():
 
 def test_the_servo_lessons_claim_the_direct_method_is_refused():
     data = simulate(SERVO.settings.experiment.settings())
-    why = direct_refusal(data, data.settings.plant)
+    why = direct_refusal(data.settings.plant)
     assert why is not None and DIRECT_NEEDS_STABLE in why
     paper = simulate(Settings().experiment.settings())
-    assert direct_refusal(paper, paper.settings.plant) is None
+    assert direct_refusal(paper.settings.plant) is None
 
 
 def test_the_figure_6_1_lesson_is_the_papers_example():
