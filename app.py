@@ -7,12 +7,13 @@ import streamlit as st
 
 from hansen_app import state
 from hansen_app.compute import warm_up
-from hansen_app.display import projector_toggle
+from hansen_app.display import page_style, projector_toggle
 from hansen_app.sidebar import summary
 
 st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
                    layout="wide")
 state.init()
+page_style()
 
 PAGES = {
     "Learn": [st.Page("views/overview.py", title="Overview", icon=":material/school:", default=True)],

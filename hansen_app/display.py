@@ -20,7 +20,7 @@ from hansen_core.lti import require_stabilizing
 from . import figures, state
 from .checks import Check
 
-__all__ = ["reduced", "loop_fails", "show_checks", "ROW_PX", "projector_on", "projector_toggle", "inputs",
+__all__ = ["reduced", "loop_fails", "show_checks", "ROW_PX", "page_style", "projector_on", "projector_toggle", "inputs",
            "chart", "seconds_per_sample", "run_estimate", "study_size"]
 
 
@@ -108,6 +108,18 @@ h1 { font-size: 3rem !important; }
 </style>"""
 
 
+#: Every page: less empty space above the title (Streamlit's default is 6rem), so that a
+#: live run's chart is on a 1280×720 projector's screen.
+PAGE_CSS = """<style>
+[data-testid="stMainBlockContainer"] { padding-top: 3rem; }
+</style>"""
+
+
+def page_style() -> None:
+    """The dashboard's page CSS (:data:`PAGE_CSS`); a ``<style>`` takes no room on the page."""
+    st.html(PAGE_CSS)
+
+
 def projector_on() -> bool:
     """Whether the session shows the dashboard in projector mode (URL ``projector=1``)."""
     return bool(state.group("view").projector)
@@ -125,10 +137,11 @@ def projector_toggle() -> None:
         st.html(PROJECTOR_CSS)
 
 
-def inputs(title: str):
-    """The container of a page's inputs: folded into an expander in projector mode, so the
-    results fill the screen; a plain container otherwise."""
-    if projector_on():
+def inputs(title: str, fold: bool = False):
+    """The container of a page's inputs: folded into an expander in projector mode or when
+    ``fold`` (e.g. while a run is live), so the results fill the screen; a plain container
+    otherwise."""
+    if fold or projector_on():
         return st.expander(title, expanded=False, icon=":material/tune:")
     return st.container()
 

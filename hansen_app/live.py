@@ -19,7 +19,7 @@ import streamlit as st
 from hansen_core import (HansenError, IdentificationResult, gauss_newton, hat, multi_start,
                          result_from_history, write_history_csv)
 
-from . import compute, display, figures, state, validation_view
+from . import compute, display, figures, kept, state, validation_view
 from .settings import NONLINEARITY_LABEL, IdentSpec, Settings, spec_key
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
@@ -38,13 +38,31 @@ def _bounds(name: str, order: int) -> tuple[float, float]:
     return (0.0, 5.0) if name == "w" else (1e-3, 10.0)
 
 
-def controls(step_store: str | None = None) -> tuple[float, bool]:
-    """Model, θ[0] and Gauss–Newton options bound to the settings; returns (pause, run clicked).
+def running() -> bool:
+    """Whether this script run was started by the Run button: a button's value is set
+    before the script runs, so the page can lay itself out for the live run (inputs
+    folded, the chart right under the run's buttons) before the button is drawn."""
+    return bool(st.session_state.get("run"))
 
-    With ``step_store`` (the store of :func:`steps`) the Run column also has the step-mode
-    buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
+
+def controls(step_store: str | None = None) -> tuple[float, bool]:
+    """Model, θ[0] and Gauss–Newton options bound to the settings, then the run's row of
+    buttons; returns (pause, run clicked).
+
+    The options fold into an expander in projector mode and while a run is live, so that
+    the live chart is on the screen (at 1280×720 it would start below the fold). With
+    ``step_store`` (the store of :func:`steps`) the row also has the step-mode buttons
+    "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
-    c0, c1, c2, c3, c4 = st.columns([1, 1, 1, 1.1, 1.1], gap="small")
+    live_now = running()
+    title = "Model, θ[0] and Gauss–Newton settings" + (" — folded while the run is live" * live_now)
+    with display.inputs(title, fold=live_now):
+        _options()
+    return _run_row(step_store)
+
+
+def _options() -> None:
+    c0, c1, c2, c3 = st.columns([1, 1, 1, 1.1], gap="small")
     with c0:
         st.markdown("**Model P(θ)** (6.10)")
         state.choice(st, "linear part", "ident", "model_order", (1, 2), horizontal=True,
@@ -90,39 +108,78 @@ def controls(step_store: str | None = None) -> tuple[float, bool]:
         with st.expander("data filter L (5.7)", expanded=(ident.l_num, ident.l_den) != ("1", "1")):
             state.text(st, "L numerator", "ident", "l_num", help="ε = L[β − β(θ)] in (5.7); default 1")
             state.text(st, "L denominator", "ident", "l_den")
-    with c4:
-        st.markdown("**Run**")
-        pause = state.slider(st, "pause per iteration (s)", "view", "pause", 0.0, 1.0, 0.05,
-                             help="slows the live chart down so a class can follow the iterations")
-        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:", width="stretch")
+
+
+def _run_row(step_store: str | None) -> tuple[float, bool]:
+    """Run, the step-mode buttons, Stop and the pause, in one row that wraps on a phone
+    (a horizontal container, not columns, which would stack them one per line)."""
+    with st.container(horizontal=True, vertical_alignment="bottom", gap="small", key="run_row"):
+        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:")
         if step_store is not None:
             walked = st.session_state.get(step_store + STEPS)
             done = bool(walked and walked["result"] is not None
                         and walked["ident_key"] == spec_key(state.group("ident")))
-            st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:", width="stretch",
+            st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:",
                       disabled=done, help="one Gauss–Newton step (5.9) from the current point "
                                           "(θ[0] at first), drawn on the cost surface")
-            st.button("Reset steps", key=STEP_RESET, icon=":material/restart_alt:", width="stretch",
+            st.button("Reset steps", key=STEP_RESET, icon=":material/restart_alt:",
                       disabled=not walked, help="back to θ[0]", on_click=st.session_state.pop,
                       args=(step_store + STEPS, None))
-        st.button("Stop", key="stop", icon=":material/stop:", width="stretch")
-        st.caption("Stop keeps the iterations done so far.")
+        st.button("Stop", key="stop", icon=":material/stop:",
+                  help="stops the live run and keeps the iterations done so far")
+        pause = state.slider(st, "pause per iteration (s)", "view", "pause", 0.0, 1.0, 0.05, width=240,
+                             help="slows the live chart down so a class can follow the iterations")
     return pause, run
 
 
+#: What an interrupted run says: stopped by the Stop button, or cut short otherwise.
+INTERRUPTED = ("interrupted before it ended: the page was left, or a setting changed, while the "
+               "run was live (Streamlit stops a page's script when it starts again); the "
+               "iterations done are kept — press Run to run it to the end")
+
+
 def recover(store: str) -> None:
-    """A run interrupted by Stop or by leaving the page left its iterations: keep them."""
+    """A run interrupted by Stop, or by leaving the page or changing a setting mid-run,
+    left its iterations: keep them, and say which of the two it was (only the Stop button
+    is "stopped by the user")."""
     live_key = store + "_live"
     if live_key in st.session_state:
         live = st.session_state.pop(live_key)
         if live["records"]:
+            by_user = bool(st.session_state.get("stop"))
             st.session_state[store] = {**live, "result": result_from_history(
-                live["names"], live["records"], status="stopped", fixed=live["fixed"])}
+                live["names"], live["records"], status="stopped", fixed=live["fixed"],
+                message=None if by_user else INTERRUPTED)}
+
+
+#: With no pause, the live chart is redrawn at most this often (seconds): a run of the
+#: paper's example takes milliseconds, and a plotly figure per iteration would cost the
+#: browser far more than the run.
+REDRAW_S = 0.25
+
+
+def restore(store: str) -> None:
+    """A new session (a reload, or a shared link) whose URL names a kept run shows it
+    (:mod:`hansen_app.kept`); a token the server no longer holds is said and dropped."""
+    token = state.result_token()
+    if token is None or store in st.session_state:
+        return
+    saved = kept.get(token)
+    if saved is None:
+        st.info("The run this link pointed to is no longer kept on this server (it keeps the "
+                "latest runs, and a restart forgets them): press **Run** to compute it again.",
+                icon=":material/history:")
+        state.set_result_token(None)
+    else:
+        st.session_state[store] = saved
 
 
 def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause: float,
-        **meta: Any) -> None:
-    """Gauss–Newton with the convergence chart redrawn after every iteration."""
+        *, keep: bool = False, **meta: Any) -> None:
+    """Gauss–Newton with the convergence chart redrawn after every iteration (at most
+    every :data:`REDRAW_S` seconds when there is no pause). With ``keep`` the finished run
+    is also kept on the server and the URL points to it, so that a reload shows it again
+    (:func:`restore`); only for data the settings determine, not for an upload."""
     live_key = store + "_live"
     try:
         options = ident.options()
@@ -133,15 +190,20 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         progress = st.progress(0.0, text="starting …")
         chart = st.empty()
         run_id = time.time_ns()
+        drawn = [time.perf_counter()]
 
         def show(record) -> bool:
             live["records"].append(record)
-            frame = _frame(live["records"], names)
             progress.progress(min(1.0, record.iteration / options["iterations"]),
                               text=f"iteration {record.iteration}: V_N = {record.cost:.3e}  "
                                    f"(stops on convergence, at most {options['iterations']})")
-            display.chart(figures.convergence(frame, names, truth, iterations=max(10, record.iteration + 1)),
-                          chart, key=f"live_{run_id}_{record.iteration}")
+            now = time.perf_counter()
+            if pause or now - drawn[0] >= REDRAW_S:
+                frame = _frame(live["records"], names)
+                display.chart(figures.convergence(frame, names, truth,
+                                                  iterations=max(10, record.iteration + 1)),
+                              chart, key=f"live_{run_id}_{record.iteration}")
+                drawn[0] = now
             if pause:
                 time.sleep(pause)
             return False
@@ -156,6 +218,8 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
             result = gauss_newton(problem, ident.theta0(), callback=show, **options)
         st.session_state.pop(live_key, None)
         st.session_state[store] = {**live, "result": result}
+        if keep:
+            state.set_result_token(kept.put(st.session_state[store]))
         progress.empty()
         chart.empty()
     except HansenError as exc:

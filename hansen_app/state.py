@@ -15,19 +15,37 @@ from typing import Any, Callable, Sequence
 
 import streamlit as st
 
+from . import kept
 from .settings import MAX_TEXT, Settings
 
 SETTINGS = "_settings"
 URL_PROBLEMS = "_url_problems"
+#: The token of the session's last finished run in :mod:`hansen_app.kept` (or None).
+RESULT_TOKEN = "_result_token"
 
 
 def init() -> Settings:
-    """Create the settings from the URL on a session's first run; return them."""
+    """Create the settings (and the result token) from the URL on a session's first run;
+    return them."""
     if SETTINGS not in st.session_state:
         problems: list[str] = []
-        st.session_state[SETTINGS] = Settings.from_query(st.query_params.to_dict(), problems)
+        params = st.query_params.to_dict()
+        st.session_state[SETTINGS] = Settings.from_query(params, problems)
         st.session_state[URL_PROBLEMS] = problems
+        token = params.get(kept.URL_PARAM)
+        st.session_state[RESULT_TOKEN] = token if isinstance(token, str) and 0 < len(token) <= 64 else None
     return st.session_state[SETTINGS]
+
+
+def result_token() -> str | None:
+    """The token of the run the URL points to (:mod:`hansen_app.kept`), or None."""
+    init()
+    return st.session_state.get(RESULT_TOKEN)
+
+
+def set_result_token(token: str | None) -> None:
+    """Point the URL at a kept run (None: at none); written by :func:`sync_url`."""
+    st.session_state[RESULT_TOKEN] = token
 
 
 def settings() -> Settings:
@@ -167,7 +185,10 @@ def reset(names: Sequence[str]) -> None:
 
 
 def sync_url() -> None:
-    """Write the settings' non-default values into the URL (only when they changed)."""
+    """Write the settings' non-default values, and the token of the last finished run,
+    into the URL (only when they changed)."""
     wanted = settings().to_query()
+    if result_token():
+        wanted[kept.URL_PARAM] = result_token()
     if st.query_params.to_dict() != wanted:
         st.query_params.from_dict(wanted)

@@ -535,8 +535,12 @@ def _line_search(problem: Problem, theta: np.ndarray, d: np.ndarray, active: np.
 
 
 def result_from_history(param_names: Sequence[str], history: Sequence[IterationRecord], *,
-                        status: str = "stopped", fixed: Sequence[str] = ()) -> IdentificationResult:
+                        status: str = "stopped", fixed: Sequence[str] = (),
+                        message: str | None = None) -> IdentificationResult:
     """The result of a run that was interrupted (e.g. a dashboard run stopped mid-way).
+
+    ``message`` replaces the status's standard message (e.g. to say that the run was cut
+    short by something other than the user's Stop).
 
     The estimate is the last iterate, which has the lowest cost (costs never increase). It
     has no standard errors (:attr:`IdentificationResult.std_error_notes` says "not computed").
@@ -547,8 +551,8 @@ def result_from_history(param_names: Sequence[str], history: Sequence[IterationR
     p = len(param_names)
     return IdentificationResult(
         theta=np.array(last.theta), param_names=tuple(param_names), cost=last.cost,
-        history=tuple(history), status=status, message=STATUS_MESSAGES[status], success=False,
-        n_iter=len(history) - 1, nfev=last.nfev, fixed=tuple(fixed),
+        history=tuple(history), status=status, message=message or STATUS_MESSAGES[status],
+        success=False, n_iter=len(history) - 1, nfev=last.nfev, fixed=tuple(fixed),
         std_errors=np.full(p, np.nan), covariance=np.full((p, p), np.nan))
 
 

@@ -152,7 +152,8 @@ def test_bad_url_parameter_is_reported_not_raised():
 
 
 def test_an_interrupted_run_keeps_its_iterations(app):
-    """A run stopped by the Stop button or a page change leaves its records in session state."""
+    """A run cut short (here by a rerun: a page change or a setting) leaves its records in
+    session state; test_app_live checks the words for a Stop."""
     app.switch_page("views/identification.py").run()
     records = [IterationRecord(0, (0.1, 0.4, 0.0), 1e-4, 0.0, 0),
                IterationRecord(1, (0.15, 0.45, 0.05), 1e-5, 1.0, 0)]
@@ -163,7 +164,8 @@ def test_an_interrupted_run_keeps_its_iterations(app):
     assert not app.exception
     result = app.session_state["_ident_result"]["result"]
     assert result.status == "stopped" and result.n_iter == 1
-    assert any("stopped by the user — after 1 iteration" in w.value for w in app.info)
+    assert any("interrupted before it ended" in w.value and "— after 1 iteration" in w.value
+               for w in app.info)
 
 
 def test_overview_reproduces_the_paper_example(app):

@@ -50,6 +50,7 @@ if prepared is None:
 
 pause, run = live.controls(step_store=STORE)
 live.recover(STORE)
+live.restore(STORE)
 settings = state.settings()  # with the controls' changes
 
 try:  # one problem for the run and the result plots; a bad data filter L is reported here
@@ -59,7 +60,7 @@ except HansenError as exc:
     st.error(f"{exc}", icon=":material/error:")
 truth = prepared.data.settings.plant.true_theta(settings.ident.structure())
 if run and prob is not None:
-    live.run(STORE, prob, settings.ident, truth, pause, exp_key=prepared.key)
+    live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key)
 current = {"exp_key": experiment_key(settings.experiment, settings.factors)}
 steps = live.steps(STORE, prob, settings.ident, truth, exp_key=prepared.key)
 fitting = live.matching_result(STORE, settings, current)

@@ -22,6 +22,16 @@ from tools.browser import (ALERT_CONTENT, ALERT_SELECTOR, APP_IDLE_SELECTOR, CHR
                            run_identification, wait_for_app_idle)
 
 
+#: A deep link's page asks PAGE/_stcore/host-config and /health first; the two 404s are
+#: logged as console errors (streamlit#7074) and are not the app's.
+KNOWN_404 = "console error: Failed to load resource: the server responded with a status of 404"
+
+
+def page_errors(page) -> list[str]:
+    """The page's errors and console errors (:func:`new_session_page`) without the known 404s."""
+    return [e for e in page.errors if not e.startswith(KNOWN_404)]
+
+
 def _slider_to_end(page, label: str, key: str, bound: str) -> None:
     """Move the slider labelled ``label`` with the keyboard (Home/End) to its min/max."""
     thumb = page.get_by_role("slider", name=label)

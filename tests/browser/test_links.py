@@ -13,11 +13,7 @@ from urllib.parse import urlencode
 from playwright.sync_api import expect
 
 from helpers import (PLOTLY_SELECTOR, SIDEBAR_LINK_SELECTOR, assert_no_streamlit_exception, fill_number,
-                     go_to_page, query_params, wait_for_app_idle, wait_for_query, widget)
-
-#: Opening a page's URL directly makes Streamlit's frontend probe PAGE/_stcore/health and
-#: PAGE/_stcore/host-config first (404s logged as console errors, streamlit#7074).
-KNOWN_404 = "console error: Failed to load resource: the server responded with a status of 404"
+                     go_to_page, page_errors, query_params, wait_for_app_idle, wait_for_query, widget)
 
 
 def _open(page, base_url: str, path: str, query: dict[str, str], ready: str) -> None:
@@ -52,7 +48,7 @@ def _fill_text(page, key: str, text: str, want: dict[str, str]) -> None:
 
 def _clean(page) -> None:
     assert_no_streamlit_exception(page)
-    assert [e for e in page.errors if not e.startswith(KNOWN_404)] == [], page.errors
+    assert page_errors(page) == [], page.errors
 
 
 def test_overview_link_keeps_the_settings(page, streamlit_server):

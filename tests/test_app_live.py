@@ -1,0 +1,107 @@
+"""The live run of the Identification page under AppTest: its layout while live, what an
+interrupted run says, and a finished run that a reload (a new session on the same URL)
+shows again."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from streamlit.testing.v1 import AppTest
+
+from hansen_app import kept, live
+from hansen_core import IterationRecord
+
+APP = str(Path(__file__).resolve().parent.parent / "app.py")
+IDENT = "views/identification.py"
+STORE = "_ident_result"
+
+pytestmark = pytest.mark.usefixtures("clear_streamlit_caches")
+
+
+def _ident(query: dict[str, str] | None = None) -> AppTest:
+    at = AppTest.from_file(APP, default_timeout=60)
+    for k, v in (query or {}).items():
+        at.query_params[k] = v
+    at.run()
+    at.switch_page(IDENT).run()
+    assert not at.exception
+    return at
+
+
+def _labels(at: AppTest) -> list[str]:
+    return [e.label for e in at.expander]
+
+
+def test_the_options_fold_while_the_run_is_live_and_unfold_after():
+    at = _ident({"pause": "0"})
+    assert not any("folded" in label for label in _labels(at))
+    at.button(key="run").click().run()
+    assert not at.exception
+    assert any("folded while the run is live" in label for label in _labels(at))
+    # the options inside the folded expander still hold the session's values
+    assert at.number_input(key="w_theta0_a").value == pytest.approx(0.1)  # the paper's θ[0] (6.12)
+    assert at.session_state[STORE]["result"].success
+    at.run()  # the next rerun (any click) draws the options unfolded again
+    assert not any("folded" in label for label in _labels(at))
+
+
+def _interrupted(at: AppTest, *, stop: bool) -> str:
+    """Leave a half-done live run in the session, as an interrupted script does, and rerun."""
+    rec = IterationRecord(iteration=0, theta=(-0.5, 1.0, 0.2), cost=0.1, step=0.0, halvings=0, nfev=1)
+    at.session_state[STORE + "_live"] = {
+        "records": [rec], "names": ("a", "b", "w"), "fixed": (), "truth": {},
+        "ident_key": "{}", "exp_key": "x"}
+    if stop:
+        at.button(key="stop").click().run()
+    else:
+        at.run()
+    assert not at.exception
+    return at.session_state[STORE]["result"].message
+
+
+def test_stop_says_stopped_by_the_user():
+    assert _interrupted(_ident(), stop=True) == "stopped by the user"
+
+
+def test_a_run_cut_short_otherwise_does_not_say_the_user_stopped_it():
+    message = _interrupted(_ident(), stop=False)
+    assert message == live.INTERRUPTED
+    assert "user" not in message and "left" in message
+
+
+def test_a_reload_shows_the_finished_run_again():
+    at = _ident({"pause": "0"})
+    at.button(key="run").click().run()
+    token = at.query_params[kept.URL_PARAM]
+    theta = at.session_state[STORE]["result"].theta
+    assert token and kept.get(token) is not None
+
+    again = _ident(dict(at.query_params))  # a reload: a new session on the same URL
+    assert not again.exception
+    assert again.session_state[STORE]["result"].theta.tolist() == theta.tolist()
+    assert any("converged" in s.value for s in again.success)
+    assert not any("settings changed" in i.value for i in again.info)
+
+
+def test_another_session_on_the_same_settings_does_not_see_the_run():
+    at = _ident({"pause": "0"})
+    at.button(key="run").click().run()
+    other = _ident({"pause": "0"})  # same settings, no token: a classmate's page
+    assert STORE not in other.session_state
+    assert any("Press **Run**" in i.value for i in other.info)
+
+
+def test_a_token_the_server_no_longer_holds_is_said_and_dropped():
+    at = _ident({kept.URL_PARAM: "no-such-run"})
+    assert any("no longer kept" in i.value for i in at.info)
+    assert kept.URL_PARAM not in at.query_params
+
+
+def test_the_store_is_bounded_in_bytes(monkeypatch):
+    monkeypatch.setattr(kept, "MAX_BYTES", 10_000)
+    kept.clear()
+    tokens = [kept.put({"blob": b"x" * 3000}) for _ in range(10)]
+    assert kept.held_bytes() <= 10_000
+    assert kept.get(tokens[0]) is None and kept.get(tokens[-1]) is not None
+    assert kept.put({"blob": b"x" * 20_000}) is None  # larger than the store: not kept
