@@ -1,6 +1,7 @@
 """The cost surface on the Identification page: V_N (5.7) over two chosen parameters as
 log-scale contours, with the Gauss–Newton path of the run, the step-mode path, θ[0], θ̂, the
-truth, the end points of the other starts and the exact and paper Gauss–Newton directions.
+truth, the Gauss–Newton paths and end points of the other starts and the exact and paper
+Gauss–Newton directions.
 
 :func:`figure` is a pure function from a :class:`hansen_core.CostSurface` to a plotly
 figure; :func:`section` draws the controls and the figure, the grid computed by
@@ -33,6 +34,9 @@ RANGES = ("path", 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
 #: minimum is 0: its log would swallow the scale).
 DECADES = 10
 PATH_COLOR, STEP_COLOR, TRUTH_COLOR, START_COLOR = "#ffffff", "#ff7f0e", "#d62728", "#e377c2"
+#: The paths of the other starts: START_COLOR, muted, under the run's path.
+OTHER_PATH_COLOR = "rgba(227, 119, 194, 0.55)"
+OTHER_PATHS = "paths of the other starts (one per end point)"
 ARROW_COLOR = {"exact": "#17becf", "paper": "#bcbd22"}
 ARROW_LABEL = {"exact": "exact ψ", "paper": "paper's ψ (6.11)"}
 
@@ -83,14 +87,17 @@ def _marker(fig: go.Figure, theta, ix: int, iy: int, name: str, symbol: str, col
 
 
 def figure(s: CostSurface, *, path=None, steps=None, start=None, estimate=None, truth=None,
-           ends=(), end_starts=(), directions: Mapping[str, np.ndarray] | None = None,
+           ends=(), end_starts=(), paths: Sequence = (),
+           directions: Mapping[str, np.ndarray] | None = None,
            base_label: str = "θ̂", start_label: str = "θ[0]", height: int = 560) -> go.Figure:
     """Contours of log10 V_N (5.7) on the grid of ``s``; the overlays are full θ vectors
     projected on the grid's pair of parameters.
 
     ``path``, ``steps`` : (k, p) iterates of the run and of step mode; ``start``, ``estimate``,
     ``truth`` : (p,); ``ends`` : end points of the starts of a multi-start run, drawn with a
-    dotted line from ``end_starts`` (their first start); ``directions`` : the full
+    dotted line from ``end_starts`` (their first start; pass none where ``paths`` show the
+    way); ``paths`` : (k_m, p) iterates of other runs, thin lines under ``path`` with one
+    legend entry (:data:`OTHER_PATHS`) for all; ``directions`` : the full
     Gauss–Newton steps at ``start`` by gradient variant, drawn as arrows. Grid points
     without V_N are left blank and counted in the legend.
     """
@@ -109,6 +116,11 @@ def figure(s: CostSurface, *, path=None, steps=None, start=None, estimate=None, 
             fig.add_trace(go.Scatter(x=[None], y=[None], mode="markers", name=f"blank: {why} ({count} points)",
                                      marker=dict(symbol="square", size=12, color="rgba(0,0,0,0)",
                                                  line=dict(width=1, color="#888"))))
+    for k, other in enumerate(p for p in paths if len(p)):
+        x, y = _project(other, ix, iy)
+        fig.add_trace(go.Scatter(x=x, y=y, mode="lines", name=OTHER_PATHS, legendgroup=OTHER_PATHS,
+                                 showlegend=k == 0, line=dict(color=OTHER_PATH_COLOR, width=1),
+                                 hovertemplate="(%{x:.5g}, %{y:.5g})<extra>a start's path</extra>"))
     for pts, label, color in ((path, "Gauss–Newton path θ[i]", PATH_COLOR),
                               (steps, "step mode θ[i]", STEP_COLOR)):
         if pts is not None and len(pts):
@@ -118,7 +130,7 @@ def figure(s: CostSurface, *, path=None, steps=None, start=None, estimate=None, 
                                      marker=dict(size=8, color=color, line=dict(width=1, color="#222")),
                                      text=[f"θ[{i}]" for i in range(len(x))],
                                      hovertemplate="%{text}: (%{x:.5g}, %{y:.5g})<extra></extra>"))
-    if len(ends):
+    if len(ends) and len(end_starts):
         xs: list[float | None] = []
         ys: list[float | None] = []
         for a, b in zip(end_starts, ends):
@@ -128,6 +140,7 @@ def figure(s: CostSurface, *, path=None, steps=None, start=None, estimate=None, 
             ys += [y0, y1, None]
         fig.add_trace(go.Scatter(x=xs, y=ys, mode="lines", name="other starts: start → end (straight)",
                                  line=dict(color=START_COLOR, width=1.2, dash="dot"), hoverinfo="skip"))
+    if len(ends):
         _marker(fig, ends, ix, iy, f"end points of the starts ({len(ends)})", "triangle-up", START_COLOR, 11)
     if directions and start is not None:
         (x0,), (y0,) = _project(start, ix, iy)
@@ -189,9 +202,10 @@ def section(problem, problem_key: str, *, result: IdentificationResult | None = 
             fixed: Sequence[str] = ()) -> CostSurface | None:
     """The "Cost surface" section: pair, grid, range and the figure for ``problem``.
 
-    ``result`` is the run drawn (its path, θ̂ and, for several starts, their end points),
-    ``steps`` the iteration records of step mode; the grid is centred on θ̂ (the last step
-    without a run) or on the truth, as chosen.
+    ``result`` is the run drawn (its path, θ̂ and, for several starts, their end points and
+    the path of the lowest run to each, :attr:`hansen_core.multistart.Minimum.path`), ``steps``
+    the iteration records of step mode; the grid is centred on θ̂ (the last step without a
+    run) or on the truth, as chosen.
     """
     st.subheader("Cost surface")
     structure = problem.structure
@@ -203,6 +217,10 @@ def section(problem, problem_key: str, *, result: IdentificationResult | None = 
     estimate = result.theta if result is not None else walked[-1]
     start = path[0] if path is not None else walked[0]
     true = np.array([truth[n] for n in names]) if truth and all(n in truth for n in names) else None
+    minima = result.minima if result is not None else ()
+    own = tuple(result.theta.tolist()) if result is not None else None
+    others = [np.array(m.path) for m in minima if m.path and m.theta != own]  # the run's own is `path`
+    end_starts = [] if any(m.path for m in minima) else [m.first_start for m in minima]
     c0, c1, c2, c3, c4 = st.columns([1, 1, 1.3, 1.3, 1.3], gap="small")
     default = default_pair(names)
     with c0:
@@ -237,8 +255,7 @@ def section(problem, problem_key: str, *, result: IdentificationResult | None = 
         cover = [start, estimate] + ([] if path is None else list(path)) + ([] if walked is None else list(walked))
         cover += [] if true is None else [true]
         cover += [start + d for d in (directions or {}).values()]
-        if result is not None:
-            cover += [m.theta for m in result.minima] + [m.first_start for m in result.minima]
+        cover += [m.theta for m in minima] + list(end_starts) + [t for p in others for t in p]
         box = path_box(cover, structure.lower_bounds())
         bounds = (box[ix], box[iy])
     else:
@@ -247,13 +264,15 @@ def section(problem, problem_key: str, *, result: IdentificationResult | None = 
     size = grid_size(wanted, problem.data.n)
     surface = _surface(problem, problem_key, tuple(map(float, base)), pair, size, bounds)
     fig = figure(surface, path=path, steps=walked, start=start, estimate=estimate, truth=true,
-                 ends=[m.theta for m in result.minima] if result is not None and result.minima else (),
-                 end_starts=[m.first_start for m in result.minima] if result is not None else (),
+                 ends=[m.theta for m in minima], end_starts=end_starts, paths=others,
                  directions=directions, base_label="θ̂" if result is not None else "last step",
-                 start_label="start of the lowest run" if result is not None and result.minima else "θ[0]")
+                 start_label="start of the lowest run" if minima else "θ[0]")
     display.chart(fig, key="fig_surface")
     notes = [(f"V_N on a {size} × {size} grid, the other parameters at {bases[on]}; θ[i] are projected "
               "on this plane, so where the others move a path need not cross the contours at right angles.")]
+    if others:
+        notes.append(f"Thin lines: the Gauss–Newton path of the lowest start to each of the other "
+                     f"{len(others)} end point(s).")
     if size < wanted:
         notes.append(f"The grid is {size} × {size}, not {wanted} × {wanted}: N = {problem.data.n:,} "
                      "samples per point.")

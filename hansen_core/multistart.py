@@ -5,7 +5,8 @@ The starts are θ0 and a scrambled Sobol design (:mod:`scipy.stats.qmc`) in a bo
 it, restricted to the model set (C must stabilise each start's linear part). Each start
 runs :func:`~hansen_core.optimizer.gauss_newton` to its end; the result is the run with the
 lowest V_N among the converged ones (among all, when none converged), and it lists every
-distinct minimum found with how many starts reached it.
+distinct minimum found with how many starts reached it and the Gauss–Newton path of the
+run that represents it.
 """
 
 from __future__ import annotations
@@ -24,26 +25,51 @@ from .errors import HansenError
 from .optimizer import IdentificationResult, gauss_newton
 from .problems import Problem
 
-__all__ = ["Minimum", "multi_start", "start_points", "MAX_STARTS"]
+__all__ = ["Minimum", "multi_start", "start_points", "MAX_STARTS", "PATH_POINTS"]
 
 MAX_STARTS = 1024
 #: Two minima are the same when their θ agree to this, relative to max(|θ_j|, 0.1)…
 SAME_THETA = 1e-4
+#: The most iterates a :attr:`Minimum.path` keeps: at most MAX_STARTS × 200 θ in all (about
+#: 30 MB of tuples for 3 parameters if every one of 1024 starts ends apart, far less as a rule).
+PATH_POINTS = 200
 
 
 @dataclass(frozen=True)
 class Minimum:
-    """A distinct end point of the starts: θ, V_N, status, and how many starts reached it."""
+    """A distinct end point of the starts.
+
+    Attributes
+    ----------
+    theta : the end point θ̂ of the lowest run that reached it.  cost : its V_N (5.7).
+    status : "converged" when any of its runs converged, else the lowest run's status.
+    count : how many starts reached it.  first_start : the first of those starts.
+    path : the Gauss–Newton iterates θ[i] of the lowest run (it need not start at
+        ``first_start``), from its start to ``theta``; a run of more than
+        :data:`PATH_POINTS` iterates is thinned evenly to that many, its first and last kept.
+    """
 
     theta: tuple[float, ...]
     cost: float
     status: str
     count: int
     first_start: tuple[float, ...]
+    path: tuple[tuple[float, ...], ...] = ()
 
     def to_json_dict(self, names) -> dict[str, Any]:
+        """The CLI's JSON object; ``path`` is a list of ``{name: value}``, like ``theta``."""
         return {"theta": dict(zip(names, self.theta)), "cost": self.cost, "status": self.status,
-                "count": self.count, "first_start": dict(zip(names, self.first_start))}
+                "count": self.count, "first_start": dict(zip(names, self.first_start)),
+                "path": [dict(zip(names, t)) for t in self.path]}
+
+
+def _path(result: IdentificationResult) -> tuple[tuple[float, ...], ...]:
+    """θ[i] of ``result.history``, thinned to :data:`PATH_POINTS` (first and last kept)."""
+    thetas = [tuple(map(float, r.theta)) for r in result.history]
+    if len(thetas) > PATH_POINTS:
+        keep = np.unique(np.linspace(0, len(thetas) - 1, PATH_POINTS).round().astype(int))
+        thetas = [thetas[k] for k in keep]
+    return tuple(thetas)
 
 
 def start_points(problem: Problem, theta0: Any, starts: int, *, seed: int = 0,
@@ -95,7 +121,7 @@ def _distinct(results: list[IdentificationResult], points: np.ndarray) -> tuple[
         r = results[best]
         status = "converged" if any(results[k].success for k in g) else r.status
         minima.append(Minimum(tuple(r.theta.tolist()), r.cost, status, len(g),
-                              tuple(points[g[0]].tolist())))
+                              tuple(points[g[0]].tolist()), _path(r)))
     return tuple(sorted(minima, key=lambda m: m.cost))
 
 
@@ -121,7 +147,8 @@ def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jo
     -------
     IdentificationResult
         The best run, with :attr:`~IdentificationResult.minima` listing the distinct end
-        points (lowest V_N first) and a message that says how many starts found what.
+        points (:class:`Minimum`, lowest V_N first, each with the path of its lowest run)
+        and a message that says how many starts found what.
     """
     if options.get("callback") is not None:
         raise HansenError("`callback` is not supported with several starts")

@@ -1,10 +1,12 @@
 """The Identification page's cost surface and step mode (hansen_app/surface_view.py,
-hansen_app/live.py): the surface is drawn after a run with its path, and "Next iteration"
-takes one Gauss–Newton step per click up to the truth of the paper's example."""
+hansen_app/live.py): the surface is drawn after a run with its path (and, for several starts,
+the paths of the other starts), and "Next iteration" takes one Gauss–Newton step per click up
+to the truth of the paper's example."""
 
 from __future__ import annotations
 
 import base64
+import dataclasses
 import json
 from pathlib import Path
 
@@ -12,7 +14,8 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from hansen_core import hat
+from hansen_core import coprime_factors, cost_surface, hat, make_problem, multi_start
+from hansen_app import surface_view
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
 STEPS = "_ident_result_steps"
@@ -134,3 +137,62 @@ def test_several_starts_draw_their_end_points():
     result = at.session_state["_ident_result"]["result"]
     ends = _trace(_surface(at), "end points of the starts")
     assert len(_array(ends["x"])) == len(result.minima) >= 1
+
+
+POOR = {"theta0_a": "-0.5", "theta0_b": "1.0", "theta0_w": "0.3"}  # 8 starts: 6 end points
+
+
+def _other_paths(fig) -> list:
+    return [t for t in fig["data"] if t.get("name") == surface_view.OTHER_PATHS]
+
+
+def test_the_figure_draws_the_other_paths_thin_under_the_run_with_one_legend_entry(paper_data):
+    problem = make_problem(paper_data, "hansen-exact", factors=coprime_factors())
+    result = multi_start(problem, (-0.5, 1.0, 0.3), 8)
+    paths = [m.path for m in result.minima]
+    grid = cost_surface(problem, result.theta, ("b", "w"), size=5)
+    fig = surface_view.figure(grid, path=[r.theta for r in result.history],
+                              ends=[m.theta for m in result.minima], paths=paths).to_plotly_json()
+    drawn = _other_paths(fig)
+    assert len(drawn) == len(paths) > 2
+    for trace, path in zip(drawn, paths):  # (b̂, ŵ): θ_1 and θ_2 of every iterate
+        np.testing.assert_array_equal(_array(trace["x"]), [t[1] for t in path])
+        np.testing.assert_array_equal(_array(trace["y"]), [t[2] for t in path])
+        assert trace["mode"] == "lines" and trace["line"]["width"] < 2
+        assert trace["legendgroup"] == surface_view.OTHER_PATHS
+    assert [t.get("showlegend", True) for t in drawn] == [True] + [False] * (len(drawn) - 1)
+    names = [t.get("name") for t in fig["data"]]
+    under = [k for k, n in enumerate(names) if n == surface_view.OTHER_PATHS]
+    assert max(under) < names.index("Gauss–Newton path θ[i]")  # drawn first: under the run's path
+    assert not any("straight" in (n or "") for n in names)  # no end_starts given: no stand-in lines
+
+
+def test_several_starts_draw_the_path_of_each_other_end_point_inside_the_range():
+    at = _page({**POOR, "starts": "8"})
+    at.button(key="run").click().run()
+    assert not at.exception
+    result = at.session_state["_ident_result"]["result"]
+    others = [m for m in result.minima if m.theta != tuple(result.theta.tolist())]
+    assert len(others) == len(result.minima) - 1 >= 2
+    fig = _surface(at)
+    drawn = _other_paths(fig)
+    assert len(drawn) == len(others)
+    contour = fig["data"][0]
+    x, y = _array(contour["x"]), _array(contour["y"])
+    for trace, m in zip(drawn, others):
+        np.testing.assert_allclose(_array(trace["x"]), [t[1] for t in m.path])
+        np.testing.assert_allclose(_array(trace["y"]), [t[2] for t in m.path])
+        assert x[0] <= _array(trace["x"]).min() and _array(trace["x"]).max() <= x[-1]  # "fit the path"
+        assert y[0] <= _array(trace["y"]).min() and _array(trace["y"]).max() <= y[-1]
+    assert not any("straight" in t.get("name", "") for t in fig["data"])
+    assert any("Thin lines" in c.value for c in at.caption)
+    # a path that strays far from everything else still fits: its start moved to (b̂, ŵ) = (3, 0.9)
+    saved = at.session_state["_ident_result"]
+    m = others[-1]
+    strayed = dataclasses.replace(m, path=((m.theta[0], 3.0, 0.9),) + m.path)
+    minima = tuple(strayed if k is m else k for k in result.minima)
+    saved["result"] = dataclasses.replace(result, minima=minima)
+    at.session_state["_ident_result"] = saved
+    at.run()
+    contour = _surface(at)["data"][0]
+    assert _array(contour["x"])[-1] >= 3.0 and _array(contour["y"])[-1] >= 0.9
