@@ -109,9 +109,35 @@ def _bounds(group_name: str, name: str, min_value, max_value) -> tuple[Any, Any]
             meta["hi"] if max_value is None else max_value)
 
 
+#: Session key of the out-of-range entries refused by :func:`number`'s callback, by widget key.
+REFUSED = "_refused_entries"
+
+
+def _commit_number(group_name: str, name: str, label: str, lo, hi) -> None:
+    """``on_change`` of a bound number field: commit a value within [lo, hi]; refuse one
+    outside, keeping the field's last value and a message for :func:`number` to show."""
+    wk = widget_key(group_name, name)
+    value = st.session_state[wk]
+    low = lo is not None and value is not None and value < lo
+    high = hi is not None and value is not None and value > hi
+    if value is None or low or high:
+        what = ("a number" if value is None else f"{'>=' if low else '<='} {lo if low else hi:g}")
+        kept = group(group_name).value(name)
+        st.session_state.setdefault(REFUSED, {})[wk] = (
+            f"{label} must be {what} (got {'nothing' if value is None else f'{value:g}'}); kept {kept:g}")
+        return
+    commit(group_name, name)
+
+
 def number(container, label: str, group_name: str, name: str, *, min_value=None, max_value=None,
            **kwargs) -> Any:
-    """``number_input`` bound to a field; bounds (default: the field's) enforced in the widget."""
+    """``number_input`` bound to a field; its bounds (default: the field's) are checked here.
+
+    The bounds are not given to the widget: Streamlit's own field refuses a value outside
+    them silently, still saying "Press Enter to apply" after Enter. Here such a value is
+    not applied, the field shows the last value again, and an error under it names the
+    field and its bounds.
+    """
     lo, hi = _bounds(group_name, name, min_value, max_value)
 
     def clamp(v):
@@ -120,11 +146,12 @@ def number(container, label: str, group_name: str, name: str, *, min_value=None,
         if hi is not None and v > hi:
             v = hi
         return v
-    kind = type(group(group_name)).meta(name)["kind"]
-    container.number_input(label, key=bind(group_name, name, clamp),
-                           min_value=None if lo is None else kind(lo),
-                           max_value=None if hi is None else kind(hi),
-                           on_change=commit, args=(group_name, name), **kwargs)
+    wk = bind(group_name, name, clamp)
+    container.number_input(label, key=wk, on_change=_commit_number,
+                           args=(group_name, name, label, lo, hi), **kwargs)
+    refused = st.session_state.get(REFUSED, {}).pop(wk, None)
+    if refused:
+        container.error(refused, icon=":material/error:")
     return group(group_name).value(name)
 
 

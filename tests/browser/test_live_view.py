@@ -83,3 +83,22 @@ def test_leaving_mid_run_is_not_stopped_by_the_user(browser, streamlit_server):
         assert "stopped by the user" not in warning.first.inner_text()
     finally:
         page.context.close()
+
+
+def test_an_out_of_range_entry_is_refused_with_its_bounds_not_press_enter(browser, streamlit_server):
+    """Streamlit's own bounded field kept "Press Enter to apply" after Enter and applied nothing."""
+    page = new_session_page(browser)
+    try:
+        page.goto(f"{streamlit_server}/identification")
+        wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
+        field = page.locator(".st-key-w_theta0_a input")
+        field.fill("9")
+        field.press("Enter")
+        error = page.locator('[data-testid="stAlertContentError"]', has_text="must be")
+        error.wait_for(state="visible", timeout=30_000)
+        assert "≤ 5" in error.inner_text() or "<= 5" in error.inner_text()
+        wait_for_app_idle(page, 30_000)
+        assert float(field.input_value()) == 0.1
+        assert page.get_by_text("Press Enter to apply").count() == 0
+    finally:
+        page.context.close()
