@@ -37,6 +37,7 @@ PAGES = {
     "compare": ("compare?cmp_runs=2", "Compare", f"{PLOTLY_SELECTOR} >> nth=1"),
     # projector mode (item 5): larger fonts, the inputs folded, and still nothing cut
     "experiment_projector": ("experiment?projector=1", None, PLOTLY_SELECTOR),
+    "identification_projector": ("identification?projector=1", None, "text=pause per iteration (s)"),
     "compare_projector": ("compare?cmp_runs=2&projector=1", "Compare", f"{PLOTLY_SELECTOR} >> nth=1"),
 }
 MIN_DIAGRAM_TEXT_PX = 12.0
