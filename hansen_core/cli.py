@@ -22,7 +22,7 @@ from .experiment import ExperimentSettings, simulate
 from .factors import CoprimeFactors, coprime_factors
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
-from .model import NONLINEARITIES, PAPER_THETA0, ModelStructure, Plant
+from .model import NONLINEARITIES, ModelStructure, Plant
 from .multistart import multi_start
 from .optimizer import IdentificationResult, gauss_newton
 from .problems import METHODS, make_problem
@@ -234,8 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--runs", type=_count("--runs"), default=20, help="realizations K per level; default 20")
     g.add_argument("--methods", nargs="+", choices=METHODS, default=["hansen-exact"], metavar="METHOD",
                    help="any of hansen-exact, hansen-paper, direct; default hansen-exact")
-    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=list(PAPER_THETA0),
-                   metavar=("A", "B", "W"), help="initial θ[0] of every run (6.12); default 0.1 0.4 0")
+    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=None,
+                   metavar=("A", "B", "W"), help="initial θ[0] of every run; default the model's, "
+                                                 "0.1 0.4 0 (6.12)")
     g.add_argument("--iterations", type=_count("--iterations"), default=50, help="most Gauss–Newton steps")
     g.add_argument("--jobs", type=_count("--jobs"), default=0,
                    help="worker processes; 0 = all cores (default), 1 = serial in this process")
@@ -258,7 +259,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
     base = _settings(args_one)
     levels = sigma2_for_snr(base, args.snr_db) if args.snr_db else tuple(args.sigma2)
     settings = StudySettings(base=base, sigma2=levels, runs=args.runs, methods=tuple(args.methods),
-                             nominal=_nominal(args), theta0=tuple(args.theta0), seed=args.seed,
+                             nominal=_nominal(args), seed=args.seed,
+                             theta0=None if args.theta0 is None else tuple(args.theta0),
                              iterations=args.iterations)
     jobs = args.jobs
     if jobs < 0:

@@ -114,7 +114,7 @@ def output_sample(t, out, yt, zt, y, z, beta):  # pragma: no cover - compiled; p
 
 
 @njit(cache=True, nogil=True, inline="always")
-def sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp):  # pragma: no cover
+def sensitivity_sample(t, lin, loop, nl, mt, ds, sig, sens):  # pragma: no cover - compiled
     """Sample t of the sensitivity equations (5.5)-(5.6), for every parameter j of θ:
 
     * ``∂y_t = −Σ a_k ∂y_{t−k} + Σ b_k ∂p_{t−k} − y_{t−k}[j = a_k] + p_{t−k}[j = b_k]``
@@ -122,10 +122,19 @@ def sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp):  # 
     * ``∂p_t`` and the edge's ``∂s_t`` (in ``ds``) from
       :func:`hansen_core.nonlinear.derivative` (exact, or the paper's (6.11)).
 
+    ``lin``, ``loop``, ``nl``, ``sig`` and ``sens`` are the groups :func:`lure_loop` takes
+    (:class:`Linear`, :class:`Loop`, :class:`Nonlinearity`, :class:`Signals`,
+    :class:`Sensitivities`; of ``sig`` the past ``y`` and ``p`` are read, of ``sens`` the
+    rows of ``dz``, ``dp``, ``dy`` up to t are read and sample t written); ``mt`` is φ's
+    mode at t and ``ds`` the edge's running derivative ((n_theta,), updated in place).
+
     One call per sample, the parameters looped inside: arrays handed to an inlined function
     are reference-counted per call, which once per parameter cost a factor of four.
     """
     (a, b), (c, d) = lin, loop
+    kind, paper = nl[0], nl[4]
+    _, p, y, _, _ = sig
+    dz, dp, dy, _ = sens
     na, jn = len(a), len(a) + len(b)  # jn: index of the nonlinearity parameter in θ
     for j in range(dy.shape[0]):
         acc = 0.0
@@ -226,7 +235,7 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
             bt, sl0 = output_sample(t, out, yt, zt, y, z, beta)  # (5.3)
             beta[t] = bt
         if nth:
-            sensitivity_sample(t, lin, loop, kind, paper, mt, ds, y, p, dy, dz, dp)  # (5.5)-(5.6)
+            sensitivity_sample(t, lin, loop, nl, mt, ds, sig, sens)  # (5.5)-(5.6)
             if active:
                 output_sensitivity(t, out, sl0, z, dy, dz, dbeta)  # ψ (5.5)
     return OK, s

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 import pandas as pd
@@ -32,7 +32,7 @@ from .errors import HansenError
 from .problems import Problem, Residual
 
 __all__ = ["IterationRecord", "IdentificationResult", "gauss_newton", "result_from_history",
-           "STATUS_MESSAGES"]
+           "STATUS_MESSAGES", "criterion", "gauss_newton_direction"]
 
 STATUS_MESSAGES = {
     "converged": "converged",
@@ -197,7 +197,8 @@ class IdentificationResult:
         }
 
 
-def _cost(eps: np.ndarray) -> float:
+def criterion(eps: np.ndarray) -> float:
+    """``V_N = (1/2N) Σ ε_t²`` (5.7) of a prediction error ε ((N,) floats, N >= 1)."""
     return 0.5 * float(np.dot(eps, eps)) / eps.size
 
 
@@ -207,7 +208,7 @@ def _gram(jac: np.ndarray) -> np.ndarray:
     return np.einsum("ji,jk->ik", jac, jac) if jac.shape[1] <= 4 else jac.T @ jac
 
 
-def _gn_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, float, bool]:
+def gauss_newton_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, float, bool]:
     """The Gauss–Newton step ``H⁻¹ (−V_N')`` (5.9)-(5.10), the decrease of V_N it predicts,
     ``½ dᵀ H d``, and whether H was singular (then the minimum-norm step is taken).
 
@@ -287,7 +288,7 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
     res = _initial_residual(problem, theta, free)
     nfev = 1
     lower = st.lower_bounds()
-    cost = _cost(res.eps)
+    cost = criterion(res.eps)
     history = [IterationRecord(0, tuple(theta.tolist()), cost, 0.0, 0, nfev=nfev)]
     status, termination = "max_iterations", ""
     any_singular = False
@@ -366,14 +367,38 @@ def gauss_newton(problem: Problem, theta0: Any, *, iterations: int = 50, step: f
         history.append(record)
         if callback is not None and bool(callback(record)):
             status = "stopped"
-    return _result(problem, theta, cost, history, status, termination, res, free, fixed, nfev,
-                   any_singular, remaining)
+    return _result(problem, _ResultRun(theta, cost, res, history, nfev, any_singular),
+                   _ResultEnding(status, termination, remaining), free, fixed)
 
 
-def _result(problem: Problem, theta: np.ndarray, cost: float, history: list[IterationRecord],
-            status: str, termination: str, res: Residual, free: np.ndarray, fixed: tuple[str, ...],
-            nfev: int, any_singular: bool, remaining: float = math.inf) -> IdentificationResult:
+class _ResultRun(NamedTuple):
+    """What a finished run hands to :func:`_result`: θ̂, V_N(θ̂) (5.7), the residual with ψ
+    at θ̂, the iterates, the predictor runs (``nfev``), and whether H was singular at any
+    iteration (``any_singular``)."""
+
+    theta: np.ndarray
+    cost: float
+    res: Residual
+    history: list[IterationRecord]
+    nfev: int
+    any_singular: bool
+
+
+class _ResultEnding(NamedTuple):
+    """How a run ended: its status (:data:`STATUS_MESSAGES`), for a converged run the test
+    that ended it (:data:`TERMINATION_MESSAGES`, else ""), and for a stall the remaining
+    Gauss–Newton step in standard errors (inf when not measured)."""
+
+    status: str
+    termination: str = ""
+    remaining: float = math.inf
+
+
+def _result(problem: Problem, run: _ResultRun, ending: _ResultEnding, free: np.ndarray,
+            fixed: tuple[str, ...]) -> IdentificationResult:
     """The result at θ̂: identifiability, covariance, warnings and the message."""
+    theta, cost, res, history, nfev, any_singular = run
+    status, termination, remaining = ending
     st = problem.structure
     names = st.param_names
     free_names = tuple(n for n, f in zip(names, free) if f)
@@ -434,7 +459,7 @@ def _initial_residual(problem: Problem, theta: np.ndarray, free: np.ndarray) -> 
     n = res.eps.size
     if n < free.sum() + 1:
         raise HansenError(f"the data need more samples than free parameters ({free.sum()}), got {n}")
-    if not np.isfinite(_cost(res.eps)):
+    if not np.isfinite(criterion(res.eps)):
         raise HansenError("V_N is not finite at `theta0`: the signals are too large; rescale the data")
     return res
 
@@ -449,7 +474,7 @@ def _direction(res: Residual, theta: np.ndarray, free: np.ndarray, lower: np.nda
     Gauss–Newton); clipping alone stalls when the minimum is on the bound.
     """
     all_free = bool(free.all())
-    d, predicted, singular = _gn_direction(res.jac if all_free else res.jac[:, free], res.eps)
+    d, predicted, singular = gauss_newton_direction(res.jac if all_free else res.jac[:, free], res.eps)
     on_bound = free & np.isfinite(lower) & (theta <= lower)
     if not on_bound.any():
         return d, free, predicted, singular
@@ -460,7 +485,7 @@ def _direction(res: Residual, theta: np.ndarray, free: np.ndarray, lower: np.nda
     active[np.flatnonzero(free)[blocked]] = False
     if not active.any():
         return None, active, 0.0, singular
-    d, predicted, singular = _gn_direction(res.jac[:, active], res.eps)
+    d, predicted, singular = gauss_newton_direction(res.jac[:, active], res.eps)
     return d, active, predicted, singular
 
 
@@ -497,13 +522,13 @@ def _probe(problem: Problem, theta: np.ndarray, cost: float, free: np.ndarray, l
                 trial = problem.residual(cand, jacobian=False)
                 tries += 1
                 if trial.diverged_at is None:
-                    c = _cost(trial.eps)
+                    c = criterion(trial.eps)
                     if c < (cost if best is None else best[1]):
                         best = (cand, c)
     if best is None:
         return None, tries
     res = problem.residual(best[0], jacobian=True)
-    return (best[0], res, _cost(res.eps)), tries + 1
+    return (best[0], res, criterion(res.eps)), tries + 1
 
 
 def _line_search(problem: Problem, theta: np.ndarray, d: np.ndarray, active: np.ndarray,
@@ -526,7 +551,7 @@ def _line_search(problem: Problem, theta: np.ndarray, d: np.ndarray, active: np.
             trial = problem.residual(cand, jacobian=True)
             tries += 1
             if trial.diverged_at is None:
-                c = _cost(trial.eps)
+                c = criterion(trial.eps)
                 evaluated |= math.isfinite(c)
                 if c <= cost:
                     return (cand, trial, c, gamma, h), tries, True

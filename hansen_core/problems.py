@@ -104,6 +104,15 @@ class HansenProblem:
         self._chi0 = chi(zero)
         self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
 
+    def with_gradient(self, gradient: str) -> "HansenProblem":
+        """The same problem (data, factors, model, filter L) with the gradient ``gradient``
+        ("exact" or the paper's "paper" (6.11)); itself when it has that gradient already."""
+        gradient = _validate.choice("gradient", gradient, GRADIENTS)
+        if gradient == self.gradient:
+            return self
+        return make_problem(self.data, "hansen", factors=self.factors, structure=self.structure,
+                            gradient=gradient, data_filter=self.data_filter)
+
     def _filtered(self, x: np.ndarray) -> np.ndarray:
         return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
 
@@ -143,6 +152,15 @@ class DirectProblem:
         self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
         self.data_filter = _check_filter(data_filter)
         self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
+
+    def with_gradient(self, gradient: str) -> "DirectProblem":
+        """The same problem (data, model, filter L) with the gradient ``gradient`` ("exact" or
+        the paper's "paper" (6.11)); itself when it has that gradient already."""
+        gradient = _validate.choice("gradient", gradient, GRADIENTS)
+        if gradient == self.gradient:
+            return self
+        return make_problem(self.data, "direct", structure=self.structure, gradient=gradient,
+                            data_filter=self.data_filter)
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
         out = self._loop(theta, jacobian)

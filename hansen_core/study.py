@@ -31,7 +31,7 @@ from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import PAPER_NOMINAL, CoprimeFactors, coprime_factors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf
-from .model import PAPER_THETA0, ModelStructure, Plant
+from .model import ModelStructure, Plant
 from .optimizer import gauss_newton
 from .problems import METHODS, make_problem
 
@@ -57,8 +57,9 @@ class StudySettings:
         P0 for the coprime factors (with the experiment's controller).
     structure : ModelStructure
         The model P(θ); default the paper's (6.10).
-    theta0 : sequence of float
-        Initial θ of every run (paper (6.12)).
+    theta0 : sequence of float, optional
+        Initial θ of every run; None (the default): ``structure.default_theta0()``, the
+        paper's (6.12) for its model. Stored resolved, as a tuple.
     seed : int
         Entropy of the root SeedSequence.
     iterations, step, tol, ftol, gtol, fixed : Gauss–Newton options
@@ -76,7 +77,7 @@ class StudySettings:
     methods: tuple[str, ...] = ("hansen-exact",)
     nominal: TransferFunction = PAPER_NOMINAL
     structure: ModelStructure = field(default_factory=ModelStructure)
-    theta0: tuple[float, ...] = PAPER_THETA0
+    theta0: tuple[float, ...] | None = None
     seed: int = 0
     iterations: int = 50
     tol: float = 1e-9
@@ -101,7 +102,8 @@ class StudySettings:
             _validate.choice("methods", m, METHODS)
         object.__setattr__(self, "methods", tuple(dict.fromkeys(methods)))
         object.__setattr__(self, "nominal", as_tf(self.nominal, "P0").renamed("P0"))
-        object.__setattr__(self, "theta0", tuple(self.structure.theta(self.theta0, "theta0")))
+        theta0 = self.structure.default_theta0() if self.theta0 is None else self.theta0
+        object.__setattr__(self, "theta0", tuple(self.structure.theta(theta0, "theta0")))
         object.__setattr__(self, "seed", _validate.integer("seed", self.seed, lo=0))
         object.__setattr__(self, "step", _validate.real("step", self.step, lo=0.0, hi=1.0, lo_open=True))
         object.__setattr__(self, "ftol", _validate.real("ftol", self.ftol, lo=0.0))

@@ -23,8 +23,8 @@ import pandas as pd
 
 from . import _validate
 from .errors import HansenError
-from .optimizer import _cost
-from .problems import DirectProblem, HansenProblem, Problem
+from .optimizer import criterion, gauss_newton_direction
+from .problems import Problem
 
 __all__ = ["CostSurface", "cost_surface", "step_directions", "MIN_GRID", "MAX_GRID"]
 
@@ -203,25 +203,12 @@ def cost_surface(problem: Problem, theta: Any, pair: Sequence[str], *, size: Any
             if problem.infeasibility(point) is not None:
                 continue
             res = problem.residual(point, jacobian=False)
-            c = _cost(res.eps) if res.diverged_at is None else math.inf
+            c = criterion(res.eps) if res.diverged_at is None else math.inf
             if math.isfinite(c):
                 cost[i, j] = c
             else:
                 diverged[i, j] = True
     return CostSurface(pair, x, y, cost, np.isfinite(cost), diverged, base, names)
-
-
-def _with_gradient(problem: Problem, gradient: str) -> Problem:
-    """The same problem (data, factors, model, filter L) with the other gradient variant."""
-    if getattr(problem, "gradient", None) == gradient:
-        return problem
-    if isinstance(problem, HansenProblem):
-        return HansenProblem(problem.data, problem.factors, problem.structure, gradient,
-                             problem.data_filter)
-    if isinstance(problem, DirectProblem):
-        return DirectProblem(problem.data, problem.structure, gradient, problem.data_filter)
-    raise HansenError(f"`problem` must be a HansenProblem or a DirectProblem to change its "
-                      f"gradient, got {type(problem).__name__}")
 
 
 def step_directions(problem: Problem, theta: Any, fixed: Sequence[str] = ()) -> dict[str, np.ndarray]:
@@ -230,8 +217,12 @@ def step_directions(problem: Problem, theta: Any, fixed: Sequence[str] = ()) -> 
 
     Returns ``{"exact": d, "paper": d}``, each a (p,) array with 0 for the ``fixed``
     parameters. ``d`` is the least-squares solution of ``ψ d ≈ ε`` (the minimum-norm one when
-    H is singular), so ``θ + d`` is where the Gauss–Newton model puts the minimum. The two
-    differ only for a backlash model at a θ where the model's backlash sticks (ŵ > 0).
+    H is singular), the very step of :func:`~hansen_core.optimizer.gauss_newton_direction`,
+    so ``θ + d`` is where the Gauss–Newton model puts the minimum. The two differ only for a
+    backlash model at a θ where the model's backlash sticks (ŵ > 0).
+
+    ``problem`` is a HansenProblem or a DirectProblem, or anything else with their
+    ``with_gradient(gradient)``, which gives the same problem with the other gradient.
     """
     st = problem.structure
     theta = st.theta(theta, "theta")
@@ -243,13 +234,16 @@ def step_directions(problem: Problem, theta: Any, fixed: Sequence[str] = ()) -> 
     reason = problem.infeasibility(theta)
     if reason:
         raise HansenError(f"`theta` is outside the model set: {reason}")
+    if not callable(getattr(problem, "with_gradient", None)):
+        raise HansenError(f"`problem` must be a HansenProblem or a DirectProblem (with "
+                          f"`with_gradient`) to change its gradient, got {type(problem).__name__}")
     free = np.array([n not in fixed for n in st.param_names])
     out = {}
     for gradient in ("exact", "paper"):
-        res = _with_gradient(problem, gradient).residual(theta, jacobian=True)
+        res = problem.with_gradient(gradient).residual(theta, jacobian=True)
         if res.diverged_at is not None:
             raise HansenError(f"`theta`: the model loop diverges at sample {res.diverged_at}")
         d = np.zeros(theta.size)
-        d[free] = np.linalg.lstsq(res.jac[:, free], res.eps, rcond=None)[0]
+        d[free] = gauss_newton_direction(res.jac[:, free], res.eps)[0]
         out[gradient] = d
     return out

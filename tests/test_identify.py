@@ -230,17 +230,46 @@ def test_residuals_do_not_alias_each_other(paper_data, paper_factors, method):
     np.testing.assert_array_equal(first.jac, kept[1])
 
 
+def test_criterion_is_half_the_mean_square():
+    # V_N = (1/2N) Σ ε² (5.7): for ε = (3, 4), (9 + 16)/(2·2) = 6.25.
+    from hansen_core.optimizer import criterion
+    assert criterion(np.array([3.0, 4.0])) == 6.25
+
+
+@pytest.mark.parametrize("method", ["hansen", "direct"])
+def test_with_gradient_is_the_same_problem_with_the_other_gradient(paper_data, method):
+    # The same data, factors, model and filter L; the result equals the problem that
+    # make_problem builds with that gradient, and asking for its own gradient is itself.
+    from hansen_core.model import ModelStructure
+    from hansen_core.problems import make_problem
+    options = dict(factors=coprime_factors(), structure=ModelStructure(), data_filter=TF((1.0,), (1.0, -0.5)))
+    exact = make_problem(paper_data, method, gradient="exact", **options)
+    assert exact.with_gradient("exact") is exact
+    paper = exact.with_gradient("paper")
+    assert type(paper) is type(exact) and paper.gradient == "paper"
+    assert paper.data is exact.data and paper.structure == exact.structure
+    assert paper.data_filter.same_response(exact.data_filter)
+    reference = make_problem(paper_data, method, gradient="paper", **options)
+    theta = np.array([0.1, 0.4, 0.05])  # ŵ > 0: the backlash sticks, the gradients differ
+    got, want = paper.residual(theta), reference.residual(theta)
+    np.testing.assert_array_equal(got.eps, want.eps)
+    np.testing.assert_array_equal(got.jac, want.jac)
+    assert not np.array_equal(got.jac, exact.residual(theta).jac)
+    with pytest.raises(ValueError, match=r"`gradient` must be one of exact, paper; got 'fast'"):
+        exact.with_gradient("fast")
+
+
 @pytest.mark.parametrize("rank", [3, 2], ids=["full-rank", "rank-deficient"])
 def test_gauss_newton_step_is_the_minimum_norm_least_squares_solution(rng, rank):
     # The step of (5.9)-(5.10) solves min ‖J d − ε‖ (minimum norm when J is rank deficient),
     # and the decrease of V_N it predicts is ½ dᵀ H d with H = JᵀJ / N.
-    from hansen_core.optimizer import _gn_direction
+    from hansen_core.optimizer import gauss_newton_direction
     n = 500
     J = rng.standard_normal((n, 3))
     if rank == 2:
         J[:, 2] = J[:, 0] - 0.5 * J[:, 1]
     eps = rng.standard_normal(n)
-    d, predicted, singular = _gn_direction(np.asfortranarray(J), eps)
+    d, predicted, singular = gauss_newton_direction(np.asfortranarray(J), eps)
     expected = np.linalg.lstsq(J, eps, rcond=None)[0]
     np.testing.assert_allclose(d, expected, rtol=1e-9, atol=1e-12)
     assert predicted == pytest.approx(0.5 * d @ (J.T @ J / n) @ d, rel=1e-10)

@@ -202,17 +202,43 @@ def test_lure_loop_reports_divergence_of_an_unstable_loop(rng):
     assert out.diverged_at is not None and 20 < out.diverged_at < 60
 
 
-def test_warm_up_compiles_what_a_run_of_the_paper_example_uses():
-    # After warm_up, a Hansen and a direct identification of the paper's example add no
-    # new compiled signature of the kernel: warm-up compiled exactly what they run.
-    from hansen_core import identify, simulate, warm_up
-    warm_up()
-    before = set(kernels.lure_loop.signatures)
-    assert len(before) >= 2  # the predictor (with its output recursion) and the open loop
-    data = simulate()
-    for method in ("hansen", "direct"):
-        identify(data, method=method, iterations=2)
-    assert set(kernels.lure_loop.signatures) == before
+_WARM_UP_CHECK = """
+import json
+from hansen_core import identify, kernels, simulate, warm_up
+fresh = list(kernels.lure_loop.signatures)
+warm_up()
+warmed = sorted(map(str, kernels.lure_loop.signatures))
+data = simulate()
+for method in ("hansen", "direct"):
+    identify(data, method=method, iterations=2)
+after = sorted(map(str, kernels.lure_loop.signatures))
+print(json.dumps({"fresh": fresh, "warmed": warmed, "after": after}))
+"""
+
+
+def test_warm_up_compiles_what_a_run_of_the_paper_example_uses(tmp_path):
+    # In a fresh interpreter with an empty numba cache (NUMBA_CACHE_DIR), so that nothing is
+    # compiled or loaded before: warm_up compiles the kernel, and a Hansen and a direct
+    # identification of the paper's example afterwards add no new compiled signature —
+    # warm-up compiled exactly what they run. (In this process earlier tests have compiled
+    # the signatures already, which would make the check vacuous.)
+    import json
+    import os
+    import subprocess
+    import sys
+    cache = tmp_path / "numba-cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "NUMBA_DISABLE_JIT": "0"}
+    proc = subprocess.run([sys.executable, "-c", _WARM_UP_CHECK], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["fresh"] == []
+    # the predictor (with its output recursion) and the open loop (experiment, direct method)
+    assert len(got["warmed"]) >= 2
+    assert got["after"] == got["warmed"]
+    # the signatures were compiled in this run and written to the empty cache
+    assert any(path.name.startswith("kernels.lure_loop") for path in cache.rglob("*.nbi")), \
+        sorted(p.name for p in cache.rglob("*"))
 
 
 def test_uncompiled_nests_and_restores_the_compiled_kernel():

@@ -234,11 +234,12 @@ def test_saturation_slope_at_its_level_is_that_of_the_linear_part():
 def test_backlash_agrees_between_the_loop_and_numpy_on_its_moving_edges():
     # Inputs that land exactly on the edges s and s − w (stuck by definition), and just
     # beyond them (moving): the open sample loop and backlash() give the same p and mode.
+    # Dyadic values, so that the edges q and q + w are exact and the ties are ties.
     from hansen_core.loop import LureLoop
     from hansen_core.model import ModelStructure
     w = 0.25
-    q = [0.0, 0.125, 0.3, 0.3, 0.05, np.nextafter(0.05, -1), 0.05, -0.2, 0.05,
-         np.nextafter(0.05, 1), -0.4]
+    q = [0.0, 0.125, 0.375, 0.375, 0.125, np.nextafter(0.125, -1), 0.125, -0.25, 0.0,
+         np.nextafter(0.0, 1), -0.5]
     ref = backlash(q, w)
     loop = LureLoop(np.array(q), np.zeros(1), np.ones(1), ModelStructure(1, 1, "backlash"), "exact")
     out = loop(np.array([0.0, 1.0, w]), jacobian=True)
@@ -246,6 +247,92 @@ def test_backlash_agrees_between_the_loop_and_numpy_on_its_moving_edges():
     np.testing.assert_array_equal(out.mode, ref.mode)
     assert set(ref.mode.tolist()) == {-1, 0, 1}
     assert ref.mode[3] == 0 and ref.mode[4] == 0  # q = s and q = s − w exactly: stuck
-    # ∂p/∂w while stuck is the edge's derivative − 1/2, the same whichever edge it touched
-    np.testing.assert_array_equal(out.dp[2], np.where(ref.mode == -1, 0.5, np.where(
-        ref.mode == 1, -0.5, out.dp[2])))
+    # ∂p/∂w = ∂s/∂w − 1/2 (6.2)-(6.3), by hand. The loop is open (z = x), so ∂q = 0, and the
+    # edge's derivative starts at ∂s_0/∂w = 1/2 (s_0 = w/2), is 0 after a move up (s = q),
+    # 1 after a move down (s = q + w), and is held while stuck, whichever edge it touched:
+    # (q + w for q = 0.125⁻ rounds to 0.375, so the edge s − w at t = 6 is 0.125 again):
+    #   t   0    1      2      3      4      5       6      7      8    9    10
+    #   q   0    0.125  0.375  0.375  0.125  0.125⁻  0.125  −0.25  0    0⁺   −0.5
+    #  mode 0    0=s    up     0=s    0=s−w  down    0=s−w  down   0=s  up   down
+    #  ∂s   ½    ½      0      0      0      1       1      1      1    0    1
+    np.testing.assert_array_equal(ref.mode, [0, 0, 1, 0, 0, -1, 0, -1, 0, 1, -1])
+    np.testing.assert_array_equal(out.dp[2], [0.0, 0.0, -0.5, -0.5, -0.5, 0.5, 0.5, 0.5, 0.5, -0.5, 0.5])
+
+
+# --- ∂p/∂(w or c), the nonlinearity's own parameter, against finite differences of
+# closed-form references, at and around every breakpoint, with the exact gradient and the
+# paper's (6.11).
+
+def _deadzone_reference(q, w):
+    return np.where(q > w / 2, q - w / 2, np.where(q < -w / 2, q + w / 2, 0.0))
+
+
+def _saturation_reference(q, c):
+    return np.clip(q, -c, c)
+
+
+def _backlash_p(q, w):
+    return _backlash_reference(q, w, w / 2)[0]  # the loop's centred start s_0 = w/2
+
+
+def _parameter_sensitivity(kind: str, q, par: float, gradient: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(∂p/∂par, mode)`` of the open sample loop over the input ``q`` (z = q exactly)."""
+    from hansen_core.loop import LureLoop
+    from hansen_core.model import ModelStructure
+    loop = LureLoop(np.asarray(q, float), np.zeros(1), np.ones(1), ModelStructure(1, 1, kind), gradient)
+    out = loop(np.array([0.3, 0.5, par]), jacobian=True)
+    np.testing.assert_array_equal(out.z, q)
+    return out.dp[2].copy(), out.mode.copy()
+
+
+#: Each memoryless nonlinearity: its closed-form reference, a parameter, its breakpoints
+#: (the backlash, whose edges move, has a test of its own below).
+_PARAMETER_CASES = {
+    "deadzone": (_deadzone_reference, 0.2, [0.1, -0.1]),
+    "saturation": (_saturation_reference, 0.15, [0.15, -0.15]),
+}
+
+
+@pytest.mark.parametrize("gradient", ["exact", "paper"])
+@pytest.mark.parametrize("kind", list(_PARAMETER_CASES))
+def test_static_parameter_derivative_matches_finite_differences_at_its_breakpoints(kind, gradient):
+    # Exactly on a breakpoint the sample belongs to the band (dead-zone) or the linear part
+    # (saturation), which a larger parameter keeps it in: the derivative is the forward
+    # difference in the parameter (0 in both cases). Around it (±1e-3 of the parameter, far
+    # more than the step 1e-7) and far away, central differences. The paper's gradient
+    # changes only the backlash: here it must equal the exact one.
+    reference, par, corners = _PARAMETER_CASES[kind]
+    delta, h = 1e-3 * par, 1e-7
+    around = np.array([c + sign * delta for c in corners for sign in (1, -1)] + [0.0, 3 * par, -3 * par])
+    on = np.array(corners)
+    dp, _ = _parameter_sensitivity(kind, np.concatenate([on, around]), par, gradient)
+    forward = (reference(on, par + h) - reference(on, par)) / h
+    central = (reference(around, par + h) - reference(around, par - h)) / (2 * h)
+    np.testing.assert_allclose(dp, np.concatenate([forward, central]), rtol=0, atol=1e-8)
+    assert np.any(np.abs(central) > 0.4)  # outside the band the parameter moves p
+
+
+@pytest.mark.parametrize("gradient", ["exact", "paper"])
+def test_backlash_width_derivative_matches_finite_differences_on_and_near_its_edges(rng, gradient):
+    # On the edges (dyadic inputs, so ties are exact: t = 1, 3, 6 on the edge s, t = 4, 7 on
+    # s − w) a larger w keeps every tie stuck: an edge reached moving up stays and s − w
+    # moves away from it; an edge reached moving down moves up by h, and s − w stays. So the
+    # exact ∂p/∂w is the forward difference in w of the literal (6.2)-(6.3). Near the edges
+    # (a random signal that crosses them, no sample within the step of an edge), the
+    # central difference. The paper's (6.11) agrees with the differences where the backlash
+    # moves and is 0 where it is stuck.
+    w, h = 0.25, 1e-7
+    on = np.array([0.0, 0.125, 0.375, 0.375, 0.125, 0.0, 0.25, 0.0, -0.25, 0.125, -0.5])
+    near = w * (3.0 * np.cumsum(rng.standard_normal(400)) / 20.0 + rng.standard_normal(400))
+    for ww in (w - h, w + h):  # the step switches no mode of `near`: its difference is a derivative
+        np.testing.assert_array_equal(_backlash_reference(near, ww, ww / 2)[2],
+                                      _backlash_reference(near, w, w / 2)[2])
+    for q, fd in [(on, (_backlash_p(on, w + h) - _backlash_p(on, w)) / h),
+                  (near, (_backlash_p(near, w + h) - _backlash_p(near, w - h)) / (2 * h))]:
+        mode = _backlash_reference(q, w, w / 2)[2]
+        dp, loop_mode = _parameter_sensitivity("backlash", q, w, gradient)
+        np.testing.assert_array_equal(loop_mode, mode)
+        expected = fd if gradient == "exact" else np.where(mode == 0, 0.0, fd)
+        np.testing.assert_allclose(dp, expected, rtol=0, atol=1e-7)
+        # not vacuous: stuck samples where the exact derivative is not 0, and every mode
+        assert np.any((mode == 0) & (np.abs(fd) > 0.4)) and set(mode.tolist()) == {-1, 0, 1}

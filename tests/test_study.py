@@ -29,7 +29,7 @@ from hansen_core.experiment import ExperimentSettings, simulate
 from hansen_core.factors import coprime_factors
 from hansen_core.identify import DirectProblem, HansenProblem, gauss_newton
 from hansen_core.lti import TransferFunction as TF
-from hansen_core.model import Plant
+from hansen_core.model import PAPER_THETA0, ModelStructure, Plant
 from hansen_core.study import (METHODS, StudyResult, StudySettings, run_study, sigma2_for_snr,
                                summarize)
 
@@ -340,14 +340,65 @@ def test_summarize_formulas_on_a_hand_made_table():
 
 
 SNR_CASES = [(noise, snr) for noise in ("white", "ar1") for snr in (10.0, 20.0, 30.0, 40.0)]
+#: The paper's linear part b/(z + a), a = 0.2, b = 0.5, without the backlash: in a linear loop
+#: the noise's effect on the signal power has a closed form (:func:`_snr_drift_limits`).
+LINEAR_PLANT = Plant.first_order(0.2, 0.5, 0.0, "none")
+#: The noise filters as (numerator, denominator) in powers of z⁻¹, for scipy.signal.
+NOISE_FILTERS = {"white": ([1.0], [1.0]), "ar1": ([1.0], [1.0, -0.9])}
+
+
+def _snr_drift_limits(noise: str, snr: float, n: int, m: int) -> tuple[float, float]:
+    """Limits (dB) of ``snr_db − snr`` for LINEAR_PLANT under C = 1 and N = ``n`` samples,
+    each passed by a correct library with probability at least 1 − ALPHA/m.
+
+    Derivation. In the linear loop y = P u + v, u = r2 + C(r1 − y), superposition gives
+    y − v = s − ν with s the noise-free output (the reference stream does not depend on σ²)
+    and ν = T v, T = PC/(1 + PC) = 0.5 z⁻¹/(1 + 0.7 z⁻¹). sigma2_for_snr sets
+    σ² Σh_k² = ρ P_s, ρ = 10^(−snr/10), P_s = mean(s²), and snr_db divides mean((y − v)²) by
+    σ² Σh_k², so the drift is exactly 10 log10(1 − c + q) with c = 2 mean(s ν)/P_s and
+    q = mean(ν²)/P_s. ν = σ A e, e standard normal and A the N × N lower-triangular Toeplitz
+    matrix of the impulse response g_k of TH, whose spectral norm² is at most
+    M = max_ω |TH(e^{iω})|²; G = Σ g_k².
+    * Given s, mean(s ν) is normal, mean 0, variance σ²|Aᵀs|²/N² ≤ σ² M P_s/N: |c| ≤ c_hi =
+      2 z sqrt(σ² M/(N P_s)), z the normal quantile 1 − ALPHA/(4m).
+    * N mean(ν²)/σ² = eᵀAᵀA e = Σ λ_i Z_i² (λ the eigenvalues of AᵀA): tr = Σ_t Σ_{k≤t} g_k²
+      lies in [N G − Σ k g_k², N G], Σ λ² ≤ M tr and max λ ≤ M, so Laurent & Massart (2000,
+      Lemma 1) bound it by tr ± 2 sqrt(M tr x) (+ 2 M x above) except with probability e^{−x}
+      per side, x = ln(4m/ALPHA).
+    So 10 log10(1 − c_hi + q_lo) ≤ drift ≤ 10 log10(1 + c_hi + q_hi). The four one-sided
+    bounds fail with total probability ≤ ALPHA/m.
+    """
+    from scipy import signal
+    num, den = NOISE_FILTERS[noise]
+    th_num, th_den = np.convolve([0.0, 0.5], num), np.convolve([1.0, 0.7], den)
+    impulse = np.zeros(8192)
+    impulse[0] = 1.0
+    g = signal.lfilter(th_num, th_den, impulse)           # TH decays like 0.9^k: 8192 is ∞
+    h = signal.lfilter(num, den, impulse)
+    big_g, k_g = float(np.sum(g ** 2)), float(np.sum(np.arange(g.size) * g ** 2))
+    # |TH|² = 0.25 / (|1 + 0.7e^{-iω}|² |den(e^{-iω})|²): a product of factors affine in cos ω
+    # (concave in cos ω for ar1, monotone for white), so its maximum is at ω = 0 or π.
+    _, resp = signal.freqz(th_num, th_den, worN=np.array([0.0, np.pi]))
+    big_m = float(np.max(np.abs(resp) ** 2))
+    var_ratio = 10 ** (-snr / 10) / float(np.sum(h ** 2))  # σ² / P_s
+    z = float(stats.norm.ppf(1 - ALPHA / (4 * m)))
+    x = float(np.log(4 * m / ALPHA))
+    c_hi = 2 * z * np.sqrt(var_ratio * big_m / n)
+    tr_hi, tr_lo = n * big_g, n * big_g - k_g
+    q_hi = var_ratio / n * (tr_hi + 2 * np.sqrt(big_m * tr_hi * x) + 2 * big_m * x)
+    q_lo = var_ratio / n * max(tr_lo - 2 * np.sqrt(big_m * tr_hi * x), 0.0)
+    return 10 * np.log10(max(1 - c_hi + q_lo, 1e-300)), 10 * np.log10(1 + c_hi + q_hi)
 
 
 @pytest.mark.parametrize("noise, snr", SNR_CASES, ids=[f"{n}-{s:g}dB" for n, s in SNR_CASES])
 def test_sigma2_for_snr_gives_the_requested_snr(noise, snr):
-    # Measured |snr_db − requested| ≤ 0.17 dB (white, 10 dB) on the base experiment.
-    base = ExperimentSettings(noise={"white": WHITE, "ar1": H_AR1}[noise])
+    # The requested SNR up to the drift that the noise fed back through C adds to the
+    # signal power, within the limits derived for a linear loop (_snr_drift_limits):
+    # at 10 dB with white noise about −0.2 to +0.6 dB, at 40 dB about ±0.01 dB.
+    base = ExperimentSettings(plant=LINEAR_PLANT, noise={"white": WHITE, "ar1": H_AR1}[noise])
     (sigma2,) = sigma2_for_snr(base, snr)
-    assert abs(simulate(replace(base, sigma2=sigma2)).snr_db - snr) < 0.3
+    lo, hi = _snr_drift_limits(noise, snr, base.n, len(SNR_CASES))
+    assert lo <= simulate(replace(base, sigma2=sigma2)).snr_db - snr <= hi
 
 
 def test_sigma2_for_snr_scales_in_closed_form():
@@ -360,10 +411,16 @@ def test_sigma2_for_snr_scales_in_closed_form():
 
 
 def test_sigma2_for_snr_at_low_snr_drifts_as_documented():
-    """Below 10 dB the feedback of the noise into u changes the signal power (docstring)."""
-    (sigma2,) = sigma2_for_snr(ExperimentSettings(), 0.0)
-    measured = simulate(ExperimentSettings(sigma2=sigma2)).snr_db
-    assert 0.3 < abs(measured) < 1.5
+    """Below 10 dB the feedback of the noise into u changes the signal power (docstring).
+
+    At 0 dB with white noise the limits of _snr_drift_limits exclude no drift: the signal
+    power grows by 0.6 dB at least and 2.7 dB at most (the expected drift is
+    10 log10(1 + Σg²) ≈ 1.7 dB, Σg² = 0.25/(1 − 0.49) for T = 0.5 z⁻¹/(1 + 0.7 z⁻¹)).
+    """
+    base = ExperimentSettings(plant=LINEAR_PLANT, noise=WHITE)
+    (sigma2,) = sigma2_for_snr(base, 0.0)
+    lo, hi = _snr_drift_limits("white", 0.0, base.n, 1)
+    assert 0.0 < lo <= simulate(replace(base, sigma2=sigma2)).snr_db <= hi
 
 
 # --------------------------------------------------------------------------- validation
@@ -390,6 +447,44 @@ BAD_SETTINGS = [
 def test_invalid_settings_are_refused(kwargs, error, match):
     with pytest.raises(error, match=match):
         StudySettings(**kwargs)
+
+
+STRUCTURES = [ModelStructure(), ModelStructure(2, 1, "saturation"), ModelStructure(1, 1, "none"),
+              ModelStructure(2, 2, "deadzone")]
+
+
+@pytest.mark.parametrize("structure", STRUCTURES, ids=[str(s.to_dict()) for s in STRUCTURES])
+def test_theta0_defaults_to_the_structures_own(structure):
+    # One rule for the default θ0 (ModelStructure.default_theta0): a structure other than
+    # the paper's gets its own, never the paper's three values (which a 4-parameter model
+    # refused). The hand-written values are default_theta0's documented rule: 0.1 per a,
+    # 0.4 per b, then 0 (a width) or 1 (a saturation level); the paper's (6.12) for its model.
+    expected = {"backlash": (0.1, 0.4, 0.0), "saturation": (0.1, 0.1, 0.4, 1.0),
+                "none": (0.1, 0.4), "deadzone": (0.1, 0.1, 0.4, 0.4, 0.0)}[structure.nonlinearity]
+    settings = StudySettings(structure=structure)
+    assert settings.theta0 == expected == structure.default_theta0()
+    assert StudySettings(structure=structure, theta0=expected).theta0 == expected
+
+
+def test_an_explicit_theta0_is_kept():
+    assert StudySettings(theta0=(0.15, 0.45, 0.05)).theta0 == (0.15, 0.45, 0.05)
+    assert StudySettings().theta0 == PAPER_THETA0
+
+
+def test_cli_study_passes_theta0_and_defaults_to_the_models(tmp_path):
+    # --theta0 reaches every run, and without it the CLI's study equals the library's
+    # StudySettings default (no second copy of the default in the CLI).
+    from hansen_core.cli import main
+    for theta0 in ((0.15, 0.45, 0.05), None):
+        out = tmp_path / f"runs-{theta0 is None}.csv"
+        extra = [] if theta0 is None else ["--theta0", *map(str, theta0)]
+        assert main(["study", "--sigma2", "5e-5", "--runs", "2", "--jobs", "1", "--iterations", "1",
+                     "--out", str(out), *extra]) == 0
+        library = _serial(StudySettings(sigma2=(5e-5,), runs=2, iterations=1, theta0=theta0)).runs
+        pd.testing.assert_frame_equal(pd.read_csv(out), library, check_exact=True)
+    # one Gauss–Newton step from different starts ends at different points
+    first, default = (pd.read_csv(tmp_path / f"runs-{k}.csv") for k in (False, True))
+    assert not np.array_equal(first[list(TRUTH)].to_numpy(), default[list(TRUTH)].to_numpy())
 
 
 def test_factors_of_another_controller_are_refused():
@@ -475,9 +570,16 @@ def test_cli_bad_input_exits_2_with_one_error_line(args, message):
 
 
 def test_the_direct_method_is_refused_on_an_open_loop_unstable_plant_with_its_reason():
-    base = ExperimentSettings(plant=Plant.first_order(-1.0, 0.5, 0.1),
+    # The integrating plant 0.5/(z − 1) ∘ backlash(0.1) under C = 0.8, K realizations at
+    # SMALL and PAPER. The direct method is refused with its reason; the Hansen scheme
+    # identifies the plant with the statistics the white-noise tests above derive: its
+    # estimates are unbiased at SMALL within the Student-t limit (bias O(σ²) against a
+    # standard error s/√K of order σ; family: 3 parameters), and their std scales with σ,
+    # 10 × from SMALL to PAPER, within the F limit (family: 3 parameters).
+    truth = {"a": -1.0, "b": 0.5, "w": 0.1}
+    base = ExperimentSettings(plant=Plant.first_order(*truth.values()),
                               controller=TF((0.8,), (1.0,), "C"))
-    settings = StudySettings(base=base, sigma2=(5e-6,), runs=2, methods=("hansen-exact", "direct"),
+    settings = StudySettings(base=base, sigma2=(SMALL, PAPER), runs=K, methods=("hansen-exact", "direct"),
                              nominal=TF((0.4,), (1.0, -1.0), "P0"))
     result = run_study(settings, ThreadPoolExecutor(1))
     direct = result.runs[result.runs["method"] == "direct"]
@@ -485,7 +587,13 @@ def test_the_direct_method_is_refused_on_an_open_loop_unstable_plant_with_its_re
     assert "needs a stable model; the Hansen scheme does not" in direct["status"].iloc[0]
     assert not direct["success"].any() and direct["a"].isna().all()
     hansen = result.runs[result.runs["method"] == "hansen-exact"]
-    assert hansen["success"].all() and (hansen["a"] + 1.0).abs().max() < 5e-3
+    assert hansen["success"].all()
+    q = float(np.sqrt(stats.f.ppf(1.0 - ALPHA / (2 * len(truth)), K - 1, K - 1)))
+    for param, true in truth.items():
+        small, paper = (hansen.loc[hansen["sigma2"] == s2, param].to_numpy(float) for s2 in (SMALL, PAPER))
+        t = (small.mean() - true) / (small.std(ddof=1) / np.sqrt(K))
+        assert abs(t) <= _t_limit(len(truth)), (param, t)
+        assert 10.0 / q <= paper.std(ddof=1) / small.std(ddof=1) <= 10.0 * q, param
 
 
 def test_a_study_uses_the_identification_options():

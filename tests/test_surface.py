@@ -148,3 +148,14 @@ def test_step_directions_hold_fixed_parameters_and_check_theta(noisy):
     with pytest.raises(ValueError, match=r"`theta` is outside the model set: .*pole radius"):
         step_directions(noisy, [0.7, 0.5, 0.05])
     assert math.isfinite(float(np.sum(d["exact"])))
+
+
+def test_step_directions_refuse_a_problem_that_cannot_change_its_gradient(noisy):
+    class Plain:  # a problem for the optimizer (residual, infeasibility), no with_gradient
+        structure = noisy.structure
+        residual = noisy.residual
+        infeasibility = noisy.infeasibility
+
+    with pytest.raises(ValueError, match=r"`problem` must be a HansenProblem or a DirectProblem "
+                                         r"\(with `with_gradient`\) to change its gradient, got Plain"):
+        step_directions(Plain(), [0.1, 0.4, 0.05])
