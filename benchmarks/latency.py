@@ -55,14 +55,21 @@ def _reproduce(page, base: str) -> float:
     return _timed(click)
 
 
-def _run(page, base: str) -> float:
-    page.goto(f"{base}/identification?pause=0")
+def _run(page, base: str) -> tuple[float, float]:
+    """Seconds from Run to the result table, and to the whole page drawn (the app idle)."""
+    page.goto(f"{base}/identification")
     wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
-
-    def click():
-        page.locator(".st-key-run button").click()
-        page.locator(TABLE).first.wait_for(state="visible", timeout=120_000)
-    return _timed(click)
+    pause = page.get_by_role("slider", name="pause per iteration (s)")  # not in the URL: a session's
+    pause.focus()
+    pause.press("Home")
+    page.wait_for_function("el => Number(el.getAttribute('aria-valuenow')) === 0", arg=pause.element_handle())
+    wait_for_app_idle(page, 60_000)
+    t0 = time.perf_counter()
+    page.locator(".st-key-run button").click()
+    page.locator(TABLE).first.wait_for(state="visible", timeout=120_000)
+    table = time.perf_counter() - t0
+    wait_for_app_idle(page, 120_000, expect_selector='[data-testid="stPlotlyChart"] >> nth=3')
+    return table, time.perf_counter() - t0
 
 
 def main() -> None:
@@ -103,15 +110,18 @@ def main() -> None:
                              [waits[min(len(waits) - 1, int(0.9 * len(waits)))]], 5.0))
                 for pg in pages:
                     pg.context.close()
-            fig, run = [], []
+            fig, run, whole = [], [], []
             for _ in range(args.repeat):
                 ctx = browser.new_context(viewport={"width": 1440, "height": 900})
                 pg = ctx.new_page()
                 fig.append(_reproduce(pg, base))
-                run.append(_run(pg, base))
+                table, page_s = _run(pg, base)
+                run.append(table)
+                whole.append(page_s)
                 ctx.close()
             rows.append(("Figure 6.1 in one click (Overview → Reproduce)", fig, 1.0))
             rows.append(("Run → final table (Identification, pause 0)", run, 0.5))
+            rows.append(("Run → the whole result page drawn", whole, None))
     finally:
         stop_streamlit(proc)
     print(f"{'step':<52} {'median s':>9} {'runs':>5} {'target s':>9}  met")

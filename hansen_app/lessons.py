@@ -122,8 +122,8 @@ LINEAR_MODEL = Lesson(
     story="""
 The plant has a backlash, but this lesson fits a **linear** model b̂/(z + â) (nonlinearity
 *none*) to the paper's data at σ² = 5·10⁻⁶. On the **Identification** page press **Run**: it
-converges — a converged fit is not yet a right model. Look at V_N and at the **Validation**
-panel: β is fitted to about 74 % and y, re-simulated, to about 66 %. Now choose the
+converges — a converged fit is not yet a right model. Look at V_N and open the **Validation**
+tab: β is fitted to about 74 % and y, re-simulated, to about 66 %. Now choose the
 nonlinearity *backlash* and run again: V_N falls about 25-fold and the fits rise to about 95 %
 and 93 % — what the linear model left in ε was the backlash.
 """,

@@ -218,6 +218,7 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
             result = gauss_newton(problem, ident.theta0(), callback=show, **options)
         st.session_state.pop(live_key, None)
         st.session_state[store] = {**live, "result": result}
+        st.session_state[tab_key(store)] = SECTIONS[0]  # a new result opens on its estimate
         if keep:
             state.set_result_token(kept.put(st.session_state[store]))
         progress.empty()
@@ -342,15 +343,28 @@ def _matches(saved: Mapping[str, Any], settings: Settings, current: Mapping[str,
     return all(saved.get(k) == v for k, v in current.items()) and saved["ident_key"] == spec_key(settings.ident)
 
 
+#: The sections of a result, one tab each. Only the open tab is drawn: the others cost
+#: neither the server nor the browser anything until a reader opens them, so a run's
+#: result appears at once and fits a projector's screen.
+SECTIONS = ("Convergence and estimate", "β and ε", "Validation", "Cost surface")
+
+
+def tab_key(store: str) -> str:
+    """The session key of the result's tabs (its value: the open tab's label)."""
+    return f"result_tab_{store}"
+
+
 def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], problem,
                 extra_downloads: Callable[[Any], None] | None = None,
                 after_estimate: Callable[[], None] | None = None) -> IdentificationResult | None:
-    """Termination message, convergence chart, estimate table, β against β(θ̂), downloads.
+    """Termination message, then the result's sections in tabs (:data:`SECTIONS`: the
+    convergence chart and estimate table, β against β(θ̂) and ε, the validation, and the
+    cost surface), then the downloads.
 
-    ``current`` holds the keys that must match the stored run for its β plot to be drawn
-    (e.g. the experiment key); ``problem`` gives β(θ̂) and ε for the current data (None
-    when the current settings do not make one). ``after_estimate`` draws a section after
-    the estimate and the starts' end points (the cost surface).
+    ``current`` holds the keys that must match the stored run for its β plot and the
+    validation to be drawn (e.g. the experiment key); ``problem`` gives β(θ̂) and ε for the
+    current data (None when the current settings do not make one). ``after_estimate``
+    draws the "Cost surface" tab (no such tab without it).
     """
     saved = st.session_state.get(store)
     if saved is None:
@@ -366,9 +380,48 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
         icon=":material/check_circle:" if result.success else ":material/warning:")
     for warning in result.warnings:
         st.warning(warning, icon=":material/warning:")
-    truth = saved["truth"]
-    names = result.param_names
-    display.chart(figures.convergence(result.to_frame(), names, truth), key=f"fig_convergence_{store}")
+    fits = same_data and problem is not None and problem.structure.param_names == result.param_names
+    labels = [s for s in SECTIONS if s != "Cost surface" or after_estimate is not None]
+    if st.session_state.get(tab_key(store)) not in labels:
+        st.session_state[tab_key(store)] = labels[0]
+    for label, tab in zip(labels, st.tabs(labels, key=tab_key(store), on_change="rerun")):
+        if not tab.open:
+            continue
+        with tab:
+            if label == "Convergence and estimate":
+                _estimate_section(store, result, saved["truth"])
+            elif label == "Cost surface":
+                after_estimate()
+            elif not fits:
+                st.info("β(θ̂) and the validation are drawn for the data the run used; run again "
+                        "to see them for these.", icon=":material/history:")
+            elif label == "β and ε":
+                beta_hat, eps = problem.prediction(result.theta)
+                display.chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
+                              key=f"fig_prediction_{store}")
+            else:
+                validation_view.show(problem, result, store)
+    st.subheader("Export")
+    d1, d2, d3 = st.columns(3)
+    d1.download_button("Iteration history CSV", lambda: write_history_csv(result), file_name="hansen_history.csv",
+                       mime="text/csv", on_click="ignore", key=f"dl_history_{store}",
+                       icon=":material/download:")
+    d3.download_button("Settings and result JSON", lambda: json.dumps(
+        {"settings": {**settings.experiment.to_dict(), **settings.factors.to_dict(),
+                      **settings.ident.to_dict(), "pause": settings.view.pause},
+         "result": result.to_json_dict()}, indent=2, allow_nan=False, default=float),
+        file_name="hansen_run.json", mime="application/json", on_click="ignore", key=f"dl_run_{store}",
+        icon=":material/download:")
+    if extra_downloads is not None:
+        with d2:
+            extra_downloads(saved)
+    return result
+
+
+def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[str, float]) -> None:
+    """The convergence chart (Figure 6.1), the estimate table and the starts' end points."""
+    display.chart(figures.convergence(result.to_frame(), result.param_names, truth),
+                  key=f"fig_convergence_{store}")
     # The table takes the page's width, so that its interval column never scrolls away.
     st.markdown("**Estimate**")
     st.dataframe(estimate_table(result, truth), hide_index=True, key=f"result_table_{store}",
@@ -382,33 +435,6 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     if result.minima:
         st.markdown("**End points of the starts** (lowest V_N first)")
         st.dataframe(minima_table(result), hide_index=True, key=f"minima_table_{store}")
-    if after_estimate is not None:
-        after_estimate()
-    fits = same_data and problem is not None and problem.structure.param_names == names
-    if fits:
-        beta_hat, eps = problem.prediction(result.theta)
-        display.chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
-                        key=f"fig_prediction_{store}")
-    else:
-        st.caption("β(θ̂) and the validation are drawn for the data the run used; run again to "
-                   "see them for these.")
-    st.subheader("Export")
-    d1, d2, d3 = st.columns(3)
-    d1.download_button("Iteration history CSV", write_history_csv(result), file_name="hansen_history.csv",
-                       mime="text/csv", on_click="ignore", key=f"dl_history_{store}",
-                       icon=":material/download:")
-    d3.download_button("Settings and result JSON", json.dumps(
-        {"settings": {**settings.experiment.to_dict(), **settings.factors.to_dict(),
-                      **settings.ident.to_dict(), "pause": settings.view.pause},
-         "result": result.to_json_dict()}, indent=2, allow_nan=False, default=float),
-        file_name="hansen_run.json", mime="application/json", on_click="ignore", key=f"dl_run_{store}",
-        icon=":material/download:")
-    if extra_downloads is not None:
-        with d2:
-            extra_downloads(saved)
-    if fits:
-        validation_view.show(problem, result, store)
-    return result
 
 
 def estimate_table(result: IdentificationResult, truth: Mapping[str, float]) -> pd.DataFrame:

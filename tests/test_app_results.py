@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 from streamlit.testing.v1 import AppTest
 
+from hansen_app import live
+
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
 
 
@@ -40,6 +42,9 @@ def test_a_converged_run_is_green_with_std_errors_intervals_and_validation():
                                    "95 % interval"]
     assert all(c.startswith("[") for c in table["95 % interval"])
     assert not any(c in ("None", "nan") for c in _cells(at))
+    assert not any(h.value == "Validation" for h in at.subheader)  # drawn when its tab is opened
+    at.session_state[live.tab_key("_ident_result")] = "Validation"
+    at.run()
     assert any(h.value == "Validation" for h in at.subheader)
     assert any("independent of α" in s.value for s in at.success)
 

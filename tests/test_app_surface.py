@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
+from hansen_app import live, surface_view
 from hansen_core import coprime_factors, cost_surface, hat, make_problem, multi_start
-from hansen_app import surface_view
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
 STEPS = "_ident_result_steps"
@@ -43,6 +43,13 @@ def _array(value) -> np.ndarray:
     return np.array(value, dtype=float)
 
 
+def _run_and_open_the_surface(at: AppTest) -> None:
+    """Run, then open the result's "Cost surface" tab (only the open tab is drawn)."""
+    at.button(key="run").click().run()
+    at.session_state[live.tab_key("_ident_result")] = "Cost surface"
+    at.run()
+
+
 def _surface(at: AppTest) -> dict:
     figures = [json.loads(c.proto.spec) for c in at.get("plotly_chart")]
     found = [f for f in figures if f["data"] and f["data"][0]["type"] == "contour"]
@@ -58,7 +65,7 @@ def _trace(fig: dict, name: str) -> dict:
 
 def test_after_a_run_the_surface_shows_the_path_start_estimate_and_truth():
     at = _page()
-    at.button(key="run").click().run()
+    _run_and_open_the_surface(at)
     assert not at.exception
     result = at.session_state["_ident_result"]["result"]
     assert any(h.value == "Cost surface" for h in at.subheader)
@@ -78,7 +85,7 @@ def test_after_a_run_the_surface_shows_the_path_start_estimate_and_truth():
 
 def test_the_pair_and_the_grid_are_chosen_and_blank_points_are_named():
     at = _page()
-    at.button(key="run").click().run()
+    _run_and_open_the_surface(at)
     at.selectbox(key="surface_x").set_value("a").run()
     at.selectbox(key="surface_y").set_value("b").run()
     at.slider(key="surface_size").set_value(21).run()
@@ -132,7 +139,7 @@ def test_changing_theta0_restarts_step_mode():
 
 def test_several_starts_draw_their_end_points():
     at = _page({"starts": "4"})
-    at.button(key="run").click().run()
+    _run_and_open_the_surface(at)
     assert not at.exception
     result = at.session_state["_ident_result"]["result"]
     ends = _trace(_surface(at), "end points of the starts")
@@ -169,7 +176,7 @@ def test_the_figure_draws_the_other_paths_thin_under_the_run_with_one_legend_ent
 
 def test_several_starts_draw_the_path_of_each_other_end_point_inside_the_range():
     at = _page({**POOR, "starts": "8"})
-    at.button(key="run").click().run()
+    _run_and_open_the_surface(at)
     assert not at.exception
     result = at.session_state["_ident_result"]["result"]
     others = [m for m in result.minima if m.theta != tuple(result.theta.tolist())]

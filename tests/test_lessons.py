@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from hansen_app import figures
+from hansen_app import figures, live
 from hansen_app.checks import direct_refusal, loop_poles, study_settings_note, without_direct
 from hansen_app.lessons import LESSONS, lesson
 from hansen_app.settings import IdentSpec, Settings, StudySpec, ViewSpec
@@ -232,7 +232,9 @@ def _status_line(at: AppTest) -> str:
 
 
 def _fits(at: AppTest) -> tuple[float, float]:
-    """Fit % of β and of y as the validation panel's caption shows them."""
+    """Fit % of β and of y as the validation panel's caption shows them (its tab opened)."""
+    at.session_state[live.tab_key("_ident_result")] = "Validation"
+    at.run()
     found = [re.search(r"fit: β (-?[\d.]+) %, y \(re-simulated\) (-?[\d.]+) %", c.value) for c in at.caption]
     (match,) = [m for m in found if m]
     return float(match[1]), float(match[2])

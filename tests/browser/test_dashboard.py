@@ -48,7 +48,6 @@ def test_identification_runs_the_paper_example_and_exports_history(page, streaml
     # the true values as dashed lines, labelled
     for label in ("a = 0.2", "b = 0.5", "w = 0.1"):
         assert convergence.locator(".annotation-text", has_text=label).count() == 1, label
-    _drawn(plotly_chart(page, "prediction error"), 3)
 
     rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR))
     # "â" may be one code point or "a" + combining circumflex: compare the base letters.
@@ -68,6 +67,13 @@ def test_identification_runs_the_paper_example_and_exports_history(page, streaml
     assert message.is_visible()
     assert convergence.is_visible()
     assert page.locator(DATAFRAME_SELECTOR).is_visible()
+
+    # the other sections are drawn when their tab is opened
+    assert plotly_chart(page, "prediction error").count() == 0
+    page.get_by_role("tab", name="β and ε").click()
+    wait_for_app_idle(page, 60_000, expect_selector='[data-testid="stPlotlyChart"] >> text=prediction error')
+    _drawn(plotly_chart(page, "prediction error"), 3)
+    assert message.is_visible()
 
     page.screenshot(path=str(tmp_path / "identification.png"))
     assert_no_streamlit_exception(page)

@@ -29,6 +29,8 @@ IDENT_READY = f"text={PAUSE}"
 #: The live run's progress text: "iteration 3: V_N = … (stops on convergence, at most 30)".
 LIVE_ITERATION = re.compile(r"^iteration (\d+): V_N")
 STOPPED = "stopped by the user"
+#: What a run cut short by leaving the page says instead (hansen_app.live.INTERRUPTED).
+INTERRUPTED = "interrupted before it ended"
 #: Streamlit's own probe of a page path as the base path on a deep link (streamlit#7074).
 KNOWN_404 = re.compile(r"/[a-z_]+/_stcore/(health|host-config)$")
 
@@ -138,8 +140,11 @@ def test_two_sessions_at_once_see_only_their_own_settings_and_results(page, othe
         assert est == pytest.approx({**TRUTH, "a": a_true}, abs=1e-6), est
         # the sidebar's summary of the plant is the session's own
         assert pg.locator('[data-testid="stSidebar"]').get_by_text(f"(z + {a_true})").count() == 1
-    assert query_params(a) == {"a": "0.3"}, a.url
-    assert query_params(b) == {}, b.url
+    # each URL holds its own settings and its own finished run (hansen_app.kept)
+    qa, qb = query_params(a), query_params(b)
+    assert qa.pop("result") != qb.pop("result"), (a.url, b.url)
+    assert qa == {"a": "0.3"}, a.url
+    assert qb == {}, b.url
 
     a.screenshot(path=str(tmp_path / "session_a.png"))
     b.screenshot(path=str(tmp_path / "session_b.png"))
@@ -188,7 +193,8 @@ def test_leaving_the_page_mid_run_keeps_the_iterations_done(page, streamlit_serv
     go_to_page(page, "Monte Carlo", expect_selector=".st-key-mc_run")
     assert_no_streamlit_exception(page)
     go_to_page(page, "Identification", expect_selector=IDENT_READY)
-    alert = _termination(page, STOPPED)
+    alert = _termination(page, INTERRUPTED)
+    assert STOPPED not in alert.inner_text()  # the user did not press Stop
     _assert_stopped_result(page, alert, tmp_path, "left")
     assert_no_streamlit_exception(page)
     page.screenshot(path=str(tmp_path / "left_mid_run.png"))

@@ -23,6 +23,7 @@ def test_the_surface_after_a_run_and_step_mode_to_the_truth(page, streamlit_serv
     go_to_page(page, "Identification", expect_selector="text=pause per iteration (s)")
     set_slider_to_min(page, "pause per iteration (s)")
     assert "converged" in run_identification(page).inner_text()
+    page.get_by_role("tab", name="Cost surface").click()  # drawn when its tab is opened
     chart = _surface(page)
     assert chart.locator(".contourlayer path").count() > 10  # filled contour bands
     assert any(t["line"] and t["points"] >= 2 for t in drawn_traces(chart))  # the Gauss–Newton path
