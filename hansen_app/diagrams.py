@@ -1,10 +1,26 @@
-"""Block diagrams of the paper (Figures 1.1 and 4.1) as Graphviz DOT text.
+"""Block diagrams of the paper (Figures 1.1 and 4.1): Graphviz DOT text, and how a page shows it.
 
-The browser scales a diagram to the width of its column, so the text size a reader sees
-is ``fontsize × column width / diagram width``. The diagrams are drawn compactly (small
-gaps between ranks and nodes) with large fonts, and the pages give each one the full
-width: about 16 px text at 1280 px, where two side by side were 7 px.
+``st.graphviz_chart`` lays a diagram out at the DOT's font sizes, but Streamlit's own CSS
+sets every text of the chart to 0.6 rem (9.6 px in the SVG's units), so the labels were
+drawn at half the size their boxes were made for: 7 px on a phone, 15 px at 1280 px.
+:func:`show` gives the texts back the sizes of the DOT (:func:`font_css`) and bounds the
+diagram's width (:data:`MIN_WIDTH_REM`, :data:`MAX_WIDTH_REM`) in a container that scrolls
+sideways when a screen is narrower than the minimum, so the text a reader sees is about
+
+    1.33 × fontsize × drawn width / natural width (pt)
+
+— 12 to 13 px on a 390 px phone, 20 to 22 px at 1280 and 1440 px, 25 px in projector mode
+(measured by tests/browser/test_diagrams_view.py).
 """
+
+from __future__ import annotations
+
+import re
+
+import streamlit as st
+
+__all__ = ["CLOSED_LOOP", "YOULA", "NODE_FONT_PT", "EDGE_FONT_PT", "MIN_WIDTH_REM", "MAX_WIDTH_REM",
+           "font_sizes", "font_css", "show"]
 
 #: Font sizes in points of the diagrams' nodes and edge labels.
 NODE_FONT_PT, EDGE_FONT_PT = 20, 18
@@ -23,7 +39,7 @@ digraph G {
 CLOSED_LOOP = _HEADER + r"""  r1 [shape=plaintext, fillcolor=none, fontcolor="#7f8ca3", label="r1"];
   r2 [shape=plaintext, fillcolor=none, fontcolor="#7f8ca3", label="r2"];
   e  [shape=plaintext, fillcolor=none, fontcolor="#7f8ca3", label="e"];
-  s1 [shape=circle, label="+\n−", width=0.35, fixedsize=true, fillcolor=white];
+  s1 [shape=circle, label="+", width=0.3, fixedsize=true, fillcolor=white];
   s2 [shape=circle, label="+", width=0.3, fixedsize=true, fillcolor=white];
   s3 [shape=circle, label="+", width=0.3, fixedsize=true, fillcolor=white];
   C  [label="C\ncontroller"];
@@ -31,7 +47,7 @@ CLOSED_LOOP = _HEADER + r"""  r1 [shape=plaintext, fillcolor=none, fontcolor="#7
   H  [label="H\nnoise filter"];
   y  [shape=plaintext, fillcolor=none, fontcolor="#7f8ca3", label="y"];
   r1 -> s1; s1 -> C; C -> s2; r2 -> s2; s2 -> P [label="u"]; P -> s3; e -> H; H -> s3 [label="v"];
-  s3 -> y; s3 -> s1 [constraint=false, label="y"];
+  s3 -> y; s3 -> s1 [constraint=false, label="y", headlabel="−", labeldistance=1.6];
 }
 """
 
@@ -47,3 +63,46 @@ YOULA = _HEADER + r"""  u [shape=plaintext, fillcolor=none, fontcolor="#7f8ca3",
   y -> Ul [constraint=false];
 }
 """
+
+
+#: Bounds of a diagram's drawn width, in rem (16 px; 20 px in projector mode). Below the
+#: minimum the diagram scrolls sideways instead of shrinking its text (at 390 px, a phone,
+#: it is 17 px tall instead of 7 px, and the diagram scrolls); above the
+#: maximum it would only grow the text (to 33 px at 1440 px) and push the page down.
+MIN_WIDTH_REM, MAX_WIDTH_REM = 30.0, 36.0
+
+#: The class of every diagram's container (Streamlit's ``st-key-<key>``), see :func:`show`.
+_KEY_PREFIX = "diagram_"
+
+
+def font_sizes(*dots: str) -> list[float]:
+    """The font sizes (pt) set in the DOT texts ``dots``, ascending, each once."""
+    return sorted({float(m) for dot in dots for m in re.findall(r"fontsize\s*=\s*([0-9.]+)", dot)})
+
+
+def font_css(*dots: str) -> str:
+    """CSS that draws each text of the diagrams at the size its DOT gave it.
+
+    The SVG states it as ``font-size="20.00"`` (Graphviz's two decimals); Streamlit's rule
+    ``.<chart class> * {font-size: 0.6rem}`` outranks that presentation attribute, so each
+    size in use gets a rule of its own, with a higher specificity, in the SVG's units.
+    """
+    chart = f'[class*="st-key-{_KEY_PREFIX}"] [data-testid="stGraphVizChart"] svg'
+    return "\n".join(f'{chart} text[font-size="{pt:.2f}"] {{ font-size: {pt:g}px; }}'
+                     for pt in font_sizes(*dots))
+
+
+_CSS = """<style>
+[class*="st-key-%(prefix)s"] { overflow-x: auto; }
+[class*="st-key-%(prefix)s"] > [data-testid="stElementContainer"] { min-width: %(min)grem; max-width: %(max)grem; }
+%(fonts)s
+</style>""" % {"prefix": _KEY_PREFIX, "min": MIN_WIDTH_REM, "max": MAX_WIDTH_REM,
+               "fonts": font_css(CLOSED_LOOP, YOULA)}
+
+
+def show(dot: str, key: str) -> None:
+    """Draw the diagram ``dot`` (one of this module's) in a container with key
+    ``diagram_<key>``: its texts at the DOT's sizes, its width between the bounds."""
+    st.html(_CSS)  # a <style> only takes no room on the page
+    with st.container(key=_KEY_PREFIX + key):
+        st.graphviz_chart(dot, width="stretch")

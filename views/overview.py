@@ -35,11 +35,11 @@ open-loop problem, and R is parametrized by a model P(θ) so that θ can be read
 ŵ solid, â dashed, b̂ dotted, the true values as thin dashed lines.
 """)
 
-# One above the other, each the page's width: side by side they were scaled to 7 px text.
+# One above the other: side by side each would be half as wide, its text half as tall.
 st.markdown("**The closed loop (Figure 1.1)**")
-st.graphviz_chart(diagrams.CLOSED_LOOP, width="stretch")
+diagrams.show(diagrams.CLOSED_LOOP, "closed_loop")
 st.markdown("**Plant described through its Youla–Kučera parameter R (Figure 4.1)**")
-st.graphviz_chart(diagrams.YOULA, width="stretch")
+diagrams.show(diagrams.YOULA, "youla")
 
 st.markdown("**The key equations**")
 st.caption("Signals of R from the data (4.2), (6.8)")

@@ -1,0 +1,54 @@
+"""The block diagrams of the Overview page (Figures 1.1 and 4.1) under AppTest: drawn at the
+font sizes of their DOT text, in containers that bound their width (issue 14: "diagrams 7 px
+on a phone"). What a reader sees is measured in the browser: tests/browser/test_diagrams_view.py.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from streamlit.testing.v1 import AppTest
+
+from hansen_app import diagrams
+
+APP = str(Path(__file__).resolve().parent.parent / "app.py")
+
+#: Each test starts with empty Streamlit caches (the fixture is in tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("clear_streamlit_caches")
+
+
+def test_font_sizes_reads_every_size_a_dot_text_sets():
+    dot = 'digraph { node [fontsize=20]; a [fontsize = 9.5]; a -> b [fontsize=20, label="x"]; }'
+    assert diagrams.font_sizes(dot) == [9.5, 20.0]
+    assert diagrams.font_sizes(diagrams.CLOSED_LOOP, diagrams.YOULA) == sorted(
+        {float(diagrams.NODE_FONT_PT), float(diagrams.EDGE_FONT_PT)})
+
+
+@pytest.mark.parametrize("dot", [diagrams.CLOSED_LOOP, diagrams.YOULA], ids=["figure-1.1", "figure-4.1"])
+def test_every_font_size_of_a_diagram_gets_its_own_css_rule(dot):
+    # Streamlit's `.<chart> * {font-size: 0.6rem}` outranks the SVG's font-size attribute:
+    # each size Graphviz writes ("20.00") needs a rule that gives it back, in SVG units.
+    css = diagrams.font_css(diagrams.CLOSED_LOOP, diagrams.YOULA)
+    for pt in diagrams.font_sizes(dot):
+        assert f'text[font-size="{pt:.2f}"] {{ font-size: {pt:g}px; }}' in css, (pt, css)
+
+
+def test_a_planted_size_gets_a_rule_too():
+    css = diagrams.font_css('digraph { a [fontsize=13.5] }')
+    assert re.fullmatch(r'\[class\*="st-key-diagram_"\] \[data-testid="stGraphVizChart"\] svg '
+                        r'text\[font-size="13\.50"\] \{ font-size: 13\.5px; \}', css), css
+
+
+def test_the_overview_draws_both_diagrams_with_their_style_in_width_bounded_containers():
+    at = AppTest.from_file(APP, default_timeout=60).run()
+    assert not at.exception
+    charts = at.get("graphviz_chart")
+    assert [c.proto.spec for c in charts] == [diagrams.CLOSED_LOOP, diagrams.YOULA]
+    styles = [h.proto.body for h in at.get("html") if "st-key-diagram_" in h.proto.body]
+    assert styles, "no style for the diagrams"
+    assert all(diagrams.font_css(diagrams.CLOSED_LOOP, diagrams.YOULA) in s for s in styles)
+    assert f"min-width: {diagrams.MIN_WIDTH_REM:g}rem; max-width: {diagrams.MAX_WIDTH_REM:g}rem" in styles[0]
+    blocks = [b.proto.id for b in at.main if "diagram_" in (getattr(b.proto, "id", "") or "")]
+    assert [b.rsplit("-", 1)[-1] for b in blocks] == ["diagram_closed_loop", "diagram_youla"], blocks
