@@ -1,21 +1,52 @@
-"""Running Monte Carlo studies from the dashboard: a shared process pool and live progress."""
+"""Running Monte Carlo studies from the dashboard: a shared process pool, live progress and a
+Stop button.
+
+A page runs its studies with :func:`run_studies`, which shows a progress bar and a Stop
+button while they run, and calls :func:`stopped` once per run, before that. Pressing Stop
+makes the browser ask for a rerun. With Streamlit's fast reruns (the default) the server
+then asks the running script to stop, which it does at its next Streamlit call, and at
+once starts a new run in another thread, whose first act is the button's callback. So
+the callback does the stopping (:class:`_Studies`): it cancels the chunks still queued,
+waits for the stopped run to leave :func:`run_studies` (at most a chunk of
+:data:`CHUNK_REALIZATIONS` realizations later, :data:`STOP_WAIT_S` at the most), and
+keeps what was finished: the studies done, whole, and the realizations of the one under
+way. The new run's :func:`stopped` hands them to the page with a note that counts them
+("stopped after k of K realizations"). A rerun for any other reason (another widget,
+leaving the page) drops the studies as before, and the pool stays usable throughout.
+"""
 
 from __future__ import annotations
 
+import os
+import threading
 import weakref
-from concurrent.futures import Executor
+from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
-from typing import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Sequence
 
 import pandas as pd
 import streamlit as st
 
 from hansen_core import METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
+from hansen_core.study import summarize
 
 from .pool import start_pool
 
+__all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "pool", "run_studies",
+           "stopped", "partial_result", "stop_note", "level_labels", "summary_table", "SUMMARY_FORMAT",
+           "bias_table", "largest_bias"]
+
 #: Pools in which a worker died: never handed out again (see :func:`pool`).
 _broken: weakref.WeakSet = weakref.WeakSet()
+
+#: Realizations (one seed at one noise level) per task sent to the pool. Small, so that the
+#: progress bar moves often, a Stop is honoured within a few realizations, and the tasks a
+#: Stop cannot cancel (running, or already queued by loky) keep the pool busy only briefly.
+CHUNK_REALIZATIONS = 4
+#: Seconds the Stop button's callback waits for the stopped run to let go of its studies
+#: (a chunk's time; more only with a very long N, and then it takes what was finished then).
+STOP_WAIT_S = 5.0
 
 
 class StudyInterrupted(HansenError):
@@ -37,30 +68,165 @@ def pool() -> Executor:
     """One process pool per server, shared by all sessions (:func:`hansen_app.pool.start_pool`:
     its workers hold none of the server's sockets and die with it).
 
-    A pool that lost a worker is retired by :func:`run_with_progress`; the next call
-    starts a new one. Only that pool is retired, so a session whose study ran on an
-    older broken pool never retires the new pool of another session.
+    A pool that lost a worker is retired by :func:`run_studies`; the next call starts a
+    new one. Only that pool is retired, so a session whose study ran on an older broken
+    pool never retires the new pool of another session.
     """
     return start_pool()
 
 
-def run_with_progress(settings: StudySettings, label: str) -> StudyResult:
-    """Run a study on the shared pool with a progress bar.
+class _Recording(Executor):
+    """An executor that hands every task to ``inner`` and keeps the futures in submission
+    order, so the chunks finished when a study is stopped can still be read."""
 
-    Raises
-    ------
-    StudyInterrupted
-        If a worker process died during the study (killed, or out of memory). The broken
-        pool is shut down and replaced on the next study.
+    def __init__(self, inner: Executor) -> None:
+        self.inner = inner
+        self.futures: list[Future] = []
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future = self.inner.submit(fn, *args, **kwargs)
+        self.futures.append(future)
+        return future
+
+    def cancel_pending(self) -> None:
+        for future in list(self.futures):
+            future.cancel()  # False, and no effect, for a chunk that is running or done
+
+    def finished_rows(self) -> list[dict[str, Any]]:
+        """The rows of every chunk that has finished without an error, in submission order."""
+        return [row for f in list(self.futures)
+                if f.done() and not f.cancelled() and f.exception() is None for row in f.result()]
+
+
+def _chunksize(settings: StudySettings) -> int:
+    """:data:`CHUNK_REALIZATIONS`, or fewer so that each core gets about four tasks (the
+    library's rule for its default)."""
+    total = settings.runs * len(settings.sigma2)
+    return max(1, min(CHUNK_REALIZATIONS, total // (4 * (os.cpu_count() or 1))))
+
+
+def partial_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> StudyResult | None:
+    """The study of ``settings`` restricted to the finished realizations ``rows`` (rows of
+    :attr:`StudyResult.runs`, in the order :func:`~hansen_core.run_study` submits them:
+    by noise level, run and method), summarized as a whole study is; None without rows.
+
+    Its ``settings`` are the planned ones: ``settings.runs`` is the K that was asked for.
     """
-    bar = st.progress(0.0, text=f"{label}: starting …")
+    if not rows:
+        return None
+    runs = pd.DataFrame(list(rows)).reset_index(drop=True)
+    truth = settings.base.true_theta(settings.structure)
+    return StudyResult(settings, runs, summarize(runs, truth), truth)
 
+
+def _realizations(result: StudyResult | None, settings: StudySettings) -> list[int]:
+    """Finished realizations per noise level of ``settings`` (one realization: one seed at
+    one level, identified by every estimator)."""
+    if result is None:
+        return [0] * len(settings.sigma2)
+    per = result.runs.groupby("sigma2")["run"].nunique()
+    return [int(per.get(s, 0)) for s in settings.sigma2]
+
+
+def stop_note(label: str, settings: StudySettings, result: StudyResult | None) -> str:
+    """What a stopped study shows: "<label>: stopped after k of K realizations", k counted
+    from ``result`` (the finished realizations), K = realizations per level × levels, and
+    per level when there are several."""
+    done = _realizations(result, settings)
+    total = settings.runs * len(settings.sigma2)
+    if not sum(done):
+        return f"**{label}: stopped before any of its {total} realizations had finished**; nothing to show."
+    text = f"**{label}: stopped after {sum(done)} of {total} realizations**"
+    if len(done) > 1:
+        text += " (" + ", ".join(f"σ² = {s:.1e}: {k} of {settings.runs}"
+                                 for s, k in zip(settings.sigma2, done)) + ")"
+    return text + ". The figures, tables and CSV files below hold only these."
+
+
+@dataclass(frozen=True)
+class StoppedStudies:
+    """Studies ended by their Stop button.
+
+    ``results`` holds, by label, the studies that had finished, whole, and the one under way
+    with the realizations it had finished (:func:`partial_result`; left out when none had).
+    ``notes`` says, by label, for every study that did not finish, what is shown of it.
+    """
+
+    results: dict[str, StudyResult] = field(default_factory=dict)
+    notes: dict[str, str] = field(default_factory=dict)
+
+
+class _Studies:
+    """The studies of one :func:`run_studies` call as far as they got, shared by the script
+    run that runs them and the run the Stop button starts (in another thread)."""
+
+    def __init__(self, studies: Sequence[tuple[str, StudySettings]]) -> None:
+        self.studies = tuple(studies)
+        self.done: dict[str, StudyResult] = {}
+        self.current: _Recording | None = None  # the chunks of the study under way
+        self.stop = threading.Event()  # set by the Stop button
+        self.left = threading.Event()  # the running script has left run_studies
+
+    def stop_and_keep(self, wait: float) -> StoppedStudies:
+        """Stop: cancel the queued chunks, wait up to ``wait`` s for the running script to
+        let go, and return what was finished."""
+        self.stop.set()
+        current = self.current
+        if current is not None:
+            current.cancel_pending()
+        self.left.wait(wait)
+        results, notes = dict(self.done), {}
+        current = self.current
+        under_way = True  # the first study not done is the one under way
+        for label, settings in self.studies:
+            if label in results:
+                continue
+            if under_way:
+                partial = partial_result(settings, current.finished_rows() if current else [])
+                if partial is not None:
+                    results[label] = partial
+                notes[label] = stop_note(label, settings, partial)
+                under_way = False
+            else:
+                notes[label] = f"**{label}: not run**; the studies were stopped before it started."
+        return StoppedStudies(results, notes)
+
+
+def _running_key(stop_key: str) -> str:
+    return f"_studies_running_{stop_key}"
+
+
+def _stopped_key(stop_key: str) -> str:
+    return f"_studies_stopped_{stop_key}"
+
+
+def _press(stop_key: str) -> None:
+    """The Stop button's callback, at the start of the run it asked for."""
+    studies = st.session_state.pop(_running_key(stop_key), None)
+    if studies is not None:
+        st.session_state[_stopped_key(stop_key)] = studies.stop_and_keep(STOP_WAIT_S)
+
+
+def stopped(stop_key: str) -> StoppedStudies | None:
+    """What the studies run under ``stop_key`` had finished, when this script run is the one
+    their Stop button asked for; None otherwise. Call it once per run, before running
+    studies: it also forgets studies that a rerun for another reason interrupted."""
+    st.session_state.pop(_running_key(stop_key), None)
+    return st.session_state.pop(_stopped_key(stop_key), None)
+
+
+def _run_one(settings: StudySettings, label: str, bar, state: _Studies) -> StudyResult:
+    """One study on the shared pool, its chunks recorded in ``state.current``."""
     def report(done: int, total: int) -> None:
         bar.progress(done / total, text=f"{label}: {done} of {total} realizations")
+
+    state.current = None  # until this study's chunks are submitted
+    bar.progress(0.0, text=f"{label}: starting …")
     executor = None
     try:
         executor = pool()
-        return run_study(settings, executor, progress=report)
+        state.current = _Recording(executor)
+        return run_study(settings, state.current, progress=report, chunksize=_chunksize(settings))
     except BrokenProcessPool:
         if executor is not None:
             _broken.add(executor)
@@ -68,8 +234,45 @@ def run_with_progress(settings: StudySettings, label: str) -> StudyResult:
         raise StudyInterrupted(
             f"{label}: the study was interrupted because a worker process died (killed, or out of "
             "memory). Press the button again: re-running starts a new pool of workers.") from None
+
+
+def run_studies(studies: Sequence[tuple[str, StudySettings]], stop_key: str) -> dict[str, StudyResult]:
+    """Run ``studies`` (label, settings) one after the other on the shared pool, with a progress
+    bar and a Stop button (widget key ``stop_key``) while they run.
+
+    Returns
+    -------
+    dict
+        The results by label, when every study ran to its end. After a press of Stop this
+        script run ends instead (``st.stop``), and the page's next run gets what was finished
+        from :func:`stopped` with the same ``stop_key``.
+
+    Raises
+    ------
+    StudyInterrupted
+        If a worker process died during a study (killed, or out of memory). The broken
+        pool is shut down and replaced on the next study.
+    """
+    state = st.session_state[_running_key(stop_key)] = _Studies(studies)
+    slot = st.empty()
+    with slot.container():
+        bar = st.progress(0.0, text="starting …")
+        st.button("Stop", key=stop_key, on_click=_press, args=(stop_key,), icon=":material/stop:",
+                  help="Stop the study: the realizations already finished are kept and shown.")
+    try:
+        for label, settings in state.studies:
+            state.done[label] = _run_one(settings, label, bar, state)
+            if state.stop.is_set():
+                break
+        if not state.stop.is_set():
+            return dict(state.done)
+    except CancelledError:  # a chunk the Stop button cancelled
+        if not state.stop.is_set():
+            raise
     finally:
-        bar.empty()
+        state.left.set()
+        slot.empty()
+    st.stop()  # the run the Stop button started shows what was finished
 
 
 def level_labels(runs: pd.DataFrame) -> list[str]:

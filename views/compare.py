@@ -4,7 +4,7 @@ import streamlit as st
 
 from hansen_app import figures, state
 from hansen_app.checks import study_settings_note, without_direct
-from hansen_app.studies import bias_table, largest_bias, level_labels, run_with_progress
+from hansen_app.studies import bias_table, largest_bias, level_labels, run_studies, stopped
 from hansen_app.display import chart, inputs, run_estimate
 from hansen_app.figures import shared_ranges
 from hansen_app.settings import CompareSpec
@@ -12,6 +12,8 @@ from hansen_app.widgets import direct_refusal_of, explain
 from hansen_core import METHOD_LABELS, HansenError
 
 RESULT = "_compare_result"
+#: The two studies: key in the result, label of the progress bar.
+NOISES = (("white", "white noise"), ("coloured", "coloured noise"))
 
 st.title("Compare methods")
 st.caption("Why closed-loop identification needs the Hansen scheme: the direct method against it, "
@@ -52,13 +54,19 @@ refusal = direct_refusal_of(settings)
 if refusal:
     st.info(refusal + " Only the Hansen scheme is run.", icon=":material/info:")
 
+ended = stopped("cmp_stop")  # this run is the one the Stop button asked for: keep what was finished
+if ended is not None:
+    st.session_state[RESULT] = {key: ended.results.get(label) for key, label in NOISES} | {
+        "rho": settings.compare.rho, "notes": {key: ended.notes[label] for key, label in NOISES
+                                               if label in ended.notes}}
 if go:
     try:
         studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
                                                   settings.ident)
-        st.session_state[RESULT] = {key: run_with_progress(without_direct(studies[key], refusal), label)
-                                    for key, label in (("white", "white noise"), ("coloured", "coloured noise"))}
-        st.session_state[RESULT]["rho"] = settings.compare.rho
+        results = run_studies([(label, without_direct(studies[key], refusal)) for key, label in NOISES],
+                              "cmp_stop")
+        st.session_state[RESULT] = {key: results[label] for key, label in NOISES} | {
+            "rho": settings.compare.rho, "notes": {}}
     except HansenError as exc:
         st.error(str(exc), icon=":material/error:")
 
@@ -66,23 +74,28 @@ saved = st.session_state.get(RESULT)
 if saved is not None:
     st.caption("The same σ² gives a lower SNR with the coloured noise: H amplifies e by "
                "Σh² = 1/(1 − ρ²).")
-if saved is None:
+    for note in saved["notes"].values():
+        st.warning(note, icon=":material/stop_circle:")
+shown = [saved[key] for key, _ in NOISES if saved[key] is not None] if saved is not None else []
+if not shown:
     st.info("Press **Compare**: K realizations with white noise and K with coloured noise, each "
             "identified by the Hansen scheme and by the direct method.")
     st.stop()
 
-ranges = shared_ranges([saved[k].runs for k in ("white", "coloured")], saved["white"].truth,
-                       saved["white"].settings.structure.param_names)
+ranges = shared_ranges([res.runs for res in shown], shown[0].truth, shown[0].settings.structure.param_names)
 st.caption("Both panels share their y axes, so the spread with white noise and the bias with coloured "
            "noise are read at one scale.")
 cols = st.columns(2, gap="large")
 for col, key, title in ((cols[0], "white", "white noise, H = 1"),
                         (cols[1], "coloured", f"coloured noise, H = z/(z − {saved['rho']:g})")):
     res = saved[key]
-    names = res.settings.structure.param_names
-    truth = res.truth
     with col:
         st.subheader(title)
+        if res is None:
+            st.caption("Not run: the comparison was stopped before this study had a finished realization.")
+            continue
+        names = res.settings.structure.param_names
+        truth = res.truth
         runs_df = res.runs.assign(level=level_labels(res.runs))
         chart(figures.study_boxes(runs_df, truth, names, y_ranges=ranges), key=f"fig_cmp_{key}")
         table = bias_table(res, res.settings.methods)

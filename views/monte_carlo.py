@@ -4,12 +4,15 @@ import streamlit as st
 
 from hansen_app import figures, state
 from hansen_app.checks import study_settings_note, without_direct
-from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_with_progress, summary_table
+from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_studies, stopped, summary_table
 from hansen_app.display import ROW_PX, chart, inputs, study_size
 from hansen_app.widgets import direct_refusal_of, explain
 from hansen_core import METHOD_LABELS, METHODS, HansenError
 
 RESULT = "_mc_result"
+#: Why the result shown is a part of the study asked for (set by a press of Stop).
+STOPPED_NOTE = "_mc_stopped_note"
+LABEL = "Monte Carlo"
 
 st.title("Monte Carlo")
 st.caption("Repeat the experiment K times per noise level with independent noise and see the spread "
@@ -56,17 +59,25 @@ refusal = direct_refusal_of(settings) if "direct" in settings.study.methods else
 if refusal:
     st.info(refusal, icon=":material/info:")
 
+ended = stopped("mc_stop")  # this run is the one the Stop button asked for: keep what was finished
+if ended is not None:
+    st.session_state[RESULT] = ended.results.get(LABEL)
+    st.session_state[STOPPED_NOTE] = ended.notes.get(LABEL)  # none if it had just finished
 if go:
     try:
         study = without_direct(settings.study.study_settings(settings.experiment.settings(),
                                                              settings.coprime_factors(), settings.ident),
                                refusal)
         if study is not None:
-            st.session_state[RESULT] = run_with_progress(study, "Monte Carlo")
+            st.session_state[RESULT] = run_studies([(LABEL, study)], "mc_stop")[LABEL]
+            st.session_state.pop(STOPPED_NOTE, None)
     except HansenError as exc:
         st.error(str(exc), icon=":material/error:")
 
 result = st.session_state.get(RESULT)
+note = st.session_state.get(STOPPED_NOTE)
+if note:
+    st.warning(note, icon=":material/stop_circle:")
 if result is None:
     st.info(f"Choose the levels and press **Run study**. {study_size(settings)}", icon=":material/info:")
     st.stop()
