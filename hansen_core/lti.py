@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal as _signal
 
 from . import _validate
 from .errors import HansenError, StabilityError
@@ -164,7 +163,11 @@ class TransferFunction:
         num, den = self.aligned()
         if len(den) == 1:
             return np.asarray(x, dtype=float) * (num[0] / den[0])
-        return _signal.lfilter(num, den, x, axis=axis)
+        # imported here: scipy.signal takes most of the library's import time (about 0.7 s
+        # of 1.3 s), which a dashboard's first page, that filters nothing, need not wait for
+        from scipy.signal import lfilter
+
+        return lfilter(num, den, x, axis=axis)
 
     def impulse(self, n: int) -> np.ndarray:
         x = np.zeros(n)

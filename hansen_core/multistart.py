@@ -18,7 +18,6 @@ from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import numpy as np
-from scipy.stats import qmc
 
 from . import _validate
 from .errors import HansenError
@@ -93,6 +92,8 @@ def start_points(problem: Problem, theta0: Any, starts: int, *, seed: int = 0,
     points = [theta0]
     if starts > 1:
         m = math.ceil(math.log2(16 * starts))
+        from scipy.stats import qmc  # imported on use: scipy.stats is slow to import (lti.filter)
+
         unit = qmc.Sobol(d=theta0.size, scramble=True, seed=seed).random_base2(m)
         for p in qmc.scale(unit, lo, hi):
             for j, name in enumerate(st.param_names):

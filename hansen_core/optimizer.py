@@ -25,7 +25,6 @@ from typing import Any, Callable, NamedTuple, Sequence
 import numpy as np
 import pandas as pd
 from scipy.linalg import lapack as _lapack
-from scipy.stats import norm as _norm
 
 from . import _validate, diagnostics
 from .errors import HansenError
@@ -155,7 +154,9 @@ class IdentificationResult:
     def intervals(self, level: float = 0.95) -> dict[str, tuple[float, float]]:
         """Normal confidence intervals ``θ̂ ± z σ̂`` of the parameters that have a std.err."""
         level = _validate.real("level", level, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-        z = float(_norm.ppf(0.5 + level / 2))
+        from scipy.special import ndtri  # the normal quantile; imported on use, see lti.filter
+
+        z = float(ndtri(0.5 + level / 2))
         return {k: (float(v - z * s), float(v + z * s))
                 for k, v, s in zip(self.param_names, self.theta, self.std_errors) if np.isfinite(s)}
 

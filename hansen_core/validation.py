@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import norm as _norm
 
 from . import _validate
 from .errors import HansenError
@@ -86,7 +85,9 @@ class Validation:
         probability for a right model. The per-lag band alone would flag a right model at
         some lag in about a fifth of the data sets (26 lags)."""
         m = int((self.cross_lags >= 0).sum())
-        return self.crosscorr_band * float(_norm.ppf(1 - 0.005 / m)) / BAND_Z
+        from scipy.special import ndtri  # the normal quantile; imported on use, see lti.filter
+
+        return self.crosscorr_band * float(ndtri(1 - 0.005 / m)) / BAND_Z
 
     @property
     def independent(self) -> bool:
