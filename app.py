@@ -6,7 +6,7 @@ Run with ``streamlit run app.py --server.address 127.0.0.1``.
 import streamlit as st
 
 from hansen_app import state
-from hansen_app.compute import warm_up
+from hansen_app.compute import start_warm_up, warming_up
 from hansen_app.display import page_style, projector_toggle
 from hansen_app.sidebar import summary
 
@@ -35,8 +35,12 @@ with st.sidebar:
     summary()
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
         st.warning(problem)
+    start_warm_up()  # in the background: the page is drawn meanwhile
+    if warming_up():
+        st.caption(":material/hourglass_top: Loading the compiled sample loop in the background "
+                   "(a first start after an install compiles it: several seconds). A run started "
+                   "meanwhile waits for it.")
 
-warm_up()
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
 page.run()
 state.sync_url()  # values a widget clamped during the run

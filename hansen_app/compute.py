@@ -6,6 +6,7 @@ by value), so the same settings are served from the cache on every page.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,8 +100,26 @@ def _compiled(orders: tuple[int, ...], _problem, _theta0: tuple[float, ...]) -> 
     return True
 
 
-@st.cache_resource(show_spinner="Compiling the sample loop (first start only, a few seconds) …")
-def warm_up() -> bool:
-    """Compile the numba kernel, or load it from the on-disk cache, once per process."""
-    core_warm_up()
-    return True
+#: The server's one warm-up thread (see :func:`start_warm_up`).
+_warm: dict[str, threading.Thread] = {}
+_warm_lock = threading.Lock()
+
+
+def start_warm_up() -> None:
+    """Compile the numba kernel, or load it from its on-disk cache, once per server process,
+    in a background thread, so that no page waits for it before it is drawn.
+
+    The first start after an install compiles for several seconds; pages that run the loop
+    meanwhile wait inside numba's compiler lock, under their own spinner, and the sidebar
+    says why (:func:`warming_up`). A daemon thread: it ends with the server.
+    """
+    with _warm_lock:
+        if "thread" not in _warm:
+            _warm["thread"] = threading.Thread(target=core_warm_up, name="hansen-warm-up", daemon=True)
+            _warm["thread"].start()
+
+
+def warming_up() -> bool:
+    """Whether the warm-up thread is still compiling (or loading) the kernel."""
+    thread = _warm.get("thread")
+    return thread is not None and thread.is_alive()

@@ -105,3 +105,26 @@ def test_the_store_is_bounded_in_bytes(monkeypatch):
     assert kept.held_bytes() <= 10_000
     assert kept.get(tokens[0]) is None and kept.get(tokens[-1]) is not None
     assert kept.put({"blob": b"x" * 20_000}) is None  # larger than the store: not kept
+
+
+def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
+    """A first start after an install compiles numba's loop for seconds: the page is drawn
+    meanwhile and the sidebar says why a run may wait."""
+    import threading
+
+    from hansen_app import compute
+
+    release = threading.Event()
+    monkeypatch.setattr(compute, "core_warm_up", lambda: release.wait(30))
+    monkeypatch.setattr(compute, "_warm", {})
+    try:
+        at = AppTest.from_file(APP, default_timeout=20).run()  # times out if the page waited
+        assert not at.exception
+        assert compute.warming_up()
+        assert any("in the background" in c.value for c in at.sidebar.caption)
+    finally:
+        release.set()
+    compute._warm["thread"].join(5)
+    at.run()
+    assert not compute.warming_up()
+    assert not any("in the background" in c.value for c in at.sidebar.caption)
