@@ -7,12 +7,13 @@ import streamlit as st
 
 from hansen_app import state
 from hansen_app.compute import start_warm_up, warming_up
-from hansen_app.display import page_style, projector_toggle
+from hansen_app.display import page_style, projector_on, projector_toggle
 from hansen_app.sidebar import summary
 
-st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
-                   layout="wide")
 state.init()
+# In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.
+st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
+                   layout="wide", initial_sidebar_state="collapsed" if projector_on() else "auto")
 page_style()
 
 PAGES = {

@@ -104,7 +104,7 @@ html { font-size: 125%; }
 [data-testid="stMetricLabel"], [data-testid="stMetricLabel"] *, [data-testid="stMetricValue"],
 [data-testid="stMetricValue"] *, button[data-testid^="stBaseButton"] div {
     white-space: normal !important; overflow: visible !important; text-overflow: clip !important; }
-h1 { font-size: 3rem !important; }
+h1 { font-size: 2.4rem !important; }
 </style>"""
 
 

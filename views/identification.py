@@ -11,9 +11,10 @@ from hansen_core import HansenError
 STORE = "_ident_result"
 
 st.title("Identification")
-st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
-           "the current experiment by Gauss–Newton (5.7)–(5.10).")
-explain("""
+if not live.running():  # while a run is live its chart takes this room (a 1280×720 projector)
+    st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
+               "the current experiment by Gauss–Newton (5.7)–(5.10).")
+    explain("""
 **The predictor.** For a candidate θ the model loop z = V_l⁻¹(α − U_l P(θ) z) (5.4) is run
 sample by sample and gives β(θ) = D_l P(θ) z − N_l z (5.3). At the true θ and without noise,
 β(θ) = β exactly.
@@ -36,7 +37,7 @@ the estimate settle with a residual ε that the model cannot explain.
 **The cost surface** shows V_N (5.7) over two parameters, the others held at θ̂ or at the truth,
 with the Gauss–Newton path projected on it. **Next iteration** takes one step at a time from
 θ[0] and draws it there; **Reset steps** goes back to θ[0].
-""")
+    """)
 
 settings = state.settings()
 try:

@@ -12,6 +12,8 @@ from helpers import (assert_no_streamlit_exception, new_session_page, page_error
                      wait_for_app_idle)
 
 SIZES = {"1440x900": (1440, 900), "1280x720": (1280, 720), "390x844": (390, 844)}
+#: The live test's cases: each size, and the projector's 1280×720 in projector mode.
+CASES = {**{size: (wh, "") for size, wh in SIZES.items()}, "1280x720-projector": ((1280, 720), "?projector=1")}
 PAUSE = "pause per iteration (s)"
 LIVE_CHART = '[data-testid="stPlotlyChart"]'
 #: Share of an element's height that must be inside the viewport.
@@ -22,8 +24,22 @@ _VISIBLE_SHARE_JS = """el => { const r = el.getBoundingClientRect();
   return r.height > 0 ? Math.max(0, bottom - top) / r.height : 0; }"""
 
 
-def _start_live_run(page, base: str) -> None:
-    page.goto(f"{base}/identification")
+def _share_on_screen(page, selector: str, tries: int = 10) -> float:
+    """The largest share of an element matching ``selector`` inside the viewport, the best
+    of a few looks 0.2 s apart: the live chart is replaced at each iteration, and a look
+    in the middle of a replacement sees an element of no height."""
+    best = 0.0
+    for _ in range(tries):
+        shares = page.locator(selector).evaluate_all(f"els => els.map({_VISIBLE_SHARE_JS})")
+        best = max([best, *shares])
+        if best >= MIN_VISIBLE:
+            break
+        page.wait_for_timeout(200)
+    return best
+
+
+def _start_live_run(page, base: str, query: str = "") -> None:
+    page.goto(f"{base}/identification{query}")
     wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
     set_slider_to_max(page, PAUSE)  # 1 s per iteration: the paper's example is live for seconds
     page.locator(".st-key-run button").click()
@@ -32,17 +48,17 @@ def _start_live_run(page, base: str) -> None:
     page.locator(LIVE_CHART).first.wait_for(state="visible", timeout=60_000)
 
 
-@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("size", CASES)
 def test_the_live_chart_and_stop_are_on_screen_while_the_run_is_live(browser, streamlit_server, size,
                                                                        tmp_path):
-    width, height = SIZES[size]
+    (width, height), query = CASES[size]
     page = new_session_page(browser, viewport={"width": width, "height": height}, timeout_ms=60_000)
     try:
-        _start_live_run(page, streamlit_server)
+        _start_live_run(page, streamlit_server, query)
         assert page.locator('[data-testid="stProgress"]').is_visible(), "the run ended before the check"
-        shares = {"live chart": page.locator(LIVE_CHART + ":visible").first.evaluate(_VISIBLE_SHARE_JS),
-                  "Stop": page.locator(".st-key-stop button:visible").evaluate(_VISIBLE_SHARE_JS),
-                  "progress": page.locator('[data-testid="stProgress"]').evaluate(_VISIBLE_SHARE_JS)}
+        shares = {"live chart": _share_on_screen(page, LIVE_CHART),
+                  "Stop": _share_on_screen(page, ".st-key-stop button"),
+                  "progress": _share_on_screen(page, '[data-testid="stProgress"]')}
         page.screenshot(path=str(tmp_path / f"live_{size}.png"))
         low = {k: round(v, 2) for k, v in shares.items() if v < MIN_VISIBLE}
         assert not low, f"at {size} these are mostly off screen while live: {low} (screenshot in {tmp_path})"
