@@ -80,30 +80,36 @@ st.subheader("The paper's example (section 6, Figure 6.1)")
 st.caption("a = 0.2, b = 0.5, w = 0.1, C = 1, P0 = 0.6/(z + 0.1), N = 2000, θ0 = [0.1, 0.4, 0]; "
            "σ² = 0 and σ² = 5·10⁻⁶.")
 
-if st.button("Reproduce the paper's example", type="primary", key="reproduce",
-             icon=":material/play_arrow:"):
-    st.session_state["_overview_example"] = True
+@st.fragment
+def paper_example() -> None:
+    """The button and Figure 6.1 for both noise levels. A fragment: the click reruns only
+    this, not the diagrams and lessons above (what the class waits for is the figure)."""
+    if st.button("Reproduce the paper's example", type="primary", key="reproduce",
+                 icon=":material/play_arrow:"):
+        st.session_state["_overview_example"] = True
 
-if st.session_state.get("_overview_example"):
-    rows = []
-    for sigma2 in (0.0, 5e-6):  # the paper's example, whatever the current settings are
-        col = st.container()
-        experiment, factors, ident = ExperimentSpec(sigma2=sigma2), FactorSpec(), IdentSpec()
-        prep = prepare(experiment, factors)
-        result = identify_cached(experiment, factors, ident)
-        truth = prep.data.settings.plant.true_theta(ident.structure())
-        chart(figures.convergence(result.to_frame(), result.param_names, truth,
-                                             title=f"σ² = {sigma2:g}" + (
-                                                 f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")),
-              col, key=f"fig_example_{sigma2}")
-        for name, value in result.theta_dict().items():
-            rows.append({"σ²": sigma2, "parameter": name, "true": truth[name], "estimate": value,
-                         "error": value - truth[name]})
-        col.caption(f"{result.message}; {result.n_iter} iterations.")
-    st.dataframe(rows, hide_index=True, key="example_table",
-                 column_config={"estimate": st.column_config.NumberColumn(format="%.6f"),
-                                "error": st.column_config.NumberColumn(format="%.2e")})
-    st.markdown("Without noise the estimates converge to the true values; at σ² = 5·10⁻⁶ they are "
-                "close but not exact: *the accuracy of the final parameter estimates decreases with σ² "
-                "increasing*. Change the experiment on the **Experiment** page and run it on the "
-                "**Identification** page.")
+    if st.session_state.get("_overview_example"):
+        rows = []
+        for sigma2 in (0.0, 5e-6):  # the paper's example, whatever the current settings are
+            col = st.container()
+            experiment, factors, ident = ExperimentSpec(sigma2=sigma2), FactorSpec(), IdentSpec()
+            prep = prepare(experiment, factors)
+            result = identify_cached(experiment, factors, ident)
+            truth = prep.data.settings.plant.true_theta(ident.structure())
+            title = f"σ² = {sigma2:g}" + (f"  (SNR {prep.snr_db:.0f} dB)" if sigma2 else "")
+            chart(figures.convergence(result.to_frame(), result.param_names, truth, title=title),
+                  col, key=f"fig_example_{sigma2}")
+            for name, value in result.theta_dict().items():
+                rows.append({"σ²": sigma2, "parameter": name, "true": truth[name], "estimate": value,
+                             "error": value - truth[name]})
+            col.caption(f"{result.message}; {result.n_iter} iterations.")
+        st.dataframe(rows, hide_index=True, key="example_table",
+                     column_config={"estimate": st.column_config.NumberColumn(format="%.6f"),
+                                    "error": st.column_config.NumberColumn(format="%.2e")})
+        st.markdown("Without noise the estimates converge to the true values; at σ² = 5·10⁻⁶ they are "
+                    "close but not exact: *the accuracy of the final parameter estimates decreases with σ² "
+                    "increasing*. Change the experiment on the **Experiment** page and run it on the "
+                    "**Identification** page.")
+
+
+paper_example()
