@@ -5,11 +5,12 @@ Run with ``streamlit run app.py --server.address 127.0.0.1``.
 
 import streamlit as st
 
-from hansen_app import state
-from hansen_app.compute import start_warm_up, warming_up
+from hansen_app import memory, state
+from hansen_app.compute import LARGE_N, start_warm_up, warming_up
 from hansen_app.display import page_style, projector_on, projector_toggle
 from hansen_app.sidebar import summary
 
+memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
 state.init()
 # In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.
 st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
@@ -45,3 +46,5 @@ with st.sidebar:
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
 page.run()
 state.sync_url()  # values a widget clamped during the run
+if state.group("experiment").n > LARGE_N:  # a large experiment's arrays go back to the system now
+    memory.release()
