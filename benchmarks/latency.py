@@ -56,7 +56,8 @@ def _reproduce(page, base: str) -> float:
 
 
 def _run(page, base: str) -> tuple[float, float]:
-    """Seconds from Run to the result table, and to the whole page drawn (the app idle)."""
+    """Seconds from Run to the result table, and to the end of the script run (the result's
+    open tab and the downloads drawn)."""
     page.goto(f"{base}/identification")
     wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
     pause = page.get_by_role("slider", name="pause per iteration (s)")  # not in the URL: a session's
@@ -68,7 +69,7 @@ def _run(page, base: str) -> tuple[float, float]:
     page.locator(".st-key-run button").click()
     page.locator(TABLE).first.wait_for(state="visible", timeout=120_000)
     table = time.perf_counter() - t0
-    wait_for_app_idle(page, 120_000, expect_selector='[data-testid="stPlotlyChart"] >> nth=3')
+    wait_for_app_idle(page, 120_000)  # the script run over: the open tab and the downloads drawn
     return table, time.perf_counter() - t0
 
 
