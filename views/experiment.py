@@ -5,13 +5,13 @@ import json
 import numpy as np
 import streamlit as st
 
-from hansen_app import figures, state
+from hansen_app import downloads, figures, state
 from hansen_app.checks import experiment_checks, loop_poles
 from hansen_app.display import chart, inputs, loop_fails, reduced, run_estimate, show_checks
 from hansen_app.compute import prepare
 from hansen_app.settings import NONLINEARITY_LABEL
 from hansen_app.widgets import explain, keep_last_good
-from hansen_core import HansenError, write_data_csv
+from hansen_core import HansenError
 
 st.title("Experiment")
 st.caption("Set up the closed loop u = r2 + C(r1 − y), y = P u + v (Figure 1.1) and look at "
@@ -182,7 +182,7 @@ if stale:
                "settings' data, which is not what the settings say.")
 d1, d2 = st.columns(2)
 d1.download_button("Data CSV (t, r1, r2, u, y, alpha, beta)",
-                   write_data_csv(data, alpha=prepared.alpha, beta=prepared.beta),
+                   downloads.data_csv(data, prepared.alpha, prepared.beta),  # built on click, not per rerun
                    file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                    key="dl_data", icon=":material/download:", disabled=stale)
 d2.download_button("Settings JSON", json.dumps(
