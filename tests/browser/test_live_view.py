@@ -75,13 +75,15 @@ def test_a_finished_run_survives_a_reload(browser, streamlit_server):
         page.goto(f"{streamlit_server}/identification")
         wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
         set_slider_to_min(page, PAUSE)
+        no_run_yet = page.get_by_text("to start from θ[0], or")  # the "Press Run …" hint, rendered
+        assert no_run_yet.count() == 1
         page.locator(".st-key-run button").click()
         page.wait_for_url("**result=*", timeout=60_000)  # the run is kept and the URL points to it
         wait_for_app_idle(page, 60_000, expect_selector='[data-testid="stAlertContentSuccess"]')
         page.reload()
         wait_for_app_idle(page, 90_000, expect_selector='[data-testid="stAlertContentSuccess"]')
         assert "converged" in page.locator('[data-testid="stAlertContentSuccess"]').first.inner_text()
-        assert page.get_by_text("Press **Run**").count() == 0
+        assert no_run_yet.count() == 0
         assert_no_streamlit_exception(page)
     finally:
         page.context.close()
