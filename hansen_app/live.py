@@ -55,7 +55,7 @@ def controls(step_store: str | None = None) -> tuple[float, bool]:
     "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
     live_now = running()
-    title = "Model, θ[0] and Gauss–Newton settings" + (" — folded for the run: open to change them" * live_now)
+    title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * live_now)
     with display.inputs(title, fold=live_now):
         _options()
     return _run_row(step_store)

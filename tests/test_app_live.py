@@ -38,7 +38,7 @@ def test_the_options_fold_while_the_run_is_live_and_unfold_after():
     assert not any("folded" in label for label in _labels(at))
     at.button(key="run").click().run()
     assert not at.exception
-    assert any("folded for the run" in label for label in _labels(at))
+    assert any("folded: open to change them" in label for label in _labels(at))
     # the options inside the folded expander still hold the session's values
     assert at.number_input(key="w_theta0_a").value == pytest.approx(0.1)  # the paper's θ[0] (6.12)
     assert at.session_state[STORE]["result"].success

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 import unicodedata
 
 import pytest
@@ -43,6 +44,23 @@ def _base(label: str) -> str:
 def _estimates(page) -> dict[str, float]:
     rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR))
     return {_base(r["parameter"]): float(r["estimate"]) for r in rows}
+
+
+def _estimates_settled(page, expected: dict[str, float], abs_tol: float,
+                       timeout_s: float = 10.0) -> dict[str, float]:
+    """The estimate table once it reads ``expected`` (or the last reading after
+    ``timeout_s``). The grid redraws its canvas first and its accessibility table, which
+    is what is read here, a little later: right after a rerun it can still hold the
+    previous run's values while the screen already shows the new ones."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        est = _estimates(page)
+        if est.keys() == expected.keys() and all(
+                abs(est[k] - v) <= abs_tol for k, v in expected.items()):
+            return est
+        if time.monotonic() > deadline:
+            return est
+        page.wait_for_timeout(200)
 
 
 def _termination(page, text: str):
@@ -178,7 +196,7 @@ def test_stop_keeps_the_iterations_done_and_a_new_run_works(page, streamlit_serv
     assert message.locator(ALERT_CONTENT["success"]).count() == 1, message.inner_text()
     assert "converged" in message.inner_text()
     assert page.locator(ALERT_SELECTOR, has_text=STOPPED).count() == 0
-    assert _estimates(page) == pytest.approx(TRUTH, abs=1e-8)
+    assert _estimates_settled(page, TRUTH, 1e-8) == pytest.approx(TRUTH, abs=1e-8)
     assert_no_streamlit_exception(page)
     assert page.errors == []
 
