@@ -1,7 +1,13 @@
-"""Core calls of the dashboard, cached with ``st.cache_data`` where they are pure.
+"""Core calls of the dashboard, cached where they are pure.
 
 The cached functions take the settings groups themselves (frozen dataclasses, hashed
 by value), so the same settings are served from the cache on every page.
+
+Experiments are cached with ``st.cache_resource``, not ``st.cache_data``: ``cache_data``
+hands every call its own unpickled copy, so four sessions on one N = 10⁶ experiment held
+four copies of 81 MB beside the cache's own, and every rerun paid the unpickling. A
+:class:`Prepared` is immutable instead (a frozen dataclass whose arrays are read-only,
+:func:`_frozen`) and shared by every session that uses the same settings.
 """
 
 from __future__ import annotations
@@ -48,20 +54,27 @@ BYTES_PER_SAMPLE = 81
 SMALL_ENTRIES, LARGE_ENTRIES, LARGE_TTL_S = 32, 2, 600
 
 
+def _frozen(*arrays: np.ndarray) -> None:
+    """Make arrays read-only: a cached :class:`Prepared` is shared by every session."""
+    for a in arrays:
+        a.setflags(write=False)
+
+
 def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     f = factors.factors(experiment.controller())
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
+    _frozen(alpha, beta, data.r, data.e, data.v, data.p, data.mode)  # r1, r2, u, y already are
     return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors))
 
 
-@st.cache_data(max_entries=SMALL_ENTRIES, show_spinner="Simulating the closed loop …")
+@st.cache_resource(max_entries=SMALL_ENTRIES, show_spinner="Simulating the closed loop …")
 def _prepare_small(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     return _prepared(experiment, factors)
 
 
-@st.cache_data(max_entries=LARGE_ENTRIES, ttl=LARGE_TTL_S,
-               show_spinner="Simulating the closed loop (a large N: a few seconds) …")
+@st.cache_resource(max_entries=LARGE_ENTRIES, ttl=LARGE_TTL_S,
+                   show_spinner="Simulating the closed loop (a large N: a few seconds) …")
 def _prepare_large(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     return _prepared(experiment, factors)
 

@@ -8,15 +8,18 @@ figures, each downloadable as PNG and SVG in the browser.
 The file is about 5 MB and takes a few hundred predictor runs (the cost surface), so it is
 built on click, not on every rerun: ``st.download_button(data=...)`` takes a callable with
 no arguments in Streamlit 1.68 and runs it, in a thread of its own, when the button is
-pressed (see :mod:`hansen_app.downloads`). On the Identification page::
+pressed (see :mod:`hansen_app.downloads`). The button holds a *recipe* for the problem,
+not the problem: Streamlit keeps the callable for as long as the session lives (also a
+disconnected one, for ``server.disconnectedSessionTTL``), and a problem's predictor holds
+work arrays of about 110 bytes per sample (110 MB at N = 10⁶). On the Identification page::
 
-    report_view.report_button(prob, saved["result"], report_view.sections(settings),
+    report_view.report_button(lambda: ident.problem(prepared.data, prepared.factors),
+                              saved["result"], report_view.sections(settings),
                               key="ident", truth=saved["truth"])
 """
 
 from __future__ import annotations
 
-import copy
 import html
 from typing import Any, Callable, Mapping
 
@@ -35,40 +38,45 @@ def sections(settings: Any) -> dict[str, dict[str, Any]]:
             "identification": settings.ident.to_dict()}
 
 
-def report_data(problem: Any, result: IdentificationResult, settings: Mapping[str, Any],
-                truth: Mapping[str, float] | None = None) -> Callable[[], str]:
-    """A callable that writes the HTML report of ``result`` on ``problem`` when it is called.
+def report_data(make_problem: Callable[[], Any], result: IdentificationResult,
+                settings: Mapping[str, Any], truth: Mapping[str, float] | None = None) -> Callable[[], str]:
+    """A callable that builds the problem ``result`` was fitted on with ``make_problem()``
+    and writes its HTML report, when it is called.
 
-    The problem is copied first: its predictor reuses work arrays, and the callable runs in
-    a thread of its own while the page may rerun with the original. A report that cannot be
-    written (no plotly) comes back as a short page that says why, not as a broken download.
+    The problem is built in the call: a problem of its own (its predictor reuses work arrays,
+    and the callable runs in a thread of its own while the page may rerun), and none held
+    until then. A report that cannot be written (no plotly, a problem that cannot be built)
+    comes back as a short page that says why, not as a broken download.
     """
     settings = {k: dict(v) if isinstance(v, Mapping) else v for k, v in settings.items()}
     truth = dict(truth) if truth else None
 
     def build() -> str:
         try:
-            return report_html(copy.deepcopy(problem), result, settings, truth=truth)
+            problem = make_problem()
+            if problem.structure.param_names != result.param_names:
+                raise HansenError("the model of the run differs from the current settings' model: run again")
+            return report_html(problem, result, settings, truth=truth)
         except HansenError as exc:
             return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>No report</title></head>"
                     f"<body><p>The report could not be written: {html.escape(str(exc))}</p></body></html>")
     return build
 
 
-def report_button(problem: Any, result: IdentificationResult, settings: Mapping[str, Any], key: str,
-                  *, truth: Mapping[str, float] | None = None) -> None:
+def report_button(make_problem: Callable[[], Any] | None, result: IdentificationResult,
+                  settings: Mapping[str, Any], key: str, *, truth: Mapping[str, float] | None = None) -> None:
     """``st.download_button("Report (HTML)")`` of :func:`report_data`, built on click.
 
-    ``problem`` must be the problem ``result`` was fitted on (the report draws α, β, the
-    validation and the cost surface from its data); with no problem (the current settings
-    make none) the button is drawn disabled with the reason.
+    ``make_problem()`` must build the problem ``result`` was fitted on (the report draws α,
+    β, the validation and the cost surface from its data); with none (the current settings
+    are not the run's) the button is drawn disabled with the reason.
     """
-    if problem is None or problem.structure.param_names != result.param_names:
+    if make_problem is None:
         st.download_button("Report (HTML)", "", file_name="hansen_report.html", mime="text/html",
                            disabled=True, key=f"dl_report_{key}", icon=":material/download:",
                            help="Run again: the report needs the data of the run.")
         return
-    st.download_button("Report (HTML)", report_data(problem, result, settings, truth),
+    st.download_button("Report (HTML)", report_data(make_problem, result, settings, truth),
                        file_name="hansen_report.html", mime="text/html", on_click="ignore",
                        key=f"dl_report_{key}", icon=":material/download:",
                        help="One HTML file that opens offline: settings, estimates, convergence, α/β, "

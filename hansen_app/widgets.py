@@ -9,7 +9,7 @@ import streamlit as st
 from hansen_core import HansenError
 
 from .checks import direct_refusal
-from .compute import prepare
+from .compute import Prepared, prepare
 from .settings import Settings
 
 
@@ -33,6 +33,26 @@ def keep_last_good(name: str, value: Any, error: Exception | None) -> tuple[Any,
     if old is not None:
         st.info("Showing the last valid settings' results until the input above is fixed.")
     return old, old is not None
+
+
+def prepared_or_last_good(settings: Settings) -> tuple[Prepared | None, HansenError | None, bool]:
+    """The current settings' experiment, or the last valid one's while they are invalid.
+
+    Returns (experiment or None, the settings' error or None, stale). The session keeps the
+    last valid *settings*, not their arrays (81 MB at N = 10⁶): the experiment is shared in
+    the cache (:func:`~hansen_app.compute.prepare`) and prepared again from those settings
+    when it has left it, so a session, also one that has disconnected and that Streamlit
+    keeps for a while, holds no large arrays of its own.
+    """
+    try:
+        prepared, error = prepare(settings.experiment, settings.factors), None
+    except HansenError as exc:
+        prepared, error = None, exc
+    specs, stale = keep_last_good("experiment", None if prepared is None else (settings.experiment, settings.factors),
+                                  error)
+    if prepared is None and specs is not None:
+        prepared = prepare(*specs)
+    return prepared, error, stale
 
 
 def direct_refusal_of(settings: Settings) -> str | None:

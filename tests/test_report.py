@@ -3,6 +3,7 @@ hansen_app.report_view (issue 14, item 6). The browser half is tests/browser/tes
 
 from __future__ import annotations
 
+import copy
 import html as _html
 import json
 import re
@@ -263,16 +264,25 @@ def test_the_dashboard_report_is_built_only_on_click(problem, result, monkeypatc
     calls = []
     monkeypatch.setattr(report_view, "report_html",
                         lambda *a, **k: calls.append((a, k)) or report_html(*a, **k))
-    build = report_view.report_data(problem, result, report_view.sections(Settings()), TRUTH)
-    assert calls == []
+    made = []
+    build = report_view.report_data(lambda: made.append(copy.deepcopy(problem)) or made[-1], result,
+                                    report_view.sections(Settings()), TRUTH)
+    assert calls == [] and made == []  # nothing built, no problem held, until the click
     page = build()
-    assert len(calls) == 1 and calls[0][0][0] is not problem  # a copy: the predictor's arrays are its own
+    assert len(made) == 1 and len(calls) == 1 and calls[0][0][0] is made[0]
     assert "<h3>identification</h3>" in page and page.count("class='plot'") == len(FIGURES)
 
 
 def test_a_dashboard_report_that_cannot_be_written_says_why(no_plotly, problem, result):
-    page = report_view.report_data(problem, result, {})()
+    page = report_view.report_data(lambda: problem, result, {})()
     assert "The report could not be written" in page and "pip install plotly" in page
+
+
+def test_a_report_of_another_model_says_run_again(problem, result):
+    from hansen_core import ModelStructure, make_problem
+    other = make_problem(problem.data, factors=problem.factors, structure=ModelStructure(nonlinearity="none"))
+    page = report_view.report_data(lambda: other, result, {})()
+    assert "The report could not be written" in page and "run again" in page
 
 
 def test_the_report_button_is_drawn_with_its_label():
@@ -282,7 +292,7 @@ def test_the_report_button_is_drawn_with_its_label():
         from hansen_app import report_view
         from hansen_core import gauss_newton, make_problem, simulate
         prob = make_problem(simulate())
-        report_view.report_button(prob, gauss_newton(prob, [0.1, 0.4, 0.0]), {}, key="t")
+        report_view.report_button(lambda: prob, gauss_newton(prob, [0.1, 0.4, 0.0]), {}, key="t")
         report_view.report_button(None, gauss_newton(prob, [0.1, 0.4, 0.0]), {}, key="none")
 
     at = AppTest.from_function(script, default_timeout=60).run()

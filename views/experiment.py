@@ -8,9 +8,8 @@ import streamlit as st
 from hansen_app import downloads, figures, state
 from hansen_app.checks import experiment_checks, loop_poles
 from hansen_app.display import chart, inputs, loop_fails, reduced, run_estimate, show_checks
-from hansen_app.compute import prepare
 from hansen_app.settings import NONLINEARITY_LABEL
-from hansen_app.widgets import explain, keep_last_good
+from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
 
 st.title("Experiment")
@@ -124,12 +123,7 @@ try:  # the current settings' poles, also when C does not stabilise the plant
     poles = loop_poles(settings.experiment.plant(), settings.experiment.controller())
 except HansenError:
     poles = None
-try:
-    prepared = prepare(settings.experiment, settings.factors)
-    error = None
-except HansenError as exc:
-    prepared, error = None, exc
-prepared, stale = keep_last_good("experiment", prepared, error)
+prepared, error, stale = prepared_or_last_good(settings)
 
 st.divider()
 checks_slot = st.container()  # filled below, once the experiment is known

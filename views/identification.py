@@ -3,9 +3,9 @@
 import streamlit as st
 
 from hansen_app import downloads, live, report_view, state, surface_view
-from hansen_app.compute import experiment_key, prepare
+from hansen_app.compute import experiment_key
 from hansen_app.settings import spec_key
-from hansen_app.widgets import explain, keep_last_good
+from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
 
 STORE = "_ident_result"
@@ -40,11 +40,7 @@ with the Gauss–Newton path projected on it. **Next iteration** takes one step 
     """)
 
 settings = state.settings()
-try:
-    prepared, error = prepare(settings.experiment, settings.factors), None
-except HansenError as exc:
-    prepared, error = None, exc
-prepared, _ = keep_last_good("experiment", prepared, error)
+prepared, _, _ = prepared_or_last_good(settings)
 if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
@@ -85,8 +81,12 @@ def data_download(saved):
                        key="dl_data_ident", icon=":material/download:")
     # the report needs the problem the run was fitted on: the same data and identification settings
     same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
-    report_view.report_button(prob if same else None, saved["result"], report_view.sections(settings),
-                              key="ident", truth=saved["truth"])
+    ident, data, factors = settings.ident, prepared.data, prepared.factors  # not `prob`: see report_view
+
+    def make_problem():
+        return ident.problem(data, factors)
+    report_view.report_button(make_problem if same and prob is not None else None, saved["result"],
+                              report_view.sections(settings), key="ident", truth=saved["truth"])
 
 
 surface_here = steps is None and fitting is not None and prob is not None
