@@ -13,7 +13,9 @@ four copies of 81 MB beside the cache's own, and every rerun paid the unpickling
 from __future__ import annotations
 
 import threading
+import weakref
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import streamlit as st
@@ -35,6 +37,8 @@ class Prepared:
     beta: np.ndarray
     snr_db: float
     key: str
+    #: The settings it was prepared from (:func:`weakly` prepares it again from them).
+    specs: tuple[ExperimentSpec, FactorSpec]
 
 
 def experiment_key(experiment: ExperimentSpec, factors: FactorSpec) -> str:
@@ -65,7 +69,25 @@ def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
     _frozen(alpha, beta, data.r, data.e, data.v, data.p, data.mode)  # r1, r2, u, y already are
-    return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors))
+    return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors),
+                    (experiment, factors))
+
+
+def weakly(prepared: Prepared) -> Callable[[], Prepared]:
+    """A callable that returns ``prepared`` while it is alive (in the cache, or used by a
+    page), and the same experiment prepared anew from its settings once it has gone.
+
+    For what a session keeps beyond its script run, e.g. a download built on click:
+    Streamlit keeps such a callable as long as the session lives, a disconnected one too
+    (``server.disconnectedSessionTTL``), and a callable that held the experiment itself kept
+    81 MB per session alive at N = 10⁶ after it had left the cache; a soak of four sessions
+    (benchmarks/soak.py) found 60 arrays of N samples held that way.
+    """
+    ref, specs = weakref.ref(prepared), prepared.specs
+
+    def get() -> Prepared:
+        return ref() or _prepared(*specs)  # the same settings and seed: the same numbers
+    return get
 
 
 @st.cache_resource(max_entries=SMALL_ENTRIES, show_spinner="Simulating the closed loop …")

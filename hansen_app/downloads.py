@@ -8,18 +8,25 @@ for a button that is seldom pressed, made every rerun that slow. Pass
 :func:`data_csv` instead of the text::
 
     st.download_button("Data CSV", downloads.data_csv(data, alpha, beta), ...)
+
+Streamlit keeps the callable as long as the session lives, a disconnected one too (for
+``server.disconnectedSessionTTL``). A callable that held a simulated experiment kept it
+alive after the experiment had left the cache: 81 MB per session at N = 10⁶, 60 arrays of
+N samples in a soak of four sessions (benchmarks/soak.py). :func:`experiment_csv` takes a
+getter instead, :func:`hansen_app.compute.weakly`, which prepares the experiment again if
+it has gone by the click.
 """
 
 from __future__ import annotations
 
 from functools import partial
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
 from hansen_core import DataSet, write_data_csv
 
-__all__ = ["data_csv"]
+__all__ = ["data_csv", "experiment_csv"]
 
 
 def data_csv(data: DataSet, alpha: np.ndarray | None = None,
@@ -27,3 +34,15 @@ def data_csv(data: DataSet, alpha: np.ndarray | None = None,
     """A callable that writes the data CSV ``t, r1, r2, u, y[, alpha, beta]`` of ``data``
     (:func:`hansen_core.write_data_csv`, full precision) when it is called."""
     return partial(write_data_csv, data, None, alpha, beta)
+
+
+
+def experiment_csv(get: Callable[[], Any]) -> Callable[[], str]:
+    """A callable that writes the data CSV, with α and β, of the experiment ``get()``
+    returns (a :class:`hansen_app.compute.Prepared`) when it is called. Pass
+    :func:`hansen_app.compute.weakly` of the experiment, so that the button does not keep
+    it alive."""
+    def build() -> str:
+        p = get()
+        return write_data_csv(p.data, None, p.alpha, p.beta)
+    return build

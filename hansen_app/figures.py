@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+from functools import lru_cache
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -139,33 +141,59 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     """Parameter estimates against the iteration (Figure 6.1) and V_N on a log axis.
 
     True values, when known, are dashed horizontal lines in the parameter's colour.
+
+    This figure is drawn after every live iteration and on every result, so it is built
+    fast: plotly builds and validates the frame (subplots, styles, truth lines, labels) once
+    per model and truth (:func:`_convergence_frame`, 100–200 ms here, most of a Run's script
+    time before); each call copies that frame and puts in the numbers, the iterations, θ and
+    V_N, and the axis ranges that follow from them, without validating them again (about
+    1 ms). ``tests/test_figures.py`` checks the result against plotly's validation.
     """
-    fig = make_subplots(rows=1, cols=2, column_widths=[0.62, 0.38], horizontal_spacing=0.1,
-                        subplot_titles=("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)"))
+    names = tuple(param_names)
+    known = tuple((n, float(truth[n])) for n in names if truth and n in truth)
+    frame = _convergence_frame(names, known, title)
     it = history["iteration"].to_numpy()
-    for i, name in enumerate(param_names):
-        dash, color = _style(name, i)
-        fig.add_trace(go.Scatter(x=it, y=history[name], name=hat(name),
-                                 mode="lines+markers", line=dict(dash=dash, color=color, width=2),
-                                 marker=dict(size=5)), 1, 1)
-        if truth and name in truth:
-            fig.add_hline(y=truth[name], line=dict(dash="dash", color=color, width=1), opacity=0.6,
-                          row=1, col=1, annotation_text=f"{name} = {truth[name]:g}",
-                          annotation_position="top left", annotation_font_size=10)
     cost = np.maximum(history["cost"].to_numpy(dtype=float), 1e-300)
-    fig.add_trace(go.Scatter(x=it, y=cost, name="V<sub>N</sub>", mode="lines+markers",
-                             line=dict(color=_NEUTRAL, width=1.5)), 1, 2)
+    data = copy.deepcopy(frame["data"])  # the frame is shared: the figure gets its own
+    for trace, y in zip(data, [history[n].to_numpy(dtype=float) for n in names] + [cost]):
+        trace["x"], trace["y"] = it, y
+    layout = copy.deepcopy(frame["layout"])
     decades = _decades(cost)
-    fig.update_yaxes(type="log", exponentformat="power",
-                     dtick=max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2", row=1, col=2)
+    layout["yaxis2"]["dtick"] = max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2"
     last = int(it.max()) if it.size else 0
     span = max(iterations or 0, last, 6)
-    fig.update_xaxes(title_text="iteration i", range=[-0.3, span + 0.3], tick0=0,
-                     dtick=max(1, int(np.ceil(span / 10))))
+    for axis in ("xaxis", "xaxis2"):
+        layout[axis].update(range=[-0.3, span + 0.3], tick0=0, dtick=max(1, int(np.ceil(span / 10))))
+    # ``_validate=False`` (plotly's own switch, used by its copy paths): the frame has been
+    # validated, and what is set here are numbers and arrays in fields plotly accepts.
+    return go.Figure({"data": data, "layout": layout}, _validate=False)
+
+
+@lru_cache(maxsize=64)
+def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], ...],
+                       title: str | None) -> dict:
+    """:func:`convergence`'s figure without its numbers, built and validated by plotly:
+    one trace per parameter and one of V_N, empty, with their styles; the truth lines; the
+    axes. A plain dict, shared: callers copy it."""
+    fig = make_subplots(rows=1, cols=2, column_widths=[0.62, 0.38], horizontal_spacing=0.1,
+                        subplot_titles=("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)"))
+    known = dict(truth)
+    for i, name in enumerate(names):
+        dash, color = _style(name, i)
+        fig.add_trace(go.Scatter(x=[], y=[], name=hat(name), mode="lines+markers",
+                                 line=dict(dash=dash, color=color, width=2), marker=dict(size=5)), 1, 1)
+        if name in known:
+            fig.add_hline(y=known[name], line=dict(dash="dash", color=color, width=1), opacity=0.6,
+                          row=1, col=1, annotation_text=f"{name} = {known[name]:g}",
+                          annotation_position="top left", annotation_font_size=10)
+    fig.add_trace(go.Scatter(x=[], y=[], name="V<sub>N</sub>", mode="lines+markers",
+                             line=dict(color=_NEUTRAL, width=1.5)), 1, 2)
+    fig.update_yaxes(type="log", exponentformat="power", dtick="D2", row=1, col=2)
+    fig.update_xaxes(title_text="iteration i", range=[-0.3, 6.3], tick0=0, dtick=1)
     fig.update_yaxes(title_text="estimate", row=1, col=1)
     _layout(fig, 400, title)
     fig.update_layout(hovermode="x")
-    return fig
+    return go.Figure(fig.to_dict()).to_dict()  # as plotly validates a figure: no empty fields
 
 
 def _decades(values: np.ndarray) -> float:

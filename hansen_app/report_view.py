@@ -13,7 +13,8 @@ not the problem: Streamlit keeps the callable for as long as the session lives (
 disconnected one, for ``server.disconnectedSessionTTL``), and a problem's predictor holds
 work arrays of about 110 bytes per sample (110 MB at N = 10⁶). On the Identification page::
 
-    report_view.report_button(lambda: ident.problem(prepared.data, prepared.factors),
+    get = compute.weakly(prepared)  # nor the experiment: see hansen_app.compute.weakly
+    report_view.report_button(lambda: ident.problem(get().data, get().factors),
                               saved["result"], report_view.sections(settings),
                               key="ident", truth=saved["truth"])
 """

@@ -7,6 +7,7 @@ import streamlit as st
 
 from hansen_app import downloads, figures, state
 from hansen_app.checks import experiment_checks, loop_poles
+from hansen_app.compute import weakly
 from hansen_app.display import chart, inputs, loop_fails, reduced, run_estimate, show_checks
 from hansen_app.settings import NONLINEARITY_LABEL
 from hansen_app.widgets import explain, prepared_or_last_good
@@ -176,7 +177,7 @@ if stale:
                "settings' data, which is not what the settings say.")
 d1, d2 = st.columns(2)
 d1.download_button("Data CSV (t, r1, r2, u, y, alpha, beta)",
-                   downloads.data_csv(data, prepared.alpha, prepared.beta),  # built on click, not per rerun
+                   downloads.experiment_csv(weakly(prepared)),  # built on click, not per rerun
                    file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                    key="dl_data", icon=":material/download:", disabled=stale)
 d2.download_button("Settings JSON", json.dumps(

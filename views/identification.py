@@ -3,7 +3,7 @@
 import streamlit as st
 
 from hansen_app import downloads, live, report_view, state, surface_view
-from hansen_app.compute import experiment_key
+from hansen_app.compute import experiment_key, weakly
 from hansen_app.settings import spec_key
 from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
@@ -76,15 +76,16 @@ if steps is not None:  # the surface right below the step's status, then the cha
 
 
 def data_download(saved):
-    st.download_button("Data CSV (with α, β)", downloads.data_csv(prepared.data, prepared.alpha, prepared.beta),
+    st.download_button("Data CSV (with α, β)", downloads.experiment_csv(weakly(prepared)),
                        file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_data_ident", icon=":material/download:")
     # the report needs the problem the run was fitted on: the same data and identification settings
     same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
-    ident, data, factors = settings.ident, prepared.data, prepared.factors  # not `prob`: see report_view
+    ident, get = settings.ident, weakly(prepared)  # neither `prob` nor `prepared`: see report_view
 
     def make_problem():
-        return ident.problem(data, factors)
+        p = get()
+        return ident.problem(p.data, p.factors)
     report_view.report_button(make_problem if same and prob is not None else None, saved["result"],
                               report_view.sections(settings), key="ident", truth=saved["truth"])
 
