@@ -13,10 +13,14 @@ not the problem: Streamlit keeps the callable for as long as the session lives (
 disconnected one, for ``server.disconnectedSessionTTL``), and a problem's predictor holds
 work arrays of about 110 bytes per sample (110 MB at N = 10⁶). On the Identification page::
 
-    get = compute.weakly(prepared)  # nor the experiment: see hansen_app.compute.weakly
-    report_view.report_button(lambda: ident.problem(get().data, get().factors),
-                              saved["result"], report_view.sections(settings),
+    recipe = report_view.problem_recipe(settings.ident, compute.weakly(prepared))
+    report_view.report_button(recipe, saved["result"], report_view.sections(settings),
                               key="ident", truth=saved["truth"])
+
+The recipe is made here, not in the page: a function defined in a page script holds the
+page's globals (``__globals__``), and with them the page's problem and experiment, for as
+long as Streamlit keeps the button's callable. A soak (benchmarks/soak.py) found about
+100 MB per closed Identification session held that way until Streamlit dropped it.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import streamlit as st
 from hansen_core import HansenError, IdentificationResult
 from hansen_core.report import report_html
 
-__all__ = ["report_button", "report_data", "sections"]
+__all__ = ["report_button", "report_data", "problem_recipe", "sections"]
 
 
 def sections(settings: Any) -> dict[str, dict[str, Any]]:
@@ -37,6 +41,16 @@ def sections(settings: Any) -> dict[str, dict[str, Any]]:
     the experiment, the factors and the identification, under their URL parameter names."""
     return {"experiment": settings.experiment.to_dict(), "factors": settings.factors.to_dict(),
             "identification": settings.ident.to_dict()}
+
+
+def problem_recipe(ident: Any, get: Callable[[], Any]) -> Callable[[], Any]:
+    """``make_problem`` for :func:`report_button`: the problem of the identification settings
+    ``ident`` (a :class:`~hansen_app.settings.IdentSpec`) on the experiment ``get()`` returns
+    (:func:`hansen_app.compute.weakly`), built when it is called."""
+    def make_problem() -> Any:
+        prepared = get()
+        return ident.problem(prepared.data, prepared.factors)
+    return make_problem
 
 
 def report_data(make_problem: Callable[[], Any], result: IdentificationResult,

@@ -81,12 +81,8 @@ def data_download(saved):
                        key="dl_data_ident", icon=":material/download:")
     # the report needs the problem the run was fitted on: the same data and identification settings
     same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
-    ident, get = settings.ident, weakly(prepared)  # neither `prob` nor `prepared`: see report_view
-
-    def make_problem():
-        p = get()
-        return ident.problem(p.data, p.factors)
-    report_view.report_button(make_problem if same and prob is not None else None, saved["result"],
+    recipe = report_view.problem_recipe(settings.ident, weakly(prepared))  # neither `prob` nor `prepared`
+    report_view.report_button(recipe if same and prob is not None else None, saved["result"],
                               report_view.sections(settings), key="ident", truth=saved["truth"])
 
 
