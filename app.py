@@ -37,14 +37,19 @@ with st.sidebar:
     summary()
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
         st.warning(problem)
-    start_warm_up()  # in the background: the page is drawn meanwhile
-    if warming_up():
+    if warming_up():  # started below, after the first page is drawn
         st.caption(":material/hourglass_top: Loading the compiled sample loop in the background "
                    "(a first start after an install compiles it: several seconds). A run started "
                    "meanwhile waits for it.")
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
-page.run()
+try:
+    page.run()
+finally:
+    # After the page (also one that st.stop()s), not before: loading the kernel holds the
+    # GIL for a second or more, and a cold server's first page, which needs no kernel to be
+    # drawn, was drawn that much later. A page that runs the loop first loads it itself.
+    start_warm_up()
 state.sync_url()  # values a widget clamped during the run
 if state.group("experiment").n > LARGE_N:  # a large experiment's arrays go back to the system now
     memory.release()

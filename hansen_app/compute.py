@@ -146,7 +146,8 @@ def start_warm_up() -> None:
 
     The first start after an install compiles for several seconds; pages that run the loop
     meanwhile wait inside numba's compiler lock, under their own spinner, and the sidebar
-    says why (:func:`warming_up`). A daemon thread: it ends with the server.
+    says why (:func:`warming_up`). A daemon thread: it ends with the server. The app starts
+    it at the end of a script run, once the page is drawn.
     """
     with _warm_lock:
         if "thread" not in _warm:
@@ -155,6 +156,7 @@ def start_warm_up() -> None:
 
 
 def warming_up() -> bool:
-    """Whether the warm-up thread is still compiling (or loading) the kernel."""
+    """Whether the kernel is not loaded yet: the warm-up thread has not been started (the
+    server's first page is drawn before it starts) or is still compiling or loading it."""
     thread = _warm.get("thread")
-    return thread is not None and thread.is_alive()
+    return thread is None or thread.is_alive()
