@@ -24,7 +24,6 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy.linalg import lapack as _lapack
 
 from . import _validate, diagnostics
 from .errors import HansenError
@@ -219,9 +218,11 @@ def gauss_newton_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray
     in one call, the cheapest exact route for a small H); a singular or ill-conditioned H
     gets the minimum-norm step from its eigen-decomposition.
     """
+    from scipy.linalg import lapack  # imported on use: scipy.linalg takes 0.15-0.3 s to import,
+    # most of it numpy.f2py pulled in by scipy's array-API layer; a first page needs none of it
     H = _gram(jac)  # one matrix product
     g = jac.T @ eps
-    chol, d, info = _lapack.dposv(H, g, lower=True)
+    chol, d, info = lapack.dposv(H, g, lower=True)
     singular = not (info == 0 and min(chol.diagonal().tolist()) ** 2 > 1e-12 * max(H.diagonal().tolist()))
     if singular:
         lam, vecs = np.linalg.eigh(H)
