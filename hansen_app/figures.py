@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import copy
 from functools import lru_cache
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from hansen_core import METHOD_LABELS, hat
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["signals", "alpha_beta", "nonlinearity_plot", "study_boxes", "convergence", "prediction", "pole_map",
            "projector", "shared_ranges", "PARAM_STYLE", "PROJECTOR_SCALE"]

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from . import _validate
 from .errors import DataError
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["DataSet", "as_dataset", "MIN_SAMPLES", "MAX_SAMPLES"]
 
@@ -53,6 +55,7 @@ class DataSet:
 
     def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
         """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
+        import pandas as pd  # imported on use: 0.3 s of a first page's import
         cols = {"t": np.arange(self.n), "r1": self.r1, "r2": self.r2, "u": self.u, "y": self.y}
         if alpha is not None:
             cols["alpha"] = alpha

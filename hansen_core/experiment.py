@@ -9,10 +9,9 @@ proper linear controller C (default 1), a stable noise filter H (default 1) and
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from . import _validate
 from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet, as_dataset
@@ -21,6 +20,9 @@ from .factors import PAPER_CONTROLLER
 from .lti import ONE, TransferFunction, as_tf, require_stabilizing
 from .loop import LureLoop
 from .model import PAPER_PLANT, ModelStructure, Plant
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 # DataSet, as_dataset, MIN_SAMPLES and MAX_SAMPLES live in :mod:`hansen_core.data`; re-exported here,
 # where earlier versions defined them.

@@ -23,15 +23,17 @@ import csv
 import io as _io
 import os
 import warnings
-from typing import IO, Any
+from typing import TYPE_CHECKING, Any, IO
 
 import numpy as np
-import pandas as pd
 
 from .errors import DataError
 from ._validate import MAX_MAGNITUDE
 from .data import MIN_SAMPLES, DataSet
 from .optimizer import IdentificationResult
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["read_data_csv", "write_data_csv", "data_frame", "history_frame", "write_history_csv",
            "DATA_COLUMNS"]
@@ -109,6 +111,7 @@ def _clean_columns(text: str, needed: tuple[str, ...]) -> dict[str, np.ndarray] 
     pass (a million rows in well under a second), or None if anything is unusual: then
     :func:`_checked_columns` reads the table again, cell by cell, and names the problem.
     """
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
     try:
         names = _header(text)
         if any(names.count(c) != 1 for c in needed):
@@ -132,6 +135,7 @@ def _clean_columns(text: str, needed: tuple[str, ...]) -> dict[str, np.ndarray] 
 def _checked_columns(text: str, name: str, needed: tuple[str, ...]) -> dict[str, np.ndarray]:
     """The ``needed`` columns read as text and checked cell by cell; the first problem is
     raised as a :class:`DataError` naming the file line, the data row and the column."""
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)
@@ -169,6 +173,7 @@ def _checked_columns(text: str, name: str, needed: tuple[str, ...]) -> dict[str,
 
 
 def _numeric_column(col: pd.Series, label: str, name: str, lines: list[int]) -> np.ndarray:
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
     values = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=float)
     with np.errstate(invalid="ignore"):
         bad = np.flatnonzero(~(np.abs(values) <= MAX_MAGNITUDE))

@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple, Sequence
 
 import numpy as np
-import pandas as pd
 
 from . import _validate, diagnostics
 from .errors import HansenError
 from .problems import Problem, Residual
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["IterationRecord", "IdentificationResult", "gauss_newton", "result_from_history",
            "STATUS_MESSAGES", "criterion", "gauss_newton_direction"]
@@ -164,6 +166,7 @@ class IdentificationResult:
 
     def to_frame(self) -> pd.DataFrame:
         """The iteration history: columns ``iteration, <parameters>, cost``."""
+        import pandas as pd  # imported on use: 0.3 s of a first page's import
         rows = [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)), "cost": r.cost}
                 for r in self.history]
         return pd.DataFrame(rows, columns=["iteration", *self.param_names, "cost"])

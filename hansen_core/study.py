@@ -21,10 +21,9 @@ from __future__ import annotations
 import os
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
-import pandas as pd
 
 from . import _validate
 from .errors import HansenError
@@ -34,6 +33,9 @@ from .lti import STABILITY_RADIUS, TransferFunction, as_tf
 from .model import ModelStructure, Plant
 from .optimizer import gauss_newton
 from .problems import METHODS, make_problem
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize",
            "direct_refusal"]
@@ -209,6 +211,7 @@ def summarize(runs: pd.DataFrame, truth: dict[str, float]) -> pd.DataFrame:
 
     Runs that ended in an error (no estimate) are left out and counted in ``n_failed``.
     """
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
     rows = []
     for (method, sigma2), g in runs.groupby(["method", "sigma2"], sort=False):
         for param, true in truth.items():
@@ -251,6 +254,7 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         Rows are ordered by noise level, run and method whatever order the executor
         finishes in, so serial and parallel studies give identical tables.
     """
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
     if chunksize is not None:
         chunksize = _validate.integer("chunksize", chunksize, lo=1)
     seeds = _run_seeds(settings)

@@ -16,15 +16,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
-import pandas as pd
 
 from . import _validate
 from .errors import HansenError
 from .optimizer import criterion, gauss_newton_direction
 from .problems import Problem
+
+if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+    import pandas as pd
 
 __all__ = ["CostSurface", "cost_surface", "step_directions", "MIN_GRID", "MAX_GRID"]
 
@@ -88,6 +90,7 @@ class CostSurface:
     def to_frame(self) -> pd.DataFrame:
         """One row per grid point: columns ``<x name>, <y name>, cost, feasible`` (cost is
         ``inf`` where ``feasible`` is False)."""
+        import pandas as pd  # imported on use: 0.3 s of a first page's import
         xx, yy = np.meshgrid(self.x, self.y)
         return pd.DataFrame({self.names[0]: xx.ravel(), self.names[1]: yy.ravel(),
                              "cost": self.cost.ravel(), "feasible": self.feasible.ravel()})
