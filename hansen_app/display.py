@@ -7,7 +7,9 @@ common pole, which is harmless there); a reader is shown them with common factor
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -118,6 +120,57 @@ PAGE_CSS = """<style>
 def page_style() -> None:
     """The dashboard's page CSS (:data:`PAGE_CSS`); a ``<style>`` takes no room on the page."""
     st.html(PAGE_CSS)
+
+
+#: Where Streamlit's frontend keeps its lazily loaded chunks, in the installed package.
+_STATIC_JS = Path(st.__file__).parent / "static" / "static" / "js"
+
+#: Waits until the page's script runs are over (Streamlit marks the app ``notRunning``) and
+#: have stayed over for a second (a first load pauses briefly between runs), or 8 s at
+#: most; then until the browser is idle; then imports the chunk at URL.
+_PRELOAD_JS = """<script>(() => {
+  const start = Date.now();
+  let quiet = 0;
+  const load = () => import(URL).catch(() => {});
+  const wait = () => {
+    const app = document.querySelector('[data-testid="stApp"]');
+    quiet = app && app.getAttribute("data-test-script-state") === "notRunning" ? quiet + 1 : 0;
+    if (quiet >= 4 || Date.now() - start > 8000) {
+      (window.requestIdleCallback || (f => setTimeout(f, 0)))(load, {timeout: 3000});
+    } else {
+      setTimeout(wait, 250);
+    }
+  };
+  setTimeout(wait, 250);
+})();</script>"""
+
+
+def _plotly_chunk() -> str | None:
+    """The URL path of the installed Streamlit's plotly chunk (``static/js/PlotlyChart.*.js``),
+    or None when this Streamlit has no such single file (its frontend is laid out otherwise)."""
+    found = sorted(_STATIC_JS.glob("PlotlyChart.*.js"))
+    if len(found) != 1:
+        return None
+    base = str(st.get_option("server.baseUrlPath") or "").strip("/")
+    return "/" + "/".join(part for part in (base, "static/js", found[0].name) if part)
+
+
+def preload_charts() -> None:
+    """Have the browser load plotly.js once the page is drawn, before a chart asks for it.
+
+    Streamlit's frontend loads its plotly component, 4.7 MB of JavaScript, when a page first
+    draws a chart. On the Overview the first chart is Figure 6.1, so a class's first click in
+    a new browser waited for the library as well as for the figure: 1.8–2.1 s, where a
+    browser that had the library took 0.6–0.8 s. This imports the same module, by the same
+    URL, once the page's script run is over and the browser is idle (:data:`_PRELOAD_JS`), so
+    the page itself is not drawn later; an invisible chart that loaded it at once delayed the
+    Overview's first drawing by 0.5–0.7 s. The script is a constant with no input in it;
+    where the chunk is not found it is not sent, and where the import fails nothing happens.
+    In the sidebar, where its empty element takes no room that matters.
+    """
+    url = _plotly_chunk()
+    if url is not None:
+        st.html(_PRELOAD_JS.replace("URL", json.dumps(url)), unsafe_allow_javascript=True)
 
 
 def projector_on() -> bool:
