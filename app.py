@@ -7,7 +7,7 @@ import streamlit as st
 
 from hansen_app import memory, state
 from hansen_app.compute import LARGE_N, start_warm_up, warming_up
-from hansen_app.display import page_style, preload_charts, projector_on, projector_toggle
+from hansen_app.display import page_style, preload_components, projector_on, projector_toggle
 from hansen_app.sidebar import summary
 
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
@@ -41,7 +41,7 @@ with st.sidebar:
         st.caption(":material/hourglass_top: Loading the compiled sample loop in the background "
                    "(a first start after an install compiles it: several seconds). A run started "
                    "meanwhile waits for it.")
-    preload_charts()  # plotly.js once the page is drawn: a first chart then needs only drawing
+    preload_components()  # chart and table code once the page is drawn: a first result then only draws
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
 try:

@@ -10,8 +10,9 @@ each step from the click to the element that shows its result:
 * **Figure 6.1 in one click**: Overview → "Reproduce the paper's example" → both charts,
   each in a new browser context (nothing cached), clicked 2 s after the page is drawn and,
   for comparison, at once;
-* **Run → final chart**: Identification with pause 0 → Run → the result table (paper's
-  example, warm server);
+* **Run → final chart**: Identification (from the Overview by the sidebar) with pause 0 →
+  Run → the result table (paper's example, warm server); and the same on the page just
+  loaded by its URL, whose new document evaluates the chart and table code again;
 * **N students in lockstep** (``--students``): N browser pages each click "Reproduce" at
   the same moment on a server that has not cached the example yet; p50/p90 of their waits.
 
@@ -34,8 +35,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from tools.browser import (CHROMIUM, CHROMIUM_ARGS, start_streamlit, stop_streamlit,  # noqa: E402
-                           wait_for_app_idle)
+from tools.browser import (CHROMIUM, CHROMIUM_ARGS, go_to_page, start_streamlit,  # noqa: E402
+                           stop_streamlit, wait_for_app_idle)
 
 REPRODUCE = ".st-key-reproduce button"
 CHART = '[data-testid="stPlotlyChart"]'
@@ -54,7 +55,7 @@ def _timed(fn) -> float:
 def _reproduce(page, base: str, read_s: float = 0.0) -> float:
     """Seconds from the click on "Reproduce" to Figure 6.1's second chart, the click coming
     ``read_s`` after the Overview is drawn (the browser loads plotly.js once the page is
-    drawn and it is idle: hansen_app.display.preload_charts)."""
+    drawn and it is idle: hansen_app.display.preload_components)."""
     page.goto(base)
     wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
     page.wait_for_timeout(read_s * 1000)
@@ -65,11 +66,16 @@ def _reproduce(page, base: str, read_s: float = 0.0) -> float:
     return _timed(click)
 
 
-def _run(page, base: str) -> tuple[float, float]:
+def _run(page, base: str, reload: bool = False) -> tuple[float, float]:
     """Seconds from Run to the result table, and to the end of the script run (the result's
-    open tab and the downloads drawn)."""
-    page.goto(f"{base}/identification")
-    wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
+    open tab and the downloads drawn). The Identification page is reached from the Overview
+    as a student does, by the sidebar (the same browser document), or with ``reload`` by
+    loading its URL, a new document that evaluates the chart and table code again."""
+    if reload:
+        page.goto(f"{base}/identification")
+        wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
+    else:
+        go_to_page(page, "Identification", expect_selector=".st-key-run button", timeout_ms=120_000)
     pause = page.get_by_role("slider", name="pause per iteration (s)")  # not in the URL: a session's
     pause.focus()
     pause.press("Home")
@@ -95,14 +101,20 @@ def main() -> None:
     with sync_playwright() as p:
         # the browser first: a student's browser is open before the lecturer starts the server
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        t0 = time.perf_counter()
-        proc, base = start_streamlit(REPO / "app.py", log, extra_args=("--client.toolbarMode", "minimal"))
+        cold, proc = [], None
         try:
-            page = browser.new_page(viewport={"width": 1440, "height": 900})
-            page.goto(base)
-            wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
-            rows.append(("cold start to a usable Overview", [time.perf_counter() - t0], 3.0))
-            page.close()
+            for i in range(args.repeat):  # a new server each time; the last one stays for the rest
+                page = browser.new_page(viewport={"width": 1440, "height": 900})
+                t0 = time.perf_counter()
+                proc, base = start_streamlit(REPO / "app.py", log, extra_args=("--client.toolbarMode", "minimal"))
+                page.goto(base)
+                wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
+                cold.append(time.perf_counter() - t0)
+                page.close()
+                if i < args.repeat - 1:
+                    stop_streamlit(proc)
+                    proc = None
+            rows.append(("cold start to a usable Overview", cold, 3.0))
             if args.students:
                 pages = [browser.new_context().new_page() for _ in range(args.students)]
                 for pg in pages:
@@ -122,7 +134,7 @@ def main() -> None:
                              [waits[min(len(waits) - 1, int(0.9 * len(waits)))]], 5.0))
                 for pg in pages:
                     pg.context.close()
-            fig, fig_at_once, run, whole = [], [], [], []
+            fig, fig_at_once, run, whole, run_reload = [], [], [], [], []
             for _ in range(args.repeat):
                 ctx = browser.new_context(viewport={"width": 1440, "height": 900})
                 pg = ctx.new_page()
@@ -134,18 +146,23 @@ def main() -> None:
                 table, page_s = _run(pg, base)
                 run.append(table)
                 whole.append(page_s)
+                run_reload.append(_run(pg, base, reload=True)[0])
                 ctx.close()
             rows.append((f"Figure 6.1 in one click, {READ_S:g} s after the page", fig, 1.0))
             rows.append(("Figure 6.1, clicked as soon as the page is drawn", fig_at_once, None))
             rows.append(("Run → final table (Identification, pause 0)", run, 0.5))
             rows.append(("Run → the whole result page drawn", whole, None))
+            rows.append(("Run → final table, the page just loaded by its URL", run_reload, None))
         finally:
-            stop_streamlit(proc)
-    print(f"{'step':<52} {'median s':>9} {'runs':>5} {'target s':>9}  met")
+            if proc is not None:
+                stop_streamlit(proc)
+    print(f"{'step':<52} {'median s':>9} {'min–max s':>11} {'runs':>5} {'target s':>9}  met")
     for name, values, target in rows:
         med = statistics.median(values)
         met = "" if target is None else ("yes" if med <= target else "no")
-        print(f"{name:<52} {med:>9.2f} {len(values):>5} {'' if target is None else f'{target:g}':>9}  {met}")
+        spread = f"{min(values):.2f}–{max(values):.2f}"
+        print(f"{name:<52} {med:>9.2f} {spread:>11} {len(values):>5} "
+              f"{'' if target is None else f'{target:g}':>9}  {met}")
 
 
 if __name__ == "__main__":

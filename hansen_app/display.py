@@ -125,13 +125,17 @@ def page_style() -> None:
 #: Where Streamlit's frontend keeps its lazily loaded chunks, in the installed package.
 _STATIC_JS = Path(st.__file__).parent / "static" / "static" / "js"
 
+#: Streamlit's lazily loaded frontend chunks that the dashboard's results need: the charts
+#: (4.7 MB of JavaScript, plotly.js) and the tables (glide-data-grid).
+PRELOADED_CHUNKS = ("PlotlyChart", "DataFrame")
+
 #: Waits until the page's script runs are over (Streamlit marks the app ``notRunning``) and
 #: have stayed over for a second (a first load pauses briefly between runs), or 8 s at
-#: most; then until the browser is idle; then imports the chunk at URL.
+#: most; then until the browser is idle; then imports the chunks at URLS, one by one.
 _PRELOAD_JS = """<script>(() => {
   const start = Date.now();
   let quiet = 0;
-  const load = () => import(URL).catch(() => {});
+  const load = () => URLS.reduce((done, url) => done.then(() => import(url)).catch(() => {}), Promise.resolve());
   const wait = () => {
     const app = document.querySelector('[data-testid="stApp"]');
     quiet = app && app.getAttribute("data-test-script-state") === "notRunning" ? quiet + 1 : 0;
@@ -145,32 +149,34 @@ _PRELOAD_JS = """<script>(() => {
 })();</script>"""
 
 
-def _plotly_chunk() -> str | None:
-    """The URL path of the installed Streamlit's plotly chunk (``static/js/PlotlyChart.*.js``),
-    or None when this Streamlit has no such single file (its frontend is laid out otherwise)."""
-    found = sorted(_STATIC_JS.glob("PlotlyChart.*.js"))
+def _chunk(name: str) -> str | None:
+    """The URL path of the installed Streamlit's frontend chunk ``static/js/{name}.*.js``, or
+    None when this Streamlit has no such single file (its frontend is laid out otherwise)."""
+    found = sorted(_STATIC_JS.glob(f"{name}.*.js"))
     if len(found) != 1:
         return None
     base = str(st.get_option("server.baseUrlPath") or "").strip("/")
     return "/" + "/".join(part for part in (base, "static/js", found[0].name) if part)
 
 
-def preload_charts() -> None:
-    """Have the browser load plotly.js once the page is drawn, before a chart asks for it.
+def preload_components() -> None:
+    """Have the browser load the chart and table components once the page is drawn, before
+    a result asks for them (:data:`PRELOADED_CHUNKS`).
 
-    Streamlit's frontend loads its plotly component, 4.7 MB of JavaScript, when a page first
-    draws a chart. On the Overview the first chart is Figure 6.1, so a class's first click in
-    a new browser waited for the library as well as for the figure: 1.8–2.1 s, where a
-    browser that had the library took 0.6–0.8 s. This imports the same module, by the same
-    URL, once the page's script run is over and the browser is idle (:data:`_PRELOAD_JS`), so
-    the page itself is not drawn later; an invisible chart that loaded it at once delayed the
-    Overview's first drawing by 0.5–0.7 s. The script is a constant with no input in it;
-    where the chunk is not found it is not sent, and where the import fails nothing happens.
+    Streamlit's frontend loads a component's JavaScript when a page first draws one: plotly's
+    is 4.7 MB. On the Overview the first chart is Figure 6.1, so a class's first click in a
+    new browser waited for the library as well as for the figure: 1.8–2.1 s, where a browser
+    that had it took 0.6–0.8 s; the first Run on the Identification page waited likewise for
+    the table's. This imports the same modules, by the URLs the frontend uses, once the
+    page's script run is over and the browser is idle (:data:`_PRELOAD_JS`), so the page
+    itself is not drawn later: an invisible chart that loaded plotly at once delayed the
+    Overview's first drawing by 0.5–0.7 s. The script is a constant with no input in it; a
+    chunk that is not found is left out, and an import that fails does nothing.
     In the sidebar, where its empty element takes no room that matters.
     """
-    url = _plotly_chunk()
-    if url is not None:
-        st.html(_PRELOAD_JS.replace("URL", json.dumps(url)), unsafe_allow_javascript=True)
+    urls = [url for url in map(_chunk, PRELOADED_CHUNKS) if url is not None]
+    if urls:
+        st.html(_PRELOAD_JS.replace("URLS", json.dumps(urls)), unsafe_allow_javascript=True)
 
 
 def projector_on() -> bool:

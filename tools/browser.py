@@ -123,7 +123,7 @@ def start_streamlit(app_path: str | os.PathLike, log_path: str | os.PathLike, po
         if time.monotonic() > deadline:
             problem = f"streamlit did not answer {health_url} within {timeout:.0f} s"
             break
-        time.sleep(0.25)
+        time.sleep(0.05)  # fine-grained: the latency benchmark times a cold start from here
     stop_streamlit(proc)
     raise RuntimeError(f"{problem}\ncommand: {' '.join(cmd)}\n"
                        f"--- server log ({log_path}) ---\n{_read_log(log_path)}")
