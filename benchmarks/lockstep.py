@@ -6,7 +6,8 @@ S sessions over Streamlit's websocket (``/_stcore/stream``, protobuf ``BackMsg``
 Chromium pages would spend the CPU the server is measured on. Every session then does what
 the issue's class does, all sessions at the same moment, step after step:
 
-1. open the Overview (the server already warm: one session has opened it before);
+1. open the Overview (the server already warm: one session, the lecturer, has opened it
+   3 s before, and the kernel has been loaded in the background meanwhile);
 2. click "Reproduce the paper's example" (Figure 6.1; the first click of all computes it);
 3. switch to Identification;
 4. set the pause to 0 and click Run (the paper's example, seven Gauss–Newton iterations).
@@ -28,6 +29,7 @@ import argparse
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -35,6 +37,11 @@ sys.path.insert(0, str(REPO))
 
 from tools.browser import start_streamlit, stop_streamlit  # noqa: E402
 from tools.protocol import STEPS, Session, lockstep  # noqa: E402
+
+
+#: Seconds between the lecturer's first look at the Overview and the class opening it: the
+#: kernel is loaded in the background once that first page is drawn (about a second).
+LECTURER_S = 3.0
 
 
 def _quantile(sorted_values: list[float], q: float) -> float:
@@ -48,6 +55,7 @@ def one_class(students: int) -> dict[str, list[float]]:
         warm = Session(base)  # the server warm (kernel loaded, page modules read): a lecturer's own look
         lockstep([warm], STEPS[0])
         warm.close()
+        time.sleep(LECTURER_S)
         sessions = [Session(base) for _ in range(students)]
         out = {step: lockstep(sessions, step) for step in STEPS}
         for s in sessions:
