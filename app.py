@@ -38,9 +38,9 @@ with st.sidebar:
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
         st.warning(problem)
     if warming_up():  # started below, after the first page is drawn
-        st.caption(":material/hourglass_top: Loading the compiled sample loop in the background "
-                   "(a first start after an install compiles it: several seconds). A run started "
-                   "meanwhile waits for it.")
+        st.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
+                   "this page is drawn (a first start after an install compiles it: several "
+                   "seconds). A run started meanwhile waits for it.")
     preload_components()  # chart and table code once the page is drawn: a first result then only draws
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early

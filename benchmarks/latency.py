@@ -106,7 +106,8 @@ def main() -> None:
             for i in range(args.repeat):  # a new server each time; the last one stays for the rest
                 page = browser.new_page(viewport={"width": 1440, "height": 900})
                 t0 = time.perf_counter()
-                proc, base = start_streamlit(REPO / "app.py", log, extra_args=("--client.toolbarMode", "minimal"))
+                proc, base = start_streamlit(REPO / "app.py", log,
+                                             extra_args=("--client.toolbarMode", "minimal"))
                 page.goto(base)
                 wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
                 cold.append(time.perf_counter() - t0)

@@ -12,10 +12,11 @@ four copies of 81 MB beside the cache's own, and every rerun paid the unpickling
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import weakref
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 import streamlit as st
@@ -58,19 +59,24 @@ BYTES_PER_SAMPLE = 81
 SMALL_ENTRIES, LARGE_ENTRIES, LARGE_TTL_S = 32, 2, 600
 
 
-def _frozen(*arrays: np.ndarray) -> None:
-    """Make arrays read-only: a cached :class:`Prepared` is shared by every session."""
-    for a in arrays:
-        a.setflags(write=False)
+def _frozen(*objects: Any) -> None:
+    """Make every array field of these dataclasses read-only: a cached :class:`Prepared` is
+    shared by every session (``tests/test_compute.py`` checks all of them)."""
+    for obj in objects:
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
 
 
 def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     f = factors.factors(experiment.controller())
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
-    _frozen(alpha, beta, data.r, data.e, data.v, data.p, data.mode)  # r1, r2, u, y already are
-    return Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors),
-                    (experiment, factors))
+    prepared = Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors),
+                        (experiment, factors))
+    _frozen(data, prepared)
+    return prepared
 
 
 def weakly(prepared: Prepared) -> Callable[[], Prepared]:
@@ -82,6 +88,9 @@ def weakly(prepared: Prepared) -> Callable[[], Prepared]:
     (``server.disconnectedSessionTTL``), and a callable that held the experiment itself kept
     81 MB per session alive at N = 10⁶ after it had left the cache; a soak of four sessions
     (benchmarks/soak.py) found 60 arrays of N samples held that way.
+
+    An experiment that has gone is prepared again outside the cache, on every call: at
+    N = 10⁶ a click then simulates for a few seconds and holds 81 MB while its file is built.
     """
     ref, specs = weakref.ref(prepared), prepared.specs
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
 
@@ -135,7 +136,8 @@ PRELOADED_CHUNKS = ("PlotlyChart", "DataFrame")
 _PRELOAD_JS = """<script>(() => {
   const start = Date.now();
   let quiet = 0;
-  const load = () => URLS.reduce((done, url) => done.then(() => import(url)).catch(() => {}), Promise.resolve());
+  const load = () => URLS.reduce(
+    (done, url) => done.then(() => import(url)).catch(() => {}), Promise.resolve());
   const wait = () => {
     const app = document.querySelector('[data-testid="stApp"]');
     quiet = app && app.getAttribute("data-test-script-state") === "notRunning" ? quiet + 1 : 0;
@@ -149,6 +151,7 @@ _PRELOAD_JS = """<script>(() => {
 })();</script>"""
 
 
+@lru_cache(maxsize=None)
 def _chunk(name: str) -> str | None:
     """The URL path of the installed Streamlit's frontend chunk ``static/js/{name}.*.js``, or
     None when this Streamlit has no such single file (its frontend is laid out otherwise)."""
@@ -170,13 +173,16 @@ def preload_components() -> None:
     the table's. This imports the same modules, by the URLs the frontend uses, once the
     page's script run is over and the browser is idle (:data:`_PRELOAD_JS`), so the page
     itself is not drawn later: an invisible chart that loaded plotly at once delayed the
-    Overview's first drawing by 0.5–0.7 s. The script is a constant with no input in it; a
-    chunk that is not found is left out, and an import that fails does nothing.
+    Overview's first drawing by 0.5–0.7 s. The script is a constant but for the chunks' URL
+    paths, built from the installed files' names and the server's ``baseUrlPath`` and
+    written as an escaped JSON list; a chunk that is not found is left out, and an import
+    that fails does nothing.
     In the sidebar, where its empty element takes no room that matters.
     """
     urls = [url for url in map(_chunk, PRELOADED_CHUNKS) if url is not None]
     if urls:
-        st.html(_PRELOAD_JS.replace("URLS", json.dumps(urls)), unsafe_allow_javascript=True)
+        listed = json.dumps(urls).replace("</", "<\\/")  # never a closing tag inside the script
+        st.html(_PRELOAD_JS.replace("URLS", listed), unsafe_allow_javascript=True)
 
 
 def projector_on() -> bool:

@@ -5,9 +5,10 @@ this project runs; older versions take only str, bytes or a file): the button is
 of its own. The full-precision data CSV of a large experiment takes seconds and hundreds
 of MB to write (N = 10⁶: about 7 s and 135 MB), so building it on every rerun of a page,
 for a button that is seldom pressed, made every rerun that slow. Pass
-:func:`data_csv` instead of the text::
+:func:`experiment_csv` (a simulated experiment) or :func:`data_csv` (data the session holds
+anyway, an upload) instead of the text::
 
-    st.download_button("Data CSV", downloads.data_csv(data, alpha, beta), ...)
+    st.download_button("Data CSV", downloads.experiment_csv(compute.weakly(prepared)), ...)
 
 Streamlit keeps the callable as long as the session lives, a disconnected one too (for
 ``server.disconnectedSessionTTL``). A callable that held a simulated experiment kept it
@@ -20,11 +21,14 @@ it has gone by the click.
 from __future__ import annotations
 
 from functools import partial
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from hansen_core import DataSet, write_data_csv
+
+if TYPE_CHECKING:
+    from .compute import Prepared
 
 __all__ = ["data_csv", "experiment_csv"]
 
@@ -36,13 +40,11 @@ def data_csv(data: DataSet, alpha: np.ndarray | None = None,
     return partial(write_data_csv, data, None, alpha, beta)
 
 
-
-def experiment_csv(get: Callable[[], Any]) -> Callable[[], str]:
+def experiment_csv(get: Callable[[], Prepared]) -> Callable[[], str]:
     """A callable that writes the data CSV, with α and β, of the experiment ``get()``
-    returns (a :class:`hansen_app.compute.Prepared`) when it is called. Pass
-    :func:`hansen_app.compute.weakly` of the experiment, so that the button does not keep
-    it alive."""
+    returns when it is called. Pass :func:`hansen_app.compute.weakly` of the experiment, so
+    that the button does not keep it alive."""
     def build() -> str:
         p = get()
-        return write_data_csv(p.data, None, p.alpha, p.beta)
+        return data_csv(p.data, p.alpha, p.beta)()
     return build

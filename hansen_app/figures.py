@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from functools import lru_cache
 from typing import TYPE_CHECKING, Mapping, Sequence
 
@@ -156,16 +155,19 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     frame = _convergence_frame(names, known, title)
     it = history["iteration"].to_numpy()
     cost = np.maximum(history["cost"].to_numpy(dtype=float), 1e-300)
-    data = copy.deepcopy(frame["data"])  # the frame is shared: the figure gets its own
-    for trace, y in zip(data, [history[n].to_numpy(dtype=float) for n in names] + [cost]):
-        trace["x"], trace["y"] = it, y
-    layout = copy.deepcopy(frame["layout"])
+    # The frame is shared (and cached): what changes is written into new dicts, never into it;
+    # plotly's Figure copies the rest.
+    ys = [history[n].to_numpy(dtype=float) for n in names] + [cost]
+    data = [{**trace, "x": it, "y": y} for trace, y in zip(frame["data"], ys)]
+    layout = dict(frame["layout"])
     decades = _decades(cost)
-    layout["yaxis2"]["dtick"] = max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2"
+    layout["yaxis2"] = {**layout["yaxis2"],
+                        "dtick": max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2"}
     last = int(it.max()) if it.size else 0
     span = max(iterations or 0, last, 6)
     for axis in ("xaxis", "xaxis2"):
-        layout[axis].update(range=[-0.3, span + 0.3], tick0=0, dtick=max(1, int(np.ceil(span / 10))))
+        layout[axis] = {**layout[axis], "range": [-0.3, span + 0.3], "tick0": 0,
+                        "dtick": max(1, int(np.ceil(span / 10)))}
     # ``_validate=False`` (plotly's own switch, used by its copy paths): the frame has been
     # validated, and what is set here are numbers and arrays in fields plotly accepts.
     return go.Figure({"data": data, "layout": layout}, _validate=False)

@@ -48,8 +48,8 @@ def prepared_or_last_good(settings: Settings) -> tuple[Prepared | None, HansenEr
         prepared, error = prepare(settings.experiment, settings.factors), None
     except HansenError as exc:
         prepared, error = None, exc
-    specs, stale = keep_last_good("experiment", None if prepared is None else (settings.experiment, settings.factors),
-                                  error)
+    current = None if prepared is None else (settings.experiment, settings.factors)
+    specs, stale = keep_last_good("experiment", current, error)
     if prepared is None and specs is not None:
         prepared = prepare(*specs)
     return prepared, error, stale

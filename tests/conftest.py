@@ -7,8 +7,9 @@ import from this file; shared helpers are therefore handed out as fixtures.
 * ``central_difference``: the central finite-difference Jacobian used to check
   analytic sensitivities.
 * ``max_rel_diff``: ``max|a − b| / max|b|``, the "equal to rounding" measure.
-* ``clear_streamlit_caches``: empty ``st.cache_data`` before and after a test (the
-  dashboard's AppTest modules use it through ``pytestmark``).
+* ``clear_streamlit_caches``: empty ``st.cache_data`` and the dashboard's experiment caches
+  (``st.cache_resource``) before and after a test (the dashboard's AppTest modules use it
+  through ``pytestmark``).
 * ``paper_data`` / ``paper_factors``: the noise-free experiment of the paper's
   section 6 and its factors (6.7) (pure functions of fixed settings, computed once).
 """
@@ -79,9 +80,16 @@ def paper_factors():
 
 @pytest.fixture
 def clear_streamlit_caches():
-    """Empty Streamlit's data caches around a test, so no AppTest sees another's results."""
+    """Empty Streamlit's data caches and the dashboard's experiment caches around a test, so
+    no AppTest sees another's results. The compiled-kernel and machine-speed resources stay."""
     import streamlit as st  # the library's tests do not need streamlit
 
-    st.cache_data.clear()
+    from hansen_app import compute
+
+    def clear() -> None:
+        st.cache_data.clear()
+        compute._prepare_small.clear()
+        compute._prepare_large.clear()
+    clear()
     yield
-    st.cache_data.clear()
+    clear()

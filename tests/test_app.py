@@ -188,7 +188,7 @@ def test_a_display_only_change_does_not_recompute_the_experiment(app, monkeypatc
     n = len(calls)
     app.slider(key="w_pause").set_value(0.5).run()
     app.switch_page("views/experiment.py").run()
-    assert len(calls) == n, "same experiment: served from st.cache_data"
+    assert len(calls) == n, "same experiment: served from the cache"
     app.number_input(key="w_seed").set_value(7).run()
     assert len(calls) == n + 1
 

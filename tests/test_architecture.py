@@ -101,3 +101,21 @@ def test_tools_import_nothing_from_tests():
         mods |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         assert not any(m == "tests" or m.startswith("tests.") for m in mods), path
         assert '"tests"' not in text and "'tests'" not in text, f"{path} puts tests/ on its path"
+
+
+def test_a_first_page_imports_neither_pandas_nor_scipy_linalg():
+    """pandas (0.3 s) and scipy.linalg (0.15–0.3 s) are imported where they are used, so
+    that a cold server's first page (the Overview) does not wait for them
+    (benchmarks/README.md, cold start). One import at the top of a module undoes that."""
+    import subprocess
+    import sys
+
+    first_page = ["hansen_core", "hansen_app.state", "hansen_app.compute", "hansen_app.display",
+                  "hansen_app.sidebar", "hansen_app.memory", "hansen_app.figures", "hansen_app.diagrams",
+                  "hansen_app.lessons", "hansen_app.widgets"]
+    code = (f"import sys\nfor m in {first_page!r}: __import__(m)\n"
+            "print(sorted(m for m in ('pandas', 'scipy.linalg') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=str(Path(__file__).resolve().parent.parent))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
@@ -21,7 +23,8 @@ def _history(n: int) -> pd.DataFrame:
                          "w": 0.1 * (1 - 0.5 ** it), "cost": 1e-3 * 1e-4 ** it})
 
 
-@pytest.mark.parametrize("n, truth, title", [(1, None, None), (7, TRUTH, "Figure 6.1"), (25, {"w": 0.1}, None)])
+@pytest.mark.parametrize("n, truth, title",
+                         [(1, None, None), (7, TRUTH, "Figure 6.1"), (25, {"w": 0.1}, None)])
 def test_the_fast_figure_is_what_plotly_validates_it_to(n, truth, title):
     fig = figures.convergence(_history(n), NAMES, truth, title=title, iterations=30)
     checked = go.Figure(fig.to_dict())  # plotly's validation of every field: raises on a bad one
@@ -42,6 +45,16 @@ def test_the_figure_holds_the_history_and_the_axes_follow_it():
     assert [s.y0 for s in fig.layout.shapes] == [0.2, 0.5, 0.1]  # the truth lines
     long = figures.convergence(_history(25), NAMES, TRUTH, iterations=40)
     assert tuple(long.layout.xaxis.range) == (-0.3, 40.3) and long.layout.xaxis.dtick == 4
+
+
+def test_drawing_leaves_the_shared_frame_as_plotly_built_it():
+    frame = figures._convergence_frame(NAMES, tuple(TRUTH.items()), None)
+    before = json.dumps(frame, sort_keys=True)
+    assert all(list(t["x"]) == [] and list(t["y"]) == [] for t in frame["data"])
+    first = figures.convergence(_history(5), NAMES, TRUTH)
+    figures.convergence(_history(25), NAMES, TRUTH, iterations=40)  # another session's run
+    assert json.dumps(frame, sort_keys=True) == before  # no run's numbers or axes in it
+    assert len(first.data[0].x) == 5 and tuple(first.layout.xaxis.range) == (-0.3, 6.3)
 
 
 def test_changing_one_figure_leaves_the_next_alone():

@@ -52,22 +52,3 @@ def test_freed_large_arrays_go_back_to_the_system():
 
 def test_release_runs_anywhere():
     memory.release()  # gc and, on glibc, malloc_trim: never raises
-
-
-def test_a_weakly_held_experiment_is_not_kept_alive_and_comes_back_the_same():
-    import gc
-    import weakref
-
-    from hansen_app import downloads
-    from hansen_app.compute import _prepared, weakly
-    from hansen_app.settings import Settings
-
-    s = Settings()
-    prepared = _prepared(s.experiment, s.factors)
-    first_csv = downloads.experiment_csv(weakly(prepared))()
-    build = downloads.experiment_csv(weakly(prepared))
-    alive = weakref.ref(prepared)
-    del prepared
-    gc.collect()
-    assert alive() is None  # the download button's callable did not keep it
-    assert build() == first_csv  # prepared again from its settings and seed: the same file

@@ -20,7 +20,7 @@ from urllib.parse import urlsplit
 
 from streamlit.proto.BackMsg_pb2 import BackMsg
 from streamlit.proto.ForwardMsg_pb2 import ForwardMsg
-from websockets.sync.client import connect
+from websockets.sync.client import ClientConnection, connect
 
 __all__ = ["Session", "STEPS", "lockstep", "TIMEOUT_S"]
 
@@ -34,7 +34,7 @@ class Session:
     """One protocol client: what the server last drew, and the widgets found in it."""
 
     base: str
-    ws: object = None
+    ws: ClientConnection | None = None
     pages: dict[str, str] = field(default_factory=dict)  # url path → page script hash
     page_hash: str = ""
     widgets: dict[str, tuple[str, str]] = field(default_factory=dict)  # label → (id, fragment id)
@@ -121,7 +121,7 @@ STEP_EXPECT = {"Reproduce (Figure 6.1)": {"plotly_chart": 2}, "Run (pause 0)": {
 STEP_ALERT = {"Run (pause 0)": "converged"}
 
 
-def lockstep(sessions: list["Session"], step: str) -> list[float]:
+def lockstep(sessions: list[Session], step: str) -> list[float]:
     """Every session does ``step`` at once (released by one barrier); their waits, sorted."""
     waits: list[float] = [float("nan")] * len(sessions)
     errors: list[str] = []
