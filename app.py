@@ -41,7 +41,7 @@ with st.sidebar:
         st.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
                    "this page is drawn (a first start after an install compiles it: several "
                    "seconds). A run started meanwhile waits for it.")
-    preload_components()  # chart and table code once the page is drawn: a first result then only draws
+    preload_components()  # a result's components, once the page is drawn: a first result only draws
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
 try:

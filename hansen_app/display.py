@@ -127,8 +127,9 @@ def page_style() -> None:
 _STATIC_JS = Path(st.__file__).parent / "static" / "static" / "js"
 
 #: Streamlit's lazily loaded frontend chunks that the dashboard's results need: the charts
-#: (4.7 MB of JavaScript, plotly.js) and the tables (glide-data-grid).
-PRELOADED_CHUNKS = ("PlotlyChart", "DataFrame")
+#: (4.7 MB of JavaScript, plotly.js), the tables (glide-data-grid), and the download buttons
+#: and progress bar of a run (a first Run loaded them: 0.67 s to its table, 0.45 s after).
+PRELOADED_CHUNKS = ("PlotlyChart", "DataFrame", "DownloadButton", "Progress")
 
 #: Waits until the page's script runs are over (Streamlit marks the app ``notRunning``) and
 #: have stayed over for a second (a first load pauses briefly between runs), or 8 s at
@@ -163,8 +164,9 @@ def _chunk(name: str) -> str | None:
 
 
 def preload_components() -> None:
-    """Have the browser load the chart and table components once the page is drawn, before
-    a result asks for them (:data:`PRELOADED_CHUNKS`).
+    """Have the browser load the components of a result (charts, tables, download buttons,
+    the progress bar: :data:`PRELOADED_CHUNKS`) once the page is drawn, before a result
+    asks for them.
 
     Streamlit's frontend loads a component's JavaScript when a page first draws one: plotly's
     is 4.7 MB. On the Overview the first chart is Figure 6.1, so a class's first click in a

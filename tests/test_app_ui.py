@@ -219,7 +219,8 @@ def test_the_sidebar_has_the_browser_load_charts_and_tables_once_it_is_idle(monk
     frontend uses, so that a first chart (Figure 6.1 on the Overview) or table need not wait
     for their JavaScript; a Streamlit without those files gets no script."""
     urls = [display._chunk(name) for name in display.PRELOADED_CHUNKS]
-    assert [u.rsplit("/", 1)[1].split(".")[0] for u in urls] == ["PlotlyChart", "DataFrame"]
+    assert [u.rsplit("/", 1)[1].split(".")[0] for u in urls] == ["PlotlyChart", "DataFrame", "DownloadButton",
+                                                                  "Progress"]
     assert all(u.startswith("/static/js/") for u in urls)
     assert all((display._STATIC_JS / u.rsplit("/", 1)[1]).is_file() for u in urls)
     at = AppTest.from_file(APP, default_timeout=60).run()
