@@ -37,9 +37,13 @@ class Prepared:
     alpha: np.ndarray
     beta: np.ndarray
     snr_db: float
-    key: str
     #: The settings it was prepared from (:func:`weakly` prepares it again from them).
     specs: tuple[ExperimentSpec, FactorSpec]
+
+    @property
+    def key(self) -> str:
+        """:func:`experiment_key` of its settings."""
+        return experiment_key(*self.specs)
 
 
 def experiment_key(experiment: ExperimentSpec, factors: FactorSpec) -> str:
@@ -73,8 +77,7 @@ def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
     f = factors.factors(experiment.controller())
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
-    prepared = Prepared(data, f, alpha, beta, data.snr_db, experiment_key(experiment, factors),
-                        (experiment, factors))
+    prepared = Prepared(data, f, alpha, beta, data.snr_db, (experiment, factors))
     _frozen(data, prepared)
     return prepared
 

@@ -76,12 +76,13 @@ if steps is not None:  # the surface right below the step's status, then the cha
 
 
 def data_download(saved):
-    st.download_button("Data CSV (with α, β)", downloads.experiment_csv(weakly(prepared)),
+    get = weakly(prepared)  # neither `prob` nor `prepared` is held by the buttons
+    st.download_button("Data CSV (with α, β)", downloads.experiment_csv(get),
                        file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_data_ident", icon=":material/download:")
     # the report needs the problem the run was fitted on: the same data and identification settings
     same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
-    recipe = report_view.problem_recipe(settings.ident, weakly(prepared))  # neither `prob` nor `prepared`
+    recipe = report_view.problem_recipe(settings.ident, get)
     report_view.report_button(recipe if same and prob is not None else None, saved["result"],
                               report_view.sections(settings), key="ident", truth=saved["truth"])
 
