@@ -13,7 +13,9 @@ from hansen_app.sidebar import summary
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
 state.init()
 # In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.
-st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
+# A Material icon, not an emoji: checking an emoji loads Streamlit's emoji catalogue, 30 ms of a
+# cold server's first page.
+st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon=":material/sync:",
                    layout="wide", initial_sidebar_state="collapsed" if projector_on() else "auto")
 page_style()
 
@@ -47,9 +49,10 @@ state.sync_url()  # widgets commit in on_change, before this run: also pages tha
 try:
     page.run()
 finally:
-    # After the page (also one that st.stop()s), not before: loading the kernel holds the
-    # GIL for a second or more, and a cold server's first page, which needs no kernel to be
-    # drawn, was drawn that much later. A page that runs the loop first loads it itself.
+    # After the page (also one that st.stop()s), not before, and a second later still
+    # (compute.WARM_UP_DELAY_S): loading the kernel holds the GIL for a second or more, and a
+    # cold server's first page, which needs no kernel to be drawn, was drawn that much later.
+    # A page that runs the loop first loads it itself.
     start_warm_up()
 state.sync_url()  # values a widget clamped during the run
 if state.group("experiment").n > LARGE_N:  # a large experiment's arrays go back to the system now

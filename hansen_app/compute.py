@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import time
 import weakref
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -150,20 +151,32 @@ def _compiled(orders: tuple[int, ...], _problem, _theta0: tuple[float, ...]) -> 
 #: The server's one warm-up thread (see :func:`start_warm_up`).
 _warm: dict[str, threading.Thread] = {}
 _warm_lock = threading.Lock()
+#: Seconds between the end of the first script run and the warm-up. The script's end is not
+#: the page on the screen: the server still sends the page and the browser draws it, 0.3–0.8 s
+#: on a cold server (measured), and the warm-up (numba's import and the kernel's load, 0.7 s
+#: of mostly GIL-holding Python) made that 0.3 s slower when it started at once.
+WARM_UP_DELAY_S = 1.0
 
 
-def start_warm_up() -> None:
+def _warm_up_after(delay: float) -> None:
+    time.sleep(delay)
+    core_warm_up()
+
+
+def start_warm_up(delay: float = WARM_UP_DELAY_S) -> None:
     """Compile the numba kernel, or load it from its on-disk cache, once per server process,
     in a background thread, so that no page waits for it before it is drawn.
 
     The first start after an install compiles for several seconds; pages that run the loop
     meanwhile wait inside numba's compiler lock, under their own spinner, and the sidebar
     says why (:func:`warming_up`). A daemon thread: it ends with the server. The app starts
-    it at the end of a script run, once the page is drawn.
+    it at the end of a script run, and the thread waits ``delay`` seconds for the page to be
+    drawn; a run started meanwhile loads the kernel itself.
     """
     with _warm_lock:
         if "thread" not in _warm:
-            _warm["thread"] = threading.Thread(target=core_warm_up, name="hansen-warm-up", daemon=True)
+            _warm["thread"] = threading.Thread(target=_warm_up_after, args=(delay,),
+                                               name="hansen-warm-up", daemon=True)
             _warm["thread"].start()
 
 

@@ -31,7 +31,8 @@ numba inlines them all into :func:`lure_loop`. The arguments come in named group
 (:class:`Linear`, :class:`Loop`, :class:`Nonlinearity`, :class:`OutputRecursion`,
 :class:`Signals`, :class:`Sensitivities`).
 
-The kernel is compiled with numba; ``lure_loop.py_func`` is the very same code,
+The kernel is compiled with numba, on first use (:mod:`hansen_core._jit`: importing numba
+is left to the first run); ``lure_loop.py_func`` is the very same code,
 uncompiled (:func:`uncompiled` swaps it and its helpers in), which the tests run to
 check that compiled and plain results agree.
 """
@@ -42,7 +43,7 @@ import contextlib
 from collections import namedtuple
 from collections.abc import Iterator
 
-from numba import njit
+from ._jit import materialize, njit
 
 from .nonlinear import derivative, slope, step
 
@@ -254,6 +255,7 @@ def uncompiled() -> Iterator[None]:
     kernel's helpers and the nonlinearity's step functions are swapped too, so the whole
     sample loop is plain Python.
     """
+    materialize()  # the dispatchers in place first, so that the block restores them
     space = globals()
     saved = {name: space[name] for name in _COMPILED}
     for name, f in saved.items():

@@ -128,3 +128,20 @@ def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
     at.run()
     assert not compute.warming_up()
     assert not any("in the background" in c.value for c in at.sidebar.caption)
+
+
+def test_the_warm_up_waits_for_the_first_page_to_be_sent_and_drawn(monkeypatch):
+    """The warm-up starts a moment after the script run that starts it: the page is still being
+    sent and drawn then, and the warm-up's GIL-holding import slowed that (benchmarks/README.md,
+    cold start)."""
+    from hansen_app import compute
+
+    calls = []
+    monkeypatch.setattr(compute, "core_warm_up", lambda: calls.append("warm"))
+    monkeypatch.setattr(compute, "_warm", {})
+    compute.start_warm_up(delay=0.5)
+    assert calls == [] and compute.warming_up()
+    compute.start_warm_up(delay=0.0)  # once per server: a second call starts nothing
+    compute._warm["thread"].join(5)
+    assert calls == ["warm"] and not compute.warming_up()
+    assert compute.WARM_UP_DELAY_S >= 0.5

@@ -15,7 +15,7 @@ CORE = Path(__file__).resolve().parent.parent / "hansen_core"
 
 #: The layers, bottom first; a module may import only modules of lower layers.
 LAYERS = [
-    ["errors"], ["_validate"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
+    ["errors"], ["_validate", "_jit"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
     ["factors"], ["data"], ["experiment"], ["youla"], ["problems", "diagnostics"], ["optimizer"],
     ["multistart", "validation", "surface"], ["identify"],
     ["study", "io", "report"], ["warmup", "cli"], ["__init__"], ["__main__"],
@@ -103,10 +103,11 @@ def test_tools_import_nothing_from_tests():
         assert '"tests"' not in text and "'tests'" not in text, f"{path} puts tests/ on its path"
 
 
-def test_a_first_page_imports_neither_pandas_nor_scipy_linalg():
-    """pandas (0.3 s) and scipy.linalg (0.15–0.3 s) are imported where they are used, so
-    that a cold server's first page (the Overview) does not wait for them
-    (benchmarks/README.md, cold start). One import at the top of a module undoes that."""
+def test_a_first_page_imports_neither_pandas_nor_scipy_linalg_nor_numba():
+    """pandas (0.3 s) and scipy.linalg (0.15–0.3 s) are imported where they are used, and
+    numba (0.15–0.25 s) on the first run of the sample loop (hansen_core._jit), so that a
+    cold server's first page (the Overview) does not wait for them (benchmarks/README.md,
+    cold start). One import at the top of a module undoes that."""
     import subprocess
     import sys
 
@@ -114,7 +115,7 @@ def test_a_first_page_imports_neither_pandas_nor_scipy_linalg():
                   "hansen_app.sidebar", "hansen_app.memory", "hansen_app.figures", "hansen_app.diagrams",
                   "hansen_app.lessons", "hansen_app.widgets"]
     code = (f"import sys\nfor m in {first_page!r}: __import__(m)\n"
-            "print(sorted(m for m in ('pandas', 'scipy.linalg') if m in sys.modules))")
+            "print(sorted(m for m in ('pandas', 'scipy.linalg', 'numba') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          cwd=str(Path(__file__).resolve().parent.parent))
     assert out.returncode == 0, out.stderr

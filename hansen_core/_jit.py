@@ -1,0 +1,84 @@
+"""numba's ``njit``, applied when a compiled function is first used rather than on import.
+
+Importing numba takes 0.15–0.25 s, which a first dashboard page (and ``import hansen_core``
+for a CSV or a report) paid although it runs no sample loop. :func:`njit` marks a function
+for compilation and returns a :class:`Deferred` stand-in; the first call of any stand-in (or
+any attribute of numba's dispatcher asked of it) imports numba, makes the dispatchers of
+*all* marked functions at once, and writes each dispatcher over its stand-in in every
+module namespace that holds one. That last step is what lets the compiled functions call
+each other: numba resolves a callee through the caller's module globals when it compiles
+the caller, and must find a dispatcher there, not a Python object. Compilation itself stays
+lazy per signature, as with a plain ``@njit``, and ``cache=True`` finds the same on-disk
+cache (it is keyed by the function's source, which is the same).
+
+``py_func`` is the plain function before and after, as numba's own.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from typing import Any, Callable
+
+__all__ = ["njit", "Deferred", "materialize"]
+
+_MARKED: list["Deferred"] = []
+_LOCK = threading.Lock()
+
+
+class Deferred:
+    """A function marked for ``numba.njit(**options)``, compiled on first use."""
+
+    def __init__(self, py_func: Callable, options: dict[str, Any]) -> None:
+        self.py_func = py_func
+        self.options = options
+        self.dispatcher: Any = None
+        self.__name__ = py_func.__name__
+        self.__qualname__ = py_func.__qualname__
+        self.__module__ = py_func.__module__
+        self.__doc__ = py_func.__doc__
+        self.__wrapped__ = py_func
+
+    def __call__(self, *args):
+        if self.dispatcher is None:
+            materialize()
+        return self.dispatcher(*args)
+
+    def __getattr__(self, name: str) -> Any:  # numba's dispatcher API: signatures, stats, …
+        if name.startswith("__") or name in ("dispatcher", "py_func", "options"):
+            raise AttributeError(name)
+        materialize()
+        return getattr(self.dispatcher, name)
+
+    def __repr__(self) -> str:
+        state = "compiled on first use" if self.dispatcher is None else repr(self.dispatcher)
+        return f"<Deferred njit {self.__module__}.{self.__qualname__}: {state}>"
+
+
+def njit(**options: Any) -> Callable[[Callable], Deferred]:
+    """``numba.njit(**options)`` on first use; see the module docstring."""
+    def mark(py_func: Callable) -> Deferred:
+        deferred = Deferred(py_func, options)
+        with _LOCK:
+            _MARKED.append(deferred)
+        return deferred
+    return mark
+
+
+def materialize() -> None:
+    """Import numba, make every marked function's dispatcher, and put each in place of its
+    stand-in in the namespaces of the modules that defined marked functions (a module imported
+    later is swept when its first stand-in is called). Idempotent and thread-safe; every call
+    sweeps the namespaces again."""
+    with _LOCK:
+        import numba
+
+        for deferred in _MARKED:
+            if deferred.dispatcher is None:
+                deferred.dispatcher = numba.njit(**deferred.options)(deferred.py_func)
+        modules = {d.__module__ for d in _MARKED}
+        for name in modules:
+            space = vars(sys.modules[name]) if name in sys.modules else {}
+            for key, value in list(space.items()):
+                if isinstance(value, Deferred) and value.dispatcher is not None:
+                    space[key] = value.dispatcher
