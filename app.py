@@ -13,9 +13,9 @@ from hansen_app.sidebar import summary
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
 state.init()
 # In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.
-# A Material icon, not an emoji: checking an emoji loads Streamlit's emoji catalogue, 30 ms of a
-# cold server's first page.
-st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon=":material/sync:",
+# An emoji, not a Material icon: Streamlit's frontend fetches a Material favicon from
+# fonts.gstatic.com, and the dashboard must not reach outside the machine.
+st.set_page_config(page_title="Hansen scheme · closed-loop identification", page_icon="🔁",
                    layout="wide", initial_sidebar_state="collapsed" if projector_on() else "auto")
 page_style()
 

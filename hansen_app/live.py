@@ -38,23 +38,37 @@ def _bounds(name: str, order: int) -> tuple[float, float]:
     return (0.0, 5.0) if name == "w" else (1e-3, 10.0)
 
 
-def running() -> bool:
-    """Whether this script run was started by the Run button: a button's value is set
-    before the script runs, so the page can lay itself out for the live run (inputs
-    folded, the chart right under the run's buttons) before the button is drawn."""
-    return bool(st.session_state.get("run"))
+#: Samples × starts × iterations from which a run without a pause is shown live. At about
+#: 0.1 µs per sample and Gauss–Newton iteration (0.07 s for the paper's example at N = 10⁵,
+#: 6 iterations), a smaller run ends before the live chart's first redraw (:data:`REDRAW_S`).
+LIVE_WORK = 2_000_000
 
 
-def controls(step_store: str | None = None) -> tuple[float, bool]:
+def running(samples: int) -> bool:
+    """Whether this script run is a live run: started by the Run button, and slowed by a
+    pause or long enough for the live chart to be drawn (``samples`` × starts × most
+    iterations ≥ :data:`LIVE_WORK`). A button's value is set before the script runs, so the
+    page lays itself out for the live run (inputs folded, the chart right under the run's
+    buttons) before the button is drawn. A shorter run is over before anything live is
+    drawn: folding the options for it only moved the whole page, and back on the next
+    click, and drawing that move was most of what a Run of the paper's example waited for
+    in the browser (benchmarks/README.md, Run → final table)."""
+    if not st.session_state.get("run"):
+        return False
+    ident = state.group("ident")
+    return state.group("view").pause > 0 or samples * max(1, ident.starts) * ident.iterations >= LIVE_WORK
+
+
+def controls(samples: int, step_store: str | None = None) -> tuple[float, bool]:
     """Model, θ[0] and Gauss–Newton options bound to the settings, then the run's row of
-    buttons; returns (pause, run clicked).
+    buttons; returns (pause, run clicked). ``samples``: the length of the data the run fits.
 
-    The options fold into an expander in projector mode and while a run is live, so that
-    the live chart is on the screen (at 1280×720 it would start below the fold). With
-    ``step_store`` (the store of :func:`steps`) the row also has the step-mode buttons
-    "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
+    The options fold into an expander in projector mode and while a run is live
+    (:func:`running`), so that the live chart is on the screen (at 1280×720 it would start
+    below the fold). With ``step_store`` (the store of :func:`steps`) the row also has the
+    step-mode buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
-    live_now = running()
+    live_now = running(samples)
     title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * live_now)
     with display.inputs(title, fold=live_now):
         _options()

@@ -33,8 +33,27 @@ def _labels(at: AppTest) -> list[str]:
     return [e.label for e in at.expander]
 
 
+def test_a_run_over_before_anything_live_is_drawn_does_not_fold_the_options():
+    # the paper's example without a pause: 2000 samples, at most 50 iterations, a few ms
+    at = _ident({})
+    at.slider(key="w_pause").set_value(0.0).run()  # a session's setting, not a link's
+    at.button(key="run").click().run()
+    assert not at.exception and at.session_state[STORE]["result"].success
+    assert not any("folded" in label for label in _labels(at))
+    assert at.caption and "Fit θ of the model" in at.caption[0].value  # the page kept its caption
+
+
+def test_a_long_run_without_a_pause_folds_the_options(monkeypatch):
+    monkeypatch.setattr(live, "LIVE_WORK", 2000 * 50)  # the paper's example counts as long
+    at = _ident({})
+    at.slider(key="w_pause").set_value(0.0).run()
+    at.button(key="run").click().run()
+    assert not at.exception
+    assert any("folded: open to change them" in label for label in _labels(at))
+
+
 def test_the_options_fold_while_the_run_is_live_and_unfold_after():
-    at = _ident({"pause": "0"})
+    at = _ident({})  # the default pause, 0.15 s per iteration
     assert not any("folded" in label for label in _labels(at))
     at.button(key="run").click().run()
     assert not at.exception

@@ -11,7 +11,8 @@ from hansen_core import HansenError
 STORE = "_ident_result"
 
 st.title("Identification")
-if not live.running():  # while a run is live its chart takes this room (a 1280×720 projector)
+samples = state.group("experiment").n
+if not live.running(samples):  # while a run is live its chart takes this room (a 1280×720 projector)
     st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
                "the current experiment by Gauss–Newton (5.7)–(5.10).")
     explain("""
@@ -45,7 +46,7 @@ if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
 
-pause, run = live.controls(step_store=STORE)
+pause, run = live.controls(samples, step_store=STORE)
 live.recover(STORE)
 live.restore(STORE)
 settings = state.settings()  # with the controls' changes

@@ -80,7 +80,7 @@ except HansenError as exc:
     st.error(str(exc), icon=":material/error:")
     st.stop()
 
-pause, run = live.controls()
+pause, run = live.controls(data.n)
 live.recover(STORE)
 settings = state.settings()
 controller = (settings.experiment.c_num, settings.experiment.c_den)
