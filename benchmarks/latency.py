@@ -2,7 +2,10 @@
 
 Starts ``streamlit run app.py`` on 127.0.0.1 (a free port, stopped by its PID) and drives
 headless Chromium (``/usr/bin/chromium``, Playwright) through what a class does, timing
-each step from the click to the element that shows its result:
+each step from the click to the element that shows its result. A click is timed in the
+page, from its click event to the first animation frame that shows the result (the
+driver's own clock adds its checks before a click and its polling after, 50-100 ms; the
+Run row gives both):
 
 * **cold start**: from the server process start to the Overview page's button, in a
   browser already running (the numba kernel is loaded from its on-disk cache; a first ever
@@ -11,8 +14,9 @@ each step from the click to the element that shows its result:
   each in a new browser context (nothing cached), clicked 2 s after the page is drawn and,
   for comparison, at once;
 * **Run → final chart**: Identification (from the Overview by the sidebar) with pause 0 →
-  Run → the result table (paper's example, warm server); and the same on the page just
-  loaded by its URL, whose new document evaluates the chart and table code again;
+  Run → the result's chart drawn and its table shown (paper's example, warm server); and
+  the same on the page just loaded by its URL, whose new document evaluates the chart and
+  table code again;
 * **N students in lockstep** (``--students``): N browser pages each click "Reproduce" at
   the same moment on a server that has not cached the example yet; p50/p90 of their waits.
 
@@ -46,31 +50,55 @@ READ_S = 2.0
 TABLE = '[data-testid="stDataFrame"]'
 
 
-def _timed(fn) -> float:
+def drawn_charts(count: int) -> tuple[str, str, int]:
+    """``count`` charts plotly has drawn (their SVG), not only the elements that will hold them."""
+    return (CHART, ".main-svg", count)
+
+
+# In the page, from the button's click event to the first animation frame in which, for
+# every (selector, inner, count), at least count elements of the selector have a height and
+# hold an element of ``inner`` (none: any): what a user sees, without the driver's share
+# (Playwright's actionability checks before a click, 30-50 ms, and its polling afterwards).
+_WATCH_JS = """([button, wanted]) => {
+  window.__hansenDrawn = null;
+  button.addEventListener('click', () => {
+    const t0 = performance.now();
+    const shown = ([sel, inner, count]) => [...document.querySelectorAll(sel)]
+      .filter(e => e.getBoundingClientRect().height > 0 && (!inner || e.querySelector(inner))).length >= count;
+    const frame = () => wanted.every(shown) ? (window.__hansenDrawn = (performance.now() - t0) / 1000)
+                                            : requestAnimationFrame(frame);
+    requestAnimationFrame(frame);
+  }, {capture: true, once: true});
+}"""
+
+
+def _click_until_drawn(page, button: str, wanted: list[tuple[str, str | None, int]]) -> tuple[float, float]:
+    """Click ``button`` and wait until every ``(selector, inner, count)`` of ``wanted`` is drawn;
+    seconds in the page (:data:`_WATCH_JS`) and by the driver's clock."""
+    page.evaluate(_WATCH_JS, [page.locator(button).element_handle(), wanted])
     t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+    page.locator(button).click()
+    page.wait_for_function("() => window.__hansenDrawn !== null", timeout=120_000, polling=50)
+    wall = time.perf_counter() - t0
+    return page.evaluate("window.__hansenDrawn"), wall
 
 
 def _reproduce(page, base: str, read_s: float = 0.0) -> float:
-    """Seconds from the click on "Reproduce" to Figure 6.1's second chart, the click coming
-    ``read_s`` after the Overview is drawn (the browser loads plotly.js once the page is
-    drawn and it is idle: hansen_app.display.preload_components)."""
+    """Seconds from the click on "Reproduce" to Figure 6.1's two charts drawn, in the page,
+    the click coming ``read_s`` after the Overview is drawn (the browser loads plotly.js
+    once the page is drawn and it is idle: hansen_app.display.preload_components)."""
     page.goto(base)
     wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
     page.wait_for_timeout(read_s * 1000)
-
-    def click():
-        page.locator(REPRODUCE).click()
-        page.locator(CHART).nth(1).wait_for(state="visible", timeout=120_000)
-    return _timed(click)
+    return _click_until_drawn(page, REPRODUCE, [drawn_charts(2)])[0]
 
 
-def _run(page, base: str, reload: bool = False) -> tuple[float, float]:
-    """Seconds from Run to the result table, and to the end of the script run (the result's
-    open tab and the downloads drawn). The Identification page is reached from the Overview
-    as a student does, by the sidebar (the same browser document), or with ``reload`` by
-    loading its URL, a new document that evaluates the chart and table code again."""
+def _run(page, base: str, reload: bool = False) -> tuple[float, float, float]:
+    """Seconds from Run to the result, its chart (Figure 6.1) and its table drawn, in the
+    page and by the driver's clock; and to the end of the script run (the result's open tab
+    and the downloads drawn). The Identification page is reached from the Overview as a
+    student does, by the sidebar (the same browser document), or with ``reload`` by loading
+    its URL, a new document that evaluates the chart and table code again."""
     if reload:
         page.goto(f"{base}/identification")
         wait_for_app_idle(page, 120_000, expect_selector=".st-key-run button")
@@ -82,11 +110,9 @@ def _run(page, base: str, reload: bool = False) -> tuple[float, float]:
     page.wait_for_function("el => Number(el.getAttribute('aria-valuenow')) === 0", arg=pause.element_handle())
     wait_for_app_idle(page, 60_000)
     t0 = time.perf_counter()
-    page.locator(".st-key-run button").click()
-    page.locator(TABLE).first.wait_for(state="visible", timeout=120_000)
-    table = time.perf_counter() - t0
+    drawn, wall = _click_until_drawn(page, ".st-key-run button", [drawn_charts(1), (TABLE, None, 1)])
     wait_for_app_idle(page, 120_000)  # the script run over: the open tab and the downloads drawn
-    return table, time.perf_counter() - t0
+    return drawn, wall, time.perf_counter() - t0
 
 
 def main() -> None:
@@ -135,7 +161,7 @@ def main() -> None:
                              [waits[min(len(waits) - 1, int(0.9 * len(waits)))]], 5.0))
                 for pg in pages:
                     pg.context.close()
-            fig, fig_at_once, run, whole, run_reload = [], [], [], [], []
+            fig, fig_at_once, run, run_wall, whole, run_reload = [], [], [], [], [], []
             for _ in range(args.repeat):
                 ctx = browser.new_context(viewport={"width": 1440, "height": 900})
                 pg = ctx.new_page()
@@ -144,16 +170,18 @@ def main() -> None:
                 ctx = browser.new_context(viewport={"width": 1440, "height": 900})  # a new browser profile
                 pg = ctx.new_page()
                 fig.append(_reproduce(pg, base, READ_S))
-                table, page_s = _run(pg, base)
-                run.append(table)
+                drawn, wall, page_s = _run(pg, base)
+                run.append(drawn)
+                run_wall.append(wall)
                 whole.append(page_s)
                 run_reload.append(_run(pg, base, reload=True)[0])
                 ctx.close()
             rows.append((f"Figure 6.1 in one click, {READ_S:g} s after the page", fig, 1.0))
             rows.append(("Figure 6.1, clicked as soon as the page is drawn", fig_at_once, None))
-            rows.append(("Run → final table (Identification, pause 0)", run, 0.5))
-            rows.append(("Run → the whole result page drawn", whole, None))
-            rows.append(("Run → final table, the page just loaded by its URL", run_reload, None))
+            rows.append(("Run → final chart and table (Identification, pause 0)", run, 0.5))
+            rows.append(("  the same, by the driver's clock", run_wall, None))
+            rows.append(("Run → the whole result page drawn (driver's clock)", whole, None))
+            rows.append(("Run → final chart and table, page loaded by its URL", run_reload, None))
         finally:
             if proc is not None:
                 stop_streamlit(proc)
