@@ -52,7 +52,7 @@ def running(samples: int) -> bool:
     buttons) before the button is drawn. A shorter run is over before anything live is
     drawn: folding the options for it only moved the whole page, and back on the next
     click, and drawing that move was most of what a Run of the paper's example waited for
-    in the browser (benchmarks/README.md, Run → final table)."""
+    in the browser (benchmarks/README.md, Run → final chart and table)."""
     if not st.session_state.get("run"):
         return False
     ident = state.group("ident")
