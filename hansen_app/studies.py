@@ -29,7 +29,7 @@ import pandas as pd
 import streamlit as st
 
 from hansen_core import METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
-from hansen_core.study import summarize
+from hansen_core.study import study_result
 
 from .pool import start_pool
 
@@ -107,16 +107,12 @@ def _chunksize(settings: StudySettings) -> int:
 
 def partial_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> StudyResult | None:
     """The study of ``settings`` restricted to the finished realizations ``rows`` (rows of
-    :attr:`StudyResult.runs`, in the order :func:`~hansen_core.run_study` submits them:
-    by noise level, run and method), summarized as a whole study is; None without rows.
+    :attr:`StudyResult.runs`, in any order), ordered and summarized as a whole study is
+    (:func:`hansen_core.study.study_result`); None without rows.
 
     Its ``settings`` are the planned ones: ``settings.runs`` is the K that was asked for.
     """
-    if not rows:
-        return None
-    runs = pd.DataFrame(list(rows)).reset_index(drop=True)
-    truth = settings.base.true_theta(settings.structure)
-    return StudyResult(settings, runs, summarize(runs, truth), truth)
+    return study_result(settings, rows) if rows else None
 
 
 def _realizations(result: StudyResult | None, settings: StudySettings) -> list[int]:

@@ -37,8 +37,8 @@ from .problems import METHODS, make_problem
 if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
     import pandas as pd
 
-__all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "sigma2_for_snr", "summarize",
-           "direct_refusal"]
+__all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "study_result", "sigma2_for_snr",
+           "summarize", "direct_refusal"]
 
 
 @dataclass(frozen=True)
@@ -254,11 +254,13 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         Rows are ordered by noise level, run and method whatever order the executor
         finishes in, so serial and parallel studies give identical tables.
     """
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
     if chunksize is not None:
         chunksize = _validate.integer("chunksize", chunksize, lo=1)
     seeds = _run_seeds(settings)
-    tasks = [(lv, k, seeds[k]) for lv in range(len(settings.sigma2)) for k in range(settings.runs)]
+    # Realization by realization across the levels (run k at every level, then run k + 1),
+    # so that a study cut short (a Stop in the dashboard) holds about as many runs of each
+    # level, not all of the first levels and none of the last.
+    tasks = [(lv, k, seeds[k]) for k in range(settings.runs) for lv in range(len(settings.sigma2))]
     own = executor is None
     workers = os.cpu_count() or 1
     if own:
@@ -284,11 +286,20 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     finally:
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
-    rows = [row for chunk in results for row in chunk]  # type: ignore[union-attr]
-    order = {m: i for i, m in enumerate(settings.methods)}
-    runs = pd.DataFrame(rows)
+    return study_result(settings, [row for chunk in results for row in chunk])  # type: ignore[union-attr]
+
+
+def study_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> StudyResult:
+    """The study of ``settings`` from its rows (one per realization and estimator, as
+    :func:`run_study`'s tasks return them, in any order, all of them or a part): ordered by
+    noise level, run and method, and summarized per level and method. A part (a study
+    stopped early) keeps the planned ``settings``: ``settings.runs`` is the K asked for."""
+    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    if not rows:
+        raise ValueError("rows: expected at least one realization's rows, got none")
+    runs = pd.DataFrame(list(rows))
     runs["_level"] = runs["sigma2"].map({s: i for i, s in enumerate(settings.sigma2)})
-    runs["_m"] = runs["method"].map(order)
+    runs["_m"] = runs["method"].map({m: i for i, m in enumerate(settings.methods)})
     runs = runs.sort_values(["_level", "run", "_m"], kind="stable").drop(columns=["_level", "_m"])
     runs = runs.reset_index(drop=True)
     truth = settings.base.true_theta(settings.structure)

@@ -603,3 +603,44 @@ def test_a_study_uses_the_identification_options():
     assert (result.runs["w"] == 0.1).all()  # held at θ0
     with pytest.raises(ValueError, match="fixed"):
         StudySettings(fixed=("x",))
+
+
+class _FirstChunks(ThreadPoolExecutor):
+    """A serial executor that runs only the first ``keep`` chunks submitted to it and cancels
+    the rest, as a Stop does: what a study cut short holds."""
+
+    def __init__(self, keep: int) -> None:
+        super().__init__(1)
+        self.keep, self.tasks = keep, []
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.tasks.append(args[1])
+        future = super().submit(fn, *args, **kwargs)
+        if len(self.tasks) > self.keep:
+            future.cancel()
+        return future
+
+
+def test_a_study_cut_short_holds_runs_of_every_level_and_orders_them_as_a_whole_one():
+    settings = StudySettings(sigma2=(5e-6, 5e-5, 5e-4), runs=6, methods=("hansen-exact",),
+                             base=ExperimentSettings(n=300))
+    pool = _FirstChunks(keep=2)
+    with pytest.raises(Exception):  # the cancelled chunks: run_study cannot finish
+        run_study(settings, pool, chunksize=3)
+    pool.shutdown()
+    # realization by realization across the levels: run k at every level before run k + 1
+    assert pool.tasks[0] == [(0, 0, pool.tasks[0][0][2]), (1, 0, pool.tasks[0][0][2]),
+                             (2, 0, pool.tasks[0][0][2])]
+    kept = [task for chunk in pool.tasks[:2] for task in chunk]
+    assert sorted({lv for lv, _, _ in kept}) == [0, 1, 2] and sorted({k for _, k, _ in kept}) == [0, 1]
+
+    from hansen_core.study import _chunk, study_result
+    rows = [row for chunk in reversed(pool.tasks[:2]) for row in _chunk(settings, chunk)]
+    part = study_result(settings, rows)  # rows in any order
+    assert list(part.runs["sigma2"]) == [5e-6, 5e-6, 5e-5, 5e-5, 5e-4, 5e-4]
+    assert list(part.runs["run"]) == [0, 1] * 3
+    assert len(part.summary) == 3 * 3 and set(part.summary["n"]) == {2} and part.settings.runs == 6
+    whole = run_study(settings, ThreadPoolExecutor(1))
+    pd.testing.assert_frame_equal(part.runs, whole.runs[whole.runs["run"] < 2].reset_index(drop=True))
+    with pytest.raises(ValueError, match="rows"):
+        study_result(settings, [])

@@ -72,6 +72,9 @@ def test_monte_carlo_stop_keeps_the_finished_realizations_and_the_next_study_run
     assert 0 < k < total, note
     per_level = [int(n) for n in re.findall(rf"σ² = [0-9.e+-]+: (\d+) of {LONG_K}", note)]
     assert len(per_level) == LEVELS and sum(per_level) == k, note
+    # realizations are run across the levels (run k at every level, then k + 1): a study cut
+    # short has runs of every level, not only of the first ones
+    assert min(per_level) > 0 and max(per_level) - min(per_level) <= k // 2 + 2, note
 
     # The partial study is what the note says: k realizations, each with both estimators.
     _, path = download(page, "Runs CSV (one row per run)", tmp_path)
