@@ -1,5 +1,16 @@
 """Block diagrams of the paper (Figures 1.1 and 4.1): Graphviz DOT text, and how a page shows it.
 
+A page shows each diagram from an SVG drawn ahead of time from its DOT
+(``hansen_app/diagrams_svg/``, by ``tools/render_diagrams.py``): laid out in the browser,
+the Overview loaded 770 kB of Graphviz code and ran its layout for every new visitor, 0.3 s
+of a cold start (benchmarks/README.md). A file whose DOT has changed since is not used
+(:func:`prerendered`): the diagram is then laid out by ``st.graphviz_chart`` as before, and
+a test fails until the file is drawn again.
+
+Markdown's container has a negative bottom margin (for the paragraph's own), which the
+container's sideways scrolling turned into 16 px cut off the drawing's bottom: the margin
+is 0 in a diagram's container.
+
 ``st.graphviz_chart`` lays a diagram out at the DOT's font sizes, but Streamlit's own CSS
 sets every text of the chart to 0.6 rem (9.6 px in the SVG's units), so the labels were
 drawn at half the size their boxes were made for: 7 px on a phone, 15 px at 1280 px.
@@ -15,12 +26,15 @@ sideways when a screen is narrower than the minimum, so the text a reader sees i
 
 from __future__ import annotations
 
+import hashlib
 import re
+from functools import lru_cache
+from pathlib import Path
 
 import streamlit as st
 
-__all__ = ["CLOSED_LOOP", "YOULA", "NODE_FONT_PT", "EDGE_FONT_PT", "MIN_WIDTH_REM", "MAX_WIDTH_REM",
-           "font_sizes", "font_css", "show"]
+__all__ = ["CLOSED_LOOP", "YOULA", "FIGURES", "SVG_DIR", "NODE_FONT_PT", "EDGE_FONT_PT", "MIN_WIDTH_REM",
+           "MAX_WIDTH_REM", "font_sizes", "font_css", "svg_header", "prerendered", "show"]
 
 #: Font sizes in points of the diagrams' nodes and edge labels.
 NODE_FONT_PT, EDGE_FONT_PT = 20, 18
@@ -95,14 +109,45 @@ def font_css(*dots: str) -> str:
 _CSS = """<style>
 [class*="st-key-%(prefix)s"] { overflow-x: auto; }
 [class*="st-key-%(prefix)s"] > [data-testid="stElementContainer"] { min-width: %(min)grem; max-width: %(max)grem; }
+[class*="st-key-%(prefix)s"] [data-testid="stMarkdownContainer"] { margin-bottom: 0; }
 %(fonts)s
 </style>""" % {"prefix": _KEY_PREFIX, "min": MIN_WIDTH_REM, "max": MAX_WIDTH_REM,
                "fonts": font_css(CLOSED_LOOP, YOULA)}
 
 
+#: The diagrams by key (the name of the SVG file and of the container): DOT, and the label a
+#: screen reader gives the drawing.
+FIGURES = {"closed_loop": (CLOSED_LOOP, "Figure 1.1: the closed loop of the experiment"),
+           "youla": (YOULA, "Figure 4.1: the plant through the Youla–Kučera parameter R")}
+#: Where the SVGs drawn ahead of time are kept.
+SVG_DIR = Path(__file__).resolve().parent / "diagrams_svg"
+
+
+def svg_header(dot: str) -> str:
+    """The first line of an SVG file drawn from ``dot``: the SHA-256 of the DOT."""
+    return f"<!-- dot sha256 {hashlib.sha256(dot.encode('utf-8')).hexdigest()} -->\n"
+
+
+@lru_cache(maxsize=8)
+def prerendered(key: str, dot: str) -> str | None:
+    """The SVG drawn ahead of time for diagram ``key``, if it was drawn from this ``dot``;
+    None when there is no file or it is from another DOT."""
+    try:
+        text = (SVG_DIR / f"{key}.svg").read_text(encoding="utf-8")
+    except OSError:
+        return None
+    header = svg_header(dot)
+    return text[len(header):].strip() if text.startswith(header) else None
+
+
 def show(dot: str, key: str) -> None:
     """Draw the diagram ``dot`` (one of this module's) in a container with key
-    ``diagram_<key>``: its texts at the DOT's sizes, its width between the bounds."""
+    ``diagram_<key>``: its texts at the DOT's sizes, its width between the bounds; from
+    its SVG drawn ahead of time when that is up to date (:func:`prerendered`)."""
     st.html(_CSS)  # a <style> only takes no room on the page
+    svg = prerendered(key, dot)
     with st.container(key=_KEY_PREFIX + key):
-        st.graphviz_chart(dot, width="stretch")
+        if svg is not None:  # Graphviz's own SVG, as an HTML block that Markdown passes on
+            st.markdown(svg, unsafe_allow_html=True)
+        else:
+            st.graphviz_chart(dot, width="stretch")

@@ -5,6 +5,7 @@ on a phone"). What a reader sees is measured in the browser: tests/browser/test_
 
 from __future__ import annotations
 
+import html
 import re
 from pathlib import Path
 
@@ -44,11 +45,47 @@ def test_a_planted_size_gets_a_rule_too():
 def test_the_overview_draws_both_diagrams_with_their_style_in_width_bounded_containers():
     at = AppTest.from_file(APP, default_timeout=60).run()
     assert not at.exception
-    charts = at.get("graphviz_chart")
-    assert [c.proto.spec for c in charts] == [diagrams.CLOSED_LOOP, diagrams.YOULA]
+    # from the SVGs drawn ahead of time, not laid out in the browser
+    assert not at.get("graphviz_chart")
+    svgs = [m.value for m in at.markdown if m.value.startswith("<svg")]
+    assert svgs == [diagrams.prerendered(k, dot) for k, (dot, _) in diagrams.FIGURES.items()]
     styles = [h.proto.body for h in at.get("html") if "st-key-diagram_" in h.proto.body]
     assert styles, "no style for the diagrams"
     assert all(diagrams.font_css(diagrams.CLOSED_LOOP, diagrams.YOULA) in s for s in styles)
     assert f"min-width: {diagrams.MIN_WIDTH_REM:g}rem; max-width: {diagrams.MAX_WIDTH_REM:g}rem" in styles[0]
     blocks = [b.proto.id for b in at.main if "diagram_" in (getattr(b.proto, "id", "") or "")]
     assert [b.rsplit("-", 1)[-1] for b in blocks] == ["diagram_closed_loop", "diagram_youla"], blocks
+
+
+def _labels(dot: str) -> list[str]:
+    """Every label text of a DOT, one entry per line of a multi-line label."""
+    found = []
+    for label in re.findall(r'(?:head)?label="([^"]*)"', dot):
+        found += [line for line in label.replace("\\n", "\n").split("\n") if line]
+    return found
+
+
+@pytest.mark.parametrize("key", list(diagrams.FIGURES))
+def test_each_svg_drawn_ahead_of_time_is_drawn_from_the_current_dot(key):
+    dot, label = diagrams.FIGURES[key]
+    svg = diagrams.prerendered(key, dot)
+    assert svg is not None, (f"hansen_app/diagrams_svg/{key}.svg is missing or was drawn from another "
+                             "DOT: run python tools/render_diagrams.py")
+    # what the page embeds: an HTML block (the <svg> tag alone on its first line, no blank
+    # line), named for screen readers, with every label of the DOT as a text of the drawing
+    first, rest = svg.split("\n", 1)
+    assert first.startswith("<svg ") and first.endswith(">") and "\n\n" not in svg
+    assert f'aria-label="{label}"' in first and 'width="100%"' in first and "viewBox=" in first
+    texts = [html.unescape(t) for t in re.findall(r"<text[^>]*>([^<]*)</text>", rest)]
+    missing = [t for t in _labels(dot) if t not in texts]
+    assert not missing, (missing, texts)
+
+
+def test_a_changed_dot_falls_back_to_graphviz_in_the_browser(monkeypatch):
+    dot, _ = diagrams.FIGURES["closed_loop"]
+    assert diagrams.prerendered("closed_loop", dot.replace("controller", "regulator")) is None
+    assert diagrams.prerendered("no_such_diagram", dot) is None
+    monkeypatch.setattr(diagrams, "prerendered", lambda key, dot: None)
+    at = AppTest.from_file(APP, default_timeout=60).run()
+    assert not at.exception
+    assert [c.proto.spec for c in at.get("graphviz_chart")] == [diagrams.CLOSED_LOOP, diagrams.YOULA]

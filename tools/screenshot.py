@@ -95,9 +95,9 @@ def projector(page, base_url: str) -> dict | None:
 
 def overview_phone(page, base_url: str) -> dict | None:
     page.goto(base_url)
-    wait_for_app_idle(page, 90_000, expect_selector='[data-testid="stGraphVizChart"] svg text')
+    wait_for_app_idle(page, 90_000, expect_selector='[class*="st-key-diagram_"] svg text')
     page.wait_for_timeout(800)
-    page.locator('[data-testid="stGraphVizChart"]').first.scroll_into_view_if_needed()
+    page.locator('[class*="st-key-diagram_"]').first.scroll_into_view_if_needed()
     return None
 
 

@@ -20,11 +20,15 @@ from helpers import assert_no_streamlit_exception, new_session_page, page_errors
 SIZES = {"390x844": (390, 844), "1280x720": (1280, 720), "1440x900": (1440, 900)}
 #: The smallest text height (CSS px) a reader can read at that width.
 MIN_TEXT_PX = {"390x844": 11.0, "1280x720": 14.0, "1440x900": 14.0}
-DIAGRAM_TEXT = '[data-testid="stGraphVizChart"] svg text'
+#: A diagram's drawing: the page's SVG drawn ahead of time (in its keyed container), or the
+#: planted page's ``st.graphviz_chart``.
+DIAGRAM = '[class*="st-key-diagram_"] [data-testid="stMarkdown"], [data-testid="stGraphVizChart"]'
+DIAGRAM_SVG = '[class*="st-key-diagram_"] svg, [data-testid="stGraphVizChart"] svg'
+DIAGRAM_TEXT = '[class*="st-key-diagram_"] svg text, [data-testid="stGraphVizChart"] svg text'
 
 #: Per diagram: the smallest text, the texts that stick out of their node's box, how much of
 #: the drawing its container cannot show even when scrolled, and the page's own overflow.
-MEASURE_JS = r"""() => Array.from(document.querySelectorAll('[data-testid="stGraphVizChart"] svg')).map(svg => {
+MEASURE_JS = r"""sel => Array.from(document.querySelectorAll(sel)).map(svg => {
   const texts = Array.from(svg.querySelectorAll('text'));
   const heights = texts.map(t => t.getBoundingClientRect().height).filter(h => h > 0);
   const outside = [];
@@ -46,6 +50,8 @@ MEASURE_JS = r"""() => Array.from(document.querySelectorAll('[data-testid="stGra
   return {
     min: Math.min(...heights), outside, svgWidth: drawn.width, frameWidth: shown.width,
     unreachable: Math.max(0, drawn.right - shown.left - reach, shown.left - drawn.left),
+    // a frame that scrolls sideways clips at its height: the whole height must be shown
+    cutOff: Math.max(0, drawn.bottom - shown.bottom, shown.top - drawn.top),
     pageOverflow: document.documentElement.scrollWidth - window.innerWidth,
   };
 })"""
@@ -57,13 +63,13 @@ def _measure(browser, url: str, size: str, tmp_path, shot: str) -> list[dict]:
     try:
         page.goto(url)
         wait_for_app_idle(page, 90_000, expect_selector=f"{DIAGRAM_TEXT} >> nth=0")
-        page.locator('[data-testid="stGraphVizChart"] >> nth=-1').locator("svg text").first.wait_for()
-        page.wait_for_timeout(600)  # the graphviz renderer lays out after the script run
+        page.locator(DIAGRAM).last.locator("svg text").first.wait_for()
+        page.wait_for_timeout(600)  # the planted page's graphviz lays out after the script run
         assert_no_streamlit_exception(page)
-        page.locator('[data-testid="stGraphVizChart"]').first.scroll_into_view_if_needed()
+        page.locator(DIAGRAM).first.scroll_into_view_if_needed()
         page.screenshot(path=str(tmp_path / f"{shot}_{size}.png"))
         assert not page_errors(page), page.errors
-        return page.evaluate(MEASURE_JS)
+        return page.evaluate(MEASURE_JS, DIAGRAM_SVG)
     finally:
         page.context.close()
 
@@ -80,6 +86,8 @@ def test_the_diagrams_text_is_readable_and_nothing_is_out_of_reach(browser, stre
             problems.append(f"Figure {figure}: text outside its box: {d['outside']}")
         if d["unreachable"] > 1:
             problems.append(f"Figure {figure}: {d['unreachable']:.0f} px of the drawing cannot be scrolled to")
+        if d["cutOff"] > 1:
+            problems.append(f"Figure {figure}: {d['cutOff']:.0f} px of the drawing's height are cut off")
     if found[0]["pageOverflow"] > 0:
         problems.append(f"the page scrolls sideways by {found[0]['pageOverflow']} px")
     assert not problems, f"at {size} (screenshot in {tmp_path}):\n" + "\n".join(problems) + f"\n{found}"

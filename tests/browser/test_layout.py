@@ -29,7 +29,7 @@ from helpers import PLOTLY_SELECTOR, assert_no_streamlit_exception, main_button,
 SIZES = {"1440x900": (1440, 900), "1280x720": (1280, 720), "390x844": (390, 844)}
 #: Page URL path → (a button to press first or None, what shows that the page is drawn).
 PAGES = {
-    "overview": ("", None, '[data-testid="stGraphVizChart"] svg text'),
+    "overview": ("", None, '[class*="st-key-diagram_"] svg text'),
     "experiment": ("experiment", None, PLOTLY_SELECTOR),
     "identification": ("identification", None, "text=pause per iteration (s)"),
     "your_data": ("your_data", None, '[data-testid="stFileUploader"]'),
@@ -146,7 +146,7 @@ OVERLAP_JS = "() => {" + _ROOTS_JS + r"""
 }"""
 
 #: The smallest text of each block diagram as drawn, in CSS px.
-DIAGRAM_TEXT_JS = """() => Array.from(document.querySelectorAll('[data-testid="stGraphVizChart"] svg')).map(svg =>
+DIAGRAM_TEXT_JS = """() => Array.from(document.querySelectorAll('[class*="st-key-diagram_"] svg')).map(svg =>
   Math.min(...Array.from(svg.querySelectorAll('text')).map(t => t.getBoundingClientRect().height)
                                                        .filter(h => h > 0)))"""
 
