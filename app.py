@@ -42,7 +42,7 @@ with st.sidebar:
     if warming_up():  # started below, after the first page is drawn
         st.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
                    "this page is drawn (a first start after an install compiles it: several "
-                   "seconds). A run started meanwhile waits for it.")
+                   "seconds). A run started meanwhile loads it itself, or waits while it compiles.")
     preload_components()  # a result's components, once the page is drawn: a first result only draws
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
@@ -50,9 +50,10 @@ try:
     page.run()
 finally:
     # After the page (also one that st.stop()s), not before, and a second later still
-    # (compute.WARM_UP_DELAY_S): loading the kernel holds the GIL for a second or more, and a
-    # cold server's first page, which needs no kernel to be drawn, was drawn that much later.
-    # A page that runs the loop first loads it itself.
+    # (compute.WARM_UP_DELAY_S): loading the kernel holds the GIL for about 0.7 s from numba's
+    # disk cache (seconds when it compiles), and a cold server's first page, which needs no
+    # kernel to be drawn, was drawn that much later. A page that runs the loop first loads it
+    # itself.
     start_warm_up()
 state.sync_url()  # values a widget clamped during the run
 if state.group("experiment").n > LARGE_N:  # a large experiment's arrays go back to the system now

@@ -3,7 +3,7 @@
 Starts ``streamlit run app.py`` on 127.0.0.1 (a free port, stopped by its PID) and drives
 headless Chromium (``/usr/bin/chromium``, Playwright) through what a class does, timing
 each step from the click to the element that shows its result. A click is timed in the
-page, from its click event to the first animation frame that shows the result (the
+page, from its click event to the first frame that shows the result, rendered (the
 driver's own clock adds its checks before a click and its polling after, 50-100 ms; the
 Run row gives both):
 
@@ -55,18 +55,21 @@ def drawn_charts(count: int) -> tuple[str, str, int]:
     return (CHART, ".main-svg", count)
 
 
-# In the page, from the button's click event to the first animation frame in which, for
-# every (selector, inner, count), at least count elements of the selector have a height and
-# hold an element of ``inner`` (none: any): what a user sees, without the driver's share
-# (Playwright's actionability checks before a click, 30-50 ms, and its polling afterwards).
+# In the page, from the button's click event to the end of the first animation frame in
+# which, for every (selector, inner, count), at least count elements of the selector have a
+# height and hold an element of ``inner`` (none: any), that frame rendered: what a user sees,
+# without the driver's share (Playwright's actionability checks before a click, 30-50 ms,
+# and its polling afterwards).
 _WATCH_JS = """([button, wanted]) => {
   window.__hansenDrawn = null;
   button.addEventListener('click', () => {
     const t0 = performance.now();
     const shown = ([sel, inner, count]) => [...document.querySelectorAll(sel)]
       .filter(e => e.getBoundingClientRect().height > 0 && (!inner || e.querySelector(inner))).length >= count;
-    const frame = () => wanted.every(shown) ? (window.__hansenDrawn = (performance.now() - t0) / 1000)
-                                            : requestAnimationFrame(frame);
+    // a frame's callbacks run before its style, layout and paint: the time is taken in a
+    // task queued from the callback, which runs once that frame has been rendered
+    const painted = () => { window.__hansenDrawn = (performance.now() - t0) / 1000; };
+    const frame = () => wanted.every(shown) ? setTimeout(painted, 0) : requestAnimationFrame(frame);
     requestAnimationFrame(frame);
   }, {capture: true, once: true});
 }"""

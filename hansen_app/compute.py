@@ -152,14 +152,17 @@ def _compiled(orders: tuple[int, ...], _problem, _theta0: tuple[float, ...]) -> 
 _warm: dict[str, threading.Thread] = {}
 _warm_lock = threading.Lock()
 #: Seconds between the end of the first script run and the warm-up. The script's end is not
-#: the page on the screen: the server still sends the page and the browser draws it, 0.3–0.8 s
+#: the page on the screen: the server still sends the page and the browser draws it, 0.3–0.9 s
 #: on a cold server (measured), and the warm-up (numba's import and the kernel's load, 0.7 s
 #: of mostly GIL-holding Python) made that 0.3 s slower when it started at once.
 WARM_UP_DELAY_S = 1.0
 
 
+_sleep = time.sleep  # the warm-up's wait (tests replace it, not the time module's own)
+
+
 def _warm_up_after(delay: float) -> None:
-    time.sleep(delay)
+    _sleep(delay)
     core_warm_up()
 
 

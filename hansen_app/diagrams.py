@@ -11,17 +11,17 @@ Markdown's container has a negative bottom margin (for the paragraph's own), whi
 container's sideways scrolling turned into 16 px cut off the drawing's bottom: the margin
 is 0 in a diagram's container.
 
-``st.graphviz_chart`` lays a diagram out at the DOT's font sizes, but Streamlit's own CSS
-sets every text of the chart to 0.6 rem (9.6 px in the SVG's units), so the labels were
-drawn at half the size their boxes were made for: 7 px on a phone, 15 px at 1280 px.
-:func:`show` gives the texts back the sizes of the DOT (:func:`font_css`) and bounds the
-diagram's width (:data:`MIN_WIDTH_REM`, :data:`MAX_WIDTH_REM`) in a container that scrolls
-sideways when a screen is narrower than the minimum, so the text a reader sees is about
+Either way :func:`show` bounds the diagram's width (:data:`MIN_WIDTH_REM`,
+:data:`MAX_WIDTH_REM`) in a container that scrolls sideways when a screen is narrower than
+the minimum, so the text a reader sees is about
 
     1.33 × fontsize × drawn width / natural width (pt)
 
 — 12 to 13 px on a 390 px phone, 20 to 22 px at 1280 and 1440 px, 25 px in projector mode
-(measured by tests/browser/test_diagrams_view.py).
+(measured by tests/browser/test_diagrams_view.py). For the fallback, Streamlit's own CSS
+sets every text of a graphviz chart to 0.6 rem (9.6 px in the SVG's units), half the size
+their boxes were made for (7 px on a phone); :func:`font_css` gives the texts back the
+DOT's sizes.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from pathlib import Path
 import streamlit as st
 
 __all__ = ["CLOSED_LOOP", "YOULA", "FIGURES", "SVG_DIR", "NODE_FONT_PT", "EDGE_FONT_PT", "MIN_WIDTH_REM",
-           "MAX_WIDTH_REM", "font_sizes", "font_css", "svg_header", "prerendered", "show"]
+           "MAX_WIDTH_REM", "font_sizes", "font_css", "svg_path", "svg_header", "prerendered", "show"]
 
 #: Font sizes in points of the diagrams' nodes and edge labels.
 NODE_FONT_PT, EDGE_FONT_PT = 20, 18
@@ -123,6 +123,11 @@ FIGURES = {"closed_loop": (CLOSED_LOOP, "Figure 1.1: the closed loop of the expe
 SVG_DIR = Path(__file__).resolve().parent / "diagrams_svg"
 
 
+def svg_path(key: str) -> Path:
+    """The SVG file drawn ahead of time for diagram ``key``."""
+    return SVG_DIR / f"{key}.svg"
+
+
 def svg_header(dot: str) -> str:
     """The first line of an SVG file drawn from ``dot``: the SHA-256 of the DOT."""
     return f"<!-- dot sha256 {hashlib.sha256(dot.encode('utf-8')).hexdigest()} -->\n"
@@ -133,17 +138,18 @@ def prerendered(key: str, dot: str) -> str | None:
     """The SVG drawn ahead of time for diagram ``key``, if it was drawn from this ``dot``;
     None when there is no file or it is from another DOT."""
     try:
-        text = (SVG_DIR / f"{key}.svg").read_text(encoding="utf-8")
+        text = svg_path(key).read_text(encoding="utf-8")
     except OSError:
         return None
     header = svg_header(dot)
     return text[len(header):].strip() if text.startswith(header) else None
 
 
-def show(dot: str, key: str) -> None:
-    """Draw the diagram ``dot`` (one of this module's) in a container with key
+def show(key: str) -> None:
+    """Draw the diagram ``key`` of :data:`FIGURES` in a container with key
     ``diagram_<key>``: its texts at the DOT's sizes, its width between the bounds; from
     its SVG drawn ahead of time when that is up to date (:func:`prerendered`)."""
+    dot, _ = FIGURES[key]
     st.html(_CSS)  # a <style> only takes no room on the page
     svg = prerendered(key, dot)
     with st.container(key=_KEY_PREFIX + key):

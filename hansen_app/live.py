@@ -42,21 +42,28 @@ def _bounds(name: str, order: int) -> tuple[float, float]:
 #: 0.1 µs per sample and Gauss–Newton iteration (0.07 s for the paper's example at N = 10⁵,
 #: 6 iterations), a smaller run ends before the live chart's first redraw (:data:`REDRAW_S`).
 LIVE_WORK = 2_000_000
+#: The iterations counted for a run. The paper's example converges in 6 or 7; with noise,
+#: ten seeds at each of its σ² = 5·10⁻⁶, 5·10⁻⁵, 5·10⁻⁴ took 6–25 (medians 6, 8, 16).
+#: "Most iterations" (default 50) would count every run of N ≥ 40 000 as live. A run that
+#: takes longer than counted is drawn live all the same, below its unfolded options.
+TYPICAL_ITERATIONS = 10
 
 
 def running(samples: int) -> bool:
     """Whether this script run is a live run: started by the Run button, and slowed by a
-    pause or long enough for the live chart to be drawn (``samples`` × starts × most
-    iterations ≥ :data:`LIVE_WORK`). A button's value is set before the script runs, so the
-    page lays itself out for the live run (inputs folded, the chart right under the run's
-    buttons) before the button is drawn. A shorter run is over before anything live is
-    drawn: folding the options for it only moved the whole page, and back on the next
-    click, and drawing that move was most of what a Run of the paper's example waited for
-    in the browser (benchmarks/README.md, Run → final chart and table)."""
+    pause or long enough for the live chart to be drawn (``samples`` × starts × iterations
+    ≥ :data:`LIVE_WORK`, the iterations at most :data:`TYPICAL_ITERATIONS`). A button's
+    value is set before the script runs, so the page lays itself out for the live run
+    (inputs folded, the chart right under the run's buttons) before the button is drawn.
+    A shorter run is over before anything live is drawn: folding the options for it only
+    moved the whole page, and back on the next click, and drawing that move was most of
+    what a Run of the paper's example waited for in the browser (benchmarks/README.md,
+    Run → final chart and table)."""
     if not st.session_state.get("run"):
         return False
     ident = state.group("ident")
-    return state.group("view").pause > 0 or samples * max(1, ident.starts) * ident.iterations >= LIVE_WORK
+    work = samples * ident.starts * min(ident.iterations, TYPICAL_ITERATIONS)
+    return state.group("view").pause > 0 or work >= LIVE_WORK
 
 
 def controls(samples: int, step_store: str | None = None) -> tuple[float, bool]:

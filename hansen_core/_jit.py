@@ -27,7 +27,8 @@ _LOCK = threading.Lock()
 
 
 class Deferred:
-    """A function marked for ``numba.njit(**options)``, compiled on first use."""
+    """A function marked for ``numba.njit(**options)``, compiled on first use; made by
+    :func:`njit`, which registers it (one made otherwise is never given a dispatcher)."""
 
     def __init__(self, py_func: Callable, options: dict[str, Any]) -> None:
         self.py_func = py_func
@@ -40,7 +41,7 @@ class Deferred:
         self.__wrapped__ = py_func
 
     def __call__(self, *args):
-        if self.dispatcher is None:
+        if self.dispatcher is None:  # set only once every namespace holds the dispatchers
             materialize()
         return self.dispatcher(*args)
 
@@ -73,12 +74,14 @@ def materialize() -> None:
     with _LOCK:
         import numba
 
-        for deferred in _MARKED:
-            if deferred.dispatcher is None:
-                deferred.dispatcher = numba.njit(**deferred.options)(deferred.py_func)
-        modules = {d.__module__ for d in _MARKED}
-        for name in modules:
+        # The stand-ins learn their dispatchers last: a thread that finds one set (and calls
+        # it without the lock) must find the namespaces swept, or numba, compiling it, would
+        # meet a callee that is still a stand-in.
+        made = {id(d): d.dispatcher or numba.njit(**d.options)(d.py_func) for d in _MARKED}
+        for name in {d.__module__ for d in _MARKED}:
             space = vars(sys.modules[name]) if name in sys.modules else {}
             for key, value in list(space.items()):
-                if isinstance(value, Deferred) and value.dispatcher is not None:
-                    space[key] = value.dispatcher
+                if isinstance(value, Deferred) and id(value) in made:
+                    space[key] = made[id(value)]
+        for deferred in _MARKED:
+            deferred.dispatcher = made[id(deferred)]

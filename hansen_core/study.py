@@ -290,13 +290,31 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
 
 
 def study_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> StudyResult:
-    """The study of ``settings`` from its rows (one per realization and estimator, as
-    :func:`run_study`'s tasks return them, in any order, all of them or a part): ordered by
-    noise level, run and method, and summarized per level and method. A part (a study
-    stopped early) keeps the planned ``settings``: ``settings.runs`` is the K asked for."""
+    """The study of ``settings`` from its rows, ordered and summarized.
+
+    Parameters
+    ----------
+    settings : StudySettings
+        The study the rows are from. A part of it (a study stopped early) keeps the planned
+        settings: ``settings.runs`` is the K that was asked for.
+    rows : sequence of dict
+        One row per realization and estimator, as :func:`run_study`'s tasks return them, in
+        any order: all of them or a part.
+
+    Returns
+    -------
+    StudyResult
+        Rows ordered by noise level, run and method (as :func:`run_study` returns them),
+        summarized per level and method (:func:`summarize`).
+    """
     import pandas as pd  # imported on use: 0.3 s of a first page's import
     if not rows:
-        raise ValueError("rows: expected at least one realization's rows, got none")
+        raise HansenError("rows must hold at least one realization's rows, got none")
+    levels, methods = set(settings.sigma2), set(settings.methods)
+    for row in rows:
+        if row["sigma2"] not in levels or row["method"] not in methods:
+            raise HansenError(f"rows must be from this study (σ² in {settings.sigma2}, method in "
+                              f"{settings.methods}), got sigma2 = {row['sigma2']}, method = {row['method']!r}")
     runs = pd.DataFrame(list(rows))
     runs["_level"] = runs["sigma2"].map({s: i for i, s in enumerate(settings.sigma2)})
     runs["_m"] = runs["method"].map({m: i for i, m in enumerate(settings.methods)})

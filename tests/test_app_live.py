@@ -34,7 +34,7 @@ def _labels(at: AppTest) -> list[str]:
 
 
 def test_a_run_over_before_anything_live_is_drawn_does_not_fold_the_options():
-    # the paper's example without a pause: 2000 samples, at most 50 iterations, a few ms
+    # the paper's example without a pause: 2000 samples, 7 iterations, a few ms
     at = _ident({})
     at.slider(key="w_pause").set_value(0.0).run()  # a session's setting, not a link's
     at.button(key="run").click().run()
@@ -44,7 +44,7 @@ def test_a_run_over_before_anything_live_is_drawn_does_not_fold_the_options():
 
 
 def test_a_long_run_without_a_pause_folds_the_options(monkeypatch):
-    monkeypatch.setattr(live, "LIVE_WORK", 2000 * 50)  # the paper's example counts as long
+    monkeypatch.setattr(live, "LIVE_WORK", 2000 * live.TYPICAL_ITERATIONS)  # the paper's example: long
     at = _ident({})
     at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
@@ -150,17 +150,19 @@ def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
 
 
 def test_the_warm_up_waits_for_the_first_page_to_be_sent_and_drawn(monkeypatch):
-    """The warm-up starts a moment after the script run that starts it: the page is still being
-    sent and drawn then, and the warm-up's GIL-holding import slowed that (benchmarks/README.md,
-    cold start)."""
+    """The app starts the warm-up at the end of its first script run, and the warm-up thread
+    first waits WARM_UP_DELAY_S: the page is still being sent and drawn then, and the
+    warm-up's GIL-holding import slowed that (benchmarks/README.md, cold start)."""
     from hansen_app import compute
 
     calls = []
     monkeypatch.setattr(compute, "core_warm_up", lambda: calls.append("warm"))
+    monkeypatch.setattr(compute, "_sleep", lambda s: calls.append(("sleep", s)))
     monkeypatch.setattr(compute, "_warm", {})
-    compute.start_warm_up(delay=0.5)
-    assert calls == [] and compute.warming_up()
-    compute.start_warm_up(delay=0.0)  # once per server: a second call starts nothing
+    at = AppTest.from_file(APP, default_timeout=20).run()
+    assert not at.exception
     compute._warm["thread"].join(5)
-    assert calls == ["warm"] and not compute.warming_up()
-    assert compute.WARM_UP_DELAY_S >= 0.5
+    assert calls == [("sleep", compute.WARM_UP_DELAY_S), "warm"]
+    at.run()
+    compute.start_warm_up(delay=0.0)  # once per server: later runs and calls start nothing
+    assert calls == [("sleep", compute.WARM_UP_DELAY_S), "warm"] and not compute.warming_up()

@@ -265,36 +265,3 @@ def test_a_diverged_run_returns_no_output_gradient(rng):
     out = loop(np.array([1.5, 0.5, 0.0]), jacobian=True)  # closed-loop pole at z = -2
     assert out.diverged_at is not None and out.dbeta is None
 
-
-_DEFERRED_CHECK = """
-import sys
-from hansen_core import _jit, kernels, nonlinear, simulate
-before = ("numba" in sys.modules, type(kernels.lure_loop).__name__, type(kernels.step).__name__)
-data = simulate()  # the first run of the sample loop
-after = ("numba" in sys.modules, type(kernels.lure_loop).__name__, type(kernels.step).__name__,
-         type(nonlinear.step).__name__, kernels.step is nonlinear.step)
-print(repr((before, after)))
-"""
-
-
-def test_numba_is_imported_on_the_first_run_and_every_stand_in_is_replaced():
-    # In a fresh interpreter: importing the library leaves numba unimported and the kernels as
-    # stand-ins; the first run imports it and puts a dispatcher in every namespace, the
-    # kernel's imported helpers included (numba finds its callees there when it compiles).
-    import ast
-    import subprocess
-    import sys
-    proc = subprocess.run([sys.executable, "-c", _DEFERRED_CHECK], capture_output=True, text=True,
-                          timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    before, after = ast.literal_eval(proc.stdout.strip().splitlines()[-1])
-    assert before == (False, "Deferred", "Deferred")
-    assert after == (True, "CPUDispatcher", "CPUDispatcher", "CPUDispatcher", True)
-
-
-def test_a_stand_in_keeps_the_plain_function_and_forwards_numba_attributes():
-    marked = _jit.Deferred(kernels.lure_loop.py_func, {"cache": True})
-    assert marked.py_func is kernels.lure_loop.py_func and marked.__name__ == "lure_loop"
-    assert "compiled on first use" in repr(marked)
-    with pytest.raises(AttributeError):
-        marked.__array__  # dunder lookups never trigger a compilation

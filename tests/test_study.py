@@ -15,7 +15,7 @@ import json
 import subprocess
 import sys
 import threading
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import CancelledError, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -625,7 +625,7 @@ def test_a_study_cut_short_holds_runs_of_every_level_and_orders_them_as_a_whole_
     settings = StudySettings(sigma2=(5e-6, 5e-5, 5e-4), runs=6, methods=("hansen-exact",),
                              base=ExperimentSettings(n=300))
     pool = _FirstChunks(keep=2)
-    with pytest.raises(Exception):  # the cancelled chunks: run_study cannot finish
+    with pytest.raises(CancelledError):  # the cancelled chunks: run_study cannot finish
         run_study(settings, pool, chunksize=3)
     pool.shutdown()
     # realization by realization across the levels: run k at every level before run k + 1
@@ -640,7 +640,10 @@ def test_a_study_cut_short_holds_runs_of_every_level_and_orders_them_as_a_whole_
     assert list(part.runs["sigma2"]) == [5e-6, 5e-6, 5e-5, 5e-5, 5e-4, 5e-4]
     assert list(part.runs["run"]) == [0, 1] * 3
     assert len(part.summary) == 3 * 3 and set(part.summary["n"]) == {2} and part.settings.runs == 6
-    whole = run_study(settings, ThreadPoolExecutor(1))
+    with ThreadPoolExecutor(1) as serial:
+        whole = run_study(settings, serial)
     pd.testing.assert_frame_equal(part.runs, whole.runs[whole.runs["run"] < 2].reset_index(drop=True))
-    with pytest.raises(ValueError, match="rows"):
+    with pytest.raises(HansenError, match="rows must hold at least one realization"):
         study_result(settings, [])
+    with pytest.raises(HansenError, match="rows must be from this study.*sigma2 = 0.1"):
+        study_result(settings, [{**rows[0], "sigma2": 0.1}])

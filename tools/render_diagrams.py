@@ -16,6 +16,7 @@ the dashboard and the tests do not.
 
 from __future__ import annotations
 
+import html
 import re
 import shutil
 import subprocess
@@ -38,7 +39,7 @@ def render(dot: str, label: str) -> str:
     svg = re.sub(r"<!--.*?-->", "", svg, flags=re.S)
     svg = re.sub(r"<title>.*?</title>", "", svg, flags=re.S)
     svg, n = re.subn(r'<svg width="[^"]*" height="[^"]*"',
-                     f'<svg width="100%" role="img" aria-label="{label}"', svg, count=1)
+                     f'<svg width="100%" role="img" aria-label="{html.escape(label, quote=True)}"', svg, count=1)
     if n != 1:
         raise RuntimeError("dot's SVG has no width and height to replace")
     # Markdown passes an HTML block through untouched when its first line is an open tag
@@ -55,7 +56,7 @@ def main() -> int:
         return 2
     diagrams.SVG_DIR.mkdir(exist_ok=True)
     for key, (dot, label) in diagrams.FIGURES.items():
-        path = diagrams.SVG_DIR / f"{key}.svg"
+        path = diagrams.svg_path(key)
         path.write_text(diagrams.svg_header(dot) + render(dot, label) + "\n", encoding="utf-8")
         print(f"wrote {path.relative_to(REPO_ROOT)}")
     return 0

@@ -11,7 +11,9 @@ from hansen_core import HansenError
 STORE = "_ident_result"
 
 st.title("Identification")
-samples = state.group("experiment").n
+settings = state.settings()
+prepared, _, _ = prepared_or_last_good(settings)  # the data a run fits (the last valid one's)
+samples = prepared.data.n if prepared is not None else 0
 if not live.running(samples):  # while a run is live its chart takes this room (a 1280×720 projector)
     st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
                "the current experiment by Gauss–Newton (5.7)–(5.10).")
@@ -40,8 +42,6 @@ with the Gauss–Newton path projected on it. **Next iteration** takes one step 
 θ[0] and draws it there; **Reset steps** goes back to θ[0].
     """)
 
-settings = state.settings()
-prepared, _, _ = prepared_or_last_good(settings)
 if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()

@@ -37,9 +37,9 @@ open-loop problem, and R is parametrized by a model P(θ) so that θ can be read
 
 # One above the other: side by side each would be half as wide, its text half as tall.
 st.markdown("**The closed loop (Figure 1.1)**")
-diagrams.show(diagrams.CLOSED_LOOP, "closed_loop")
+diagrams.show("closed_loop")
 st.markdown("**Plant described through its Youla–Kučera parameter R (Figure 4.1)**")
-diagrams.show(diagrams.YOULA, "youla")
+diagrams.show("youla")
 
 st.markdown("**The key equations**")
 st.caption("Signals of R from the data (4.2), (6.8)")
