@@ -310,14 +310,15 @@ def study_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> Stu
     import pandas as pd  # imported on use: 0.3 s of a first page's import
     if not rows:
         raise HansenError("rows must hold at least one realization's rows, got none")
-    levels, methods = set(settings.sigma2), set(settings.methods)
-    for row in rows:
-        if row["sigma2"] not in levels or row["method"] not in methods:
-            raise HansenError(f"rows must be from this study (σ² in {settings.sigma2}, method in "
-                              f"{settings.methods}), got sigma2 = {row['sigma2']}, method = {row['method']!r}")
     runs = pd.DataFrame(list(rows))
+    # the sort keys; a row of another study has none (NaN)
     runs["_level"] = runs["sigma2"].map({s: i for i, s in enumerate(settings.sigma2)})
     runs["_m"] = runs["method"].map({m: i for i, m in enumerate(settings.methods)})
+    foreign = np.flatnonzero((runs["_level"].isna() | runs["_m"].isna()).to_numpy())
+    if foreign.size:
+        row = runs.iloc[foreign[0]]
+        raise HansenError(f"rows must be from this study (σ² in {settings.sigma2}, method in "
+                          f"{settings.methods}), got sigma2 = {row['sigma2']}, method = {row['method']!r}")
     runs = runs.sort_values(["_level", "run", "_m"], kind="stable").drop(columns=["_level", "_m"])
     runs = runs.reset_index(drop=True)
     truth = settings.base.true_theta(settings.structure)
