@@ -53,6 +53,17 @@ class DataSet:
     def n(self) -> int:
         return self.r1.size
 
+    @classmethod
+    def _trusted(cls, r1: np.ndarray, r2: np.ndarray, u: np.ndarray, y: np.ndarray) -> "DataSet":
+        """A data set of signals the library made itself (finite float arrays of one length,
+        e.g. a re-simulated loop), without the checks of the public constructor."""
+        data = object.__new__(cls)
+        for name, arr in (("r1", r1), ("r2", r2), ("u", u), ("y", y)):
+            arr = np.asarray(arr, dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(data, name, arr)
+        return data
+
     def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
         """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
         import pandas as pd  # imported on use: 0.3 s of a first page's import

@@ -26,7 +26,7 @@ if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to impo
 
 # DataSet, as_dataset, MIN_SAMPLES and MAX_SAMPLES live in :mod:`hansen_core.data`; re-exported here,
 # where earlier versions defined them.
-__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "MIN_SAMPLES", "MAX_SAMPLES",
+__all__ = ["DataSet", "ExperimentSettings", "ExperimentData", "simulate", "closed_loop", "MIN_SAMPLES", "MAX_SAMPLES",
            "as_dataset"]
 
 @dataclass(frozen=True)
@@ -163,13 +163,28 @@ def simulate(settings: ExperimentSettings | None = None) -> ExperimentData:
     v = s.noise.filter(e)
     r1 = s.r1_share * r
     r2 = (1.0 - s.r1_share) * r
-    nc, dc = s.controller.aligned()
-    x = np.convolve(dc, r2)[: s.n] + np.convolve(nc, r1 - v)[: s.n]
     structure, theta = s.plant.structure, np.asarray(s.plant.theta)
-    out = LureLoop(x, nc, dc, structure)(theta)
+    u, y, out = closed_loop(r1, r2, v, s.controller, structure, theta)
     if out.diverged_at is not None:
         raise StabilityError(f"the closed loop diverged at sample {out.diverged_at}: "
                              "C does not stabilize this plant")
-    y = out.y + v
-    return ExperimentData(r1=r1, r2=r2, u=out.z.copy(), y=y, settings=s, r=r, e=e, v=v,
+    return ExperimentData(r1=r1, r2=r2, u=u, y=y, settings=s, r=r, e=e, v=v,
                           p=out.p.copy(), mode=out.mode.copy())
+
+
+def closed_loop(r1: np.ndarray, r2: np.ndarray, v: np.ndarray, controller: TransferFunction | tuple,
+                structure: ModelStructure, theta: np.ndarray):
+    """``u = r2 + C (r1 − y)``, ``y = P(θ) u + v`` (Figure 1.1) for a plant of ``structure``
+    at ``θ``, sample by sample: ``(u, y, loop output)``; the loop output's ``diverged_at``
+    says whether (and where) the loop left its bounds, when u and y are not to be used.
+
+    With ``C = nc/dc`` aligned, ``dc u = dc r2 + nc (r1 − v) − nc ŷ`` and ``ŷ = B/A φ(u)``
+    (strictly proper), then ``y = ŷ + v``. All filters start at rest; a backlash starts centred.
+    ``controller`` may also be its aligned ``(nc, dc)``, as :meth:`TransferFunction.aligned`
+    gives them (for callers that run the loop many times).
+    """
+    n = r1.size
+    nc, dc = controller if isinstance(controller, tuple) else controller.aligned()
+    x = np.convolve(dc, r2)[:n] + np.convolve(nc, r1 - v)[:n]
+    out = LureLoop(x, nc, dc, structure)(theta)
+    return out.z.copy(), out.y + v, out

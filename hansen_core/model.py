@@ -22,7 +22,7 @@ import numpy as np
 from . import _validate
 from .errors import HansenError
 from .lti import TransferFunction, poly_radius
-from .nonlinear import NL_CODE, NL_PARAMETER, NONLINEARITIES
+from .nonlinear import NL_CODE, NL_PARAMETER, NONLINEARITIES, _apply
 
 __all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT", "hat",
            "PAPER_THETA0"]
@@ -108,6 +108,15 @@ class ModelStructure:
             return 0.0, ds0
         ds0[self.nl_index] = 0.5
         return 0.5 * float(theta[self.nl_index]), ds0
+
+    def nonlinearity_output(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """φ(q) of the model at θ over a whole signal, from the centred initial state (the
+        identity for a linear model)."""
+        q = np.ascontiguousarray(q, dtype=float)
+        if self.nl_index is None:
+            return q.copy()
+        s0, _ = self.initial_edge(theta)
+        return _apply(self.nl_code, float(theta[self.nl_index]), s0, q)[0]
 
     def theta(self, values: Any, name: str = "theta") -> np.ndarray:
         """Validate a parameter vector (length, finite, nonlinearity parameter in range).

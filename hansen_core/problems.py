@@ -7,6 +7,7 @@ optimizer (:mod:`hansen_core.optimizer`), which needs nothing else.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -15,14 +16,21 @@ import numpy as np
 from . import _validate
 from .data import DataSet, as_dataset
 from .errors import HansenError
+from .experiment import closed_loop
 from .factors import CoprimeFactors, coprime_factors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf, poly_radius
 from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
-from .youla import HansenPredictor, alpha_beta
+from .youla import HansenPredictor, alpha_beta, beta_signal
 
 __all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "METHODS", "METHOD_LABELS",
-           "make_problem", "split_method"]
+           "make_problem", "split_method", "EXACT_FIT", "is_exact_fit"]
+
+#: V_N at most this fraction of ``criterion_scale()`` (V_N of predicting nothing) is an
+#: exact fit, to working precision: ε is below 1e-8 of the fitted signal (RMS), as far as a
+#: run stopped by the default xtol = 1e-9 gets on noise-free data that the model reproduces.
+#: (SNRs up to 160 dB are above it.)
+EXACT_FIT = 1e-16
 
 #: The estimators: the Hansen scheme with exact sensitivities (5.5)-(5.6), with the paper's
 #: memoryless gradient (6.11), and the direct method (output error on (u, y)).
@@ -34,19 +42,76 @@ METHOD_LABELS = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (p
 
 @dataclass(frozen=True)
 class Residual:
-    """``eps = target − prediction`` (filtered by L) and ``jac = ∂prediction/∂θ``."""
+    """``eps = target − prediction`` (filtered by L) and ``jac = ∂prediction/∂θ``.
+
+    ``diverged_at`` is the first sample where the model loop left its bounds (then ``eps``
+    is NaN and ``jac`` None); ``overflow`` says that ψ itself is not finite although the
+    loop stayed bounded (the sensitivity grew past the floating-point range), so the
+    point cannot be stepped from either.
+    """
 
     eps: np.ndarray
     jac: np.ndarray | None
     diverged_at: int | None = None
+    overflow: bool = False
+
+    @property
+    def usable(self) -> bool:
+        """Whether the point can be evaluated and stepped from."""
+        return self.diverged_at is None and not self.overflow
 
 
 class Problem(Protocol):
+    """What the optimizer and the checks of its result need of an identification problem.
+
+    ``structure`` is the model P(θ); ``data`` the measured signals; ``target`` the signal
+    fitted (β, or y) and ``input_signal`` the exogenous input of the fitted map (α, or u),
+    named ``input_name``: a model that explains the data leaves ε independent of its past.
+    ``resampled(θ, v)`` is the same problem on data re-simulated from the model at θ with
+    output noise v (None when the loop diverges, or when the problem cannot re-simulate its
+    loop, ``can_resample`` False).
+    """
+
     structure: ModelStructure
+    data: DataSet
+    input_name: str
+
+    @property
+    def target(self) -> np.ndarray: ...
+
+    @property
+    def input_signal(self) -> np.ndarray: ...
+
+    @property
+    def can_resample(self) -> bool: ...
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual: ...
 
     def infeasibility(self, theta: np.ndarray) -> str | None: ...
+
+    def resampled(self, theta: np.ndarray, v: np.ndarray) -> "Problem | None": ...
+
+    def criterion_scale(self) -> float: ...
+
+    def prediction(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def is_exact_fit(problem: "Problem", cost: float) -> bool:
+    """Whether V_N = ``cost`` is zero to rounding for this problem (:data:`EXACT_FIT`)."""
+    scale = problem.criterion_scale()
+    return cost <= EXACT_FIT * scale if scale > 0 else cost == 0.0
+
+
+#: |ψ| beyond this is an overflow in all but name: H = ψᵀψ would leave the floating-point
+#: range, and no step computed from it means anything.
+PSI_LIMIT = 1e100
+
+
+def _checked(eps: np.ndarray, jac: np.ndarray | None) -> Residual:
+    """The residual, marked as overflowing when ψ is not finite (or beyond :data:`PSI_LIMIT`)."""
+    if jac is not None and not (np.isfinite(jac).all() and float(np.abs(jac).max(initial=0.0)) < PSI_LIMIT):
+        return Residual(eps, None, overflow=True)
+    return Residual(eps, jac)
 
 
 def _poly_add(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -90,6 +155,7 @@ class HansenProblem:
         self.data_filter = _check_filter(data_filter)
         self.alpha, self.beta = alpha_beta(self.data, factors)
         self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
+        self._controller: tuple[np.ndarray, np.ndarray] | None = None  # C aligned, for resampled()
         # The closed-loop characteristic polynomial of C with the model's linear part,
         # χ(θ) = B(θ) n_c + A(θ) d_c, is affine in θ: χ(θ) = χ(0) + M θ, built once here so that
         # the stability check before every trial step is one small matrix product.
@@ -103,6 +169,40 @@ class HansenProblem:
         zero = np.zeros(self.structure.n_params)
         self._chi0 = chi(zero)
         self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
+
+    input_name = "α"
+
+    @property
+    def target(self) -> np.ndarray:
+        """β (4.2), the signal β(θ) is fitted to."""
+        return self.beta
+
+    @property
+    def input_signal(self) -> np.ndarray:
+        """α (6.8), the input of the Youla–Kučera parameter: independent of the noise."""
+        return self.alpha
+
+    can_resample = True
+
+    def criterion_scale(self) -> float:
+        """V_N of predicting nothing, ``(1/2N) Σ L[β]²``: the scale of an exact fit."""
+        b = self._filtered(self.beta)
+        return 0.5 * float(b @ b) / b.size
+
+    def resampled(self, theta: np.ndarray, v: np.ndarray) -> "HansenProblem | None":
+        """This problem on data re-simulated from P(θ): the loop [P(θ), C] (Figure 1.1) run
+        by the measured r1, r2 and the output noise ``v``. α depends on r1, r2 only, so it
+        and the predictor are shared; only β (4.2) is new. None if the loop diverges."""
+        if self._controller is None:
+            self._controller = self.factors.controller.aligned()
+        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float),
+                                self._controller, self.structure, np.asarray(theta, dtype=float))
+        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+            return None
+        clone = copy.copy(self)
+        clone.data = DataSet._trusted(self.data.r1, self.data.r2, u, y)
+        clone.beta = beta_signal(clone.data, self.factors)
+        return clone
 
     def with_gradient(self, gradient: str) -> "HansenProblem":
         """The same problem (data, factors, model, filter L) with the gradient ``gradient``
@@ -126,7 +226,7 @@ class HansenProblem:
         if diverged_at is not None:
             return Residual(np.full_like(self.beta, np.nan), None, diverged_at)
         jac = self._filtered(psi) if jacobian else None
-        return Residual(self._filtered(self.beta - beta_hat), jac)
+        return _checked(self._filtered(self.beta - beta_hat), jac)
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
         reason = self.structure.infeasibility(theta)
@@ -146,12 +246,58 @@ class DirectProblem:
     """
 
     def __init__(self, data: DataSet, structure: ModelStructure | None = None,
-                 gradient: str = "exact", data_filter: Any = None) -> None:
+                 gradient: str = "exact", data_filter: Any = None,
+                 controller: TransferFunction | None = None) -> None:
         self.data = as_dataset(data)
         self.structure = structure or ModelStructure()
         self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
         self.data_filter = _check_filter(data_filter)
+        self.controller = None if controller is None else as_tf(controller, "C").renamed("C")
         self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
+
+    input_name = "u"
+
+    @property
+    def target(self) -> np.ndarray:
+        """y, the signal P(θ) u is fitted to."""
+        return self.data.y
+
+    @property
+    def input_signal(self) -> np.ndarray:
+        """u, the measured plant input (under feedback it depends on past noise)."""
+        return self.data.u
+
+    @property
+    def can_resample(self) -> bool:
+        """Only with the controller that ran the loop (the method itself ignores it)."""
+        return self.controller is not None
+
+    def criterion_scale(self) -> float:
+        """V_N of predicting nothing, ``(1/2N) Σ L[y]²``."""
+        y = self.data.y if self.data_filter is None else self.data_filter.filter(self.data.y)
+        return 0.5 * float(y @ y) / y.size
+
+    def prediction(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """P(θ) u (the model driven by the measured input) and ε = L[y − P(θ) u]."""
+        out = self._loop(np.asarray(theta, dtype=float), False)
+        if out.diverged_at is not None:
+            nan = np.full(self.data.n, np.nan)
+            return nan, nan.copy()
+        y_hat = out.y.copy()
+        eps = self.data.y - y_hat
+        return y_hat, eps if self.data_filter is None else self.data_filter.filter(eps)
+
+    def resampled(self, theta: np.ndarray, v: np.ndarray) -> "DirectProblem | None":
+        """This problem on data re-simulated from P(θ) in the loop with the known controller
+        (see :meth:`HansenProblem.resampled`); None without a controller or if it diverges."""
+        if self.controller is None:
+            return None
+        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.controller,
+                                self.structure, np.asarray(theta, dtype=float))
+        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+            return None
+        return DirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure,
+                             self.gradient, self.data_filter, self.controller)
 
     def with_gradient(self, gradient: str) -> "DirectProblem":
         """The same problem (data, model, filter L) with the gradient ``gradient`` ("exact" or
@@ -159,8 +305,7 @@ class DirectProblem:
         gradient = _validate.choice("gradient", gradient, GRADIENTS)
         if gradient == self.gradient:
             return self
-        return make_problem(self.data, "direct", structure=self.structure, gradient=gradient,
-                            data_filter=self.data_filter)
+        return DirectProblem(self.data, self.structure, gradient, self.data_filter, self.controller)
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
         out = self._loop(theta, jacobian)
@@ -171,7 +316,7 @@ class DirectProblem:
         jac = None
         if jacobian:  # the loop's work arrays are reused: the Jacobian must be a copy
             jac = (out.dy.copy() if L is None else L.filter(out.dy, axis=-1)).T
-        return Residual(eps if L is None else L.filter(eps), jac)
+        return _checked(eps if L is None else L.filter(eps), jac)
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
         reason = self.structure.infeasibility(theta)
@@ -202,10 +347,12 @@ def make_problem(data: Any, method: str = "hansen-exact", *, factors: CoprimeFac
 
     ``method`` is one of :data:`METHODS`, or ``"hansen"`` / ``"direct"`` with ``gradient``
     ("exact" or "paper"). ``factors`` default to the paper's (6.5)-(6.7); the direct
-    method does not use them.
+    method does not fit with them, but takes their controller to re-simulate its loop
+    when its result is checked (:mod:`hansen_core.uncertainty`).
     """
     scheme, grad = split_method(method, gradient)
     if scheme == "hansen":
         return HansenProblem(data, factors if factors is not None else coprime_factors(),
                              structure, grad, data_filter)
-    return DirectProblem(data, structure, grad, data_filter)
+    return DirectProblem(data, structure, grad, data_filter,
+                         None if factors is None else factors.controller)

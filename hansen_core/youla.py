@@ -25,7 +25,7 @@ from .loop import GRADIENTS, LureLoop, OutputFilter
 from .model import ModelStructure
 from .nonlinear import NL_CODE
 
-__all__ = ["alpha_beta", "HansenPredictor", "Prediction"]
+__all__ = ["alpha_beta", "beta_signal", "HansenPredictor", "Prediction"]
 
 
 def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.ndarray]:
@@ -37,8 +37,13 @@ def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.n
     with or without noise.
     """
     alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
-    beta = factors.D_l.filter(data.y) - factors.apply_N_l(data.u)
-    return alpha, beta
+    return alpha, beta_signal(data, factors)
+
+
+def beta_signal(data: DataSet, factors: CoprimeFactors) -> np.ndarray:
+    """``β = D_l y − N_l u`` (4.2), (6.9) alone (with a nonlinear nominal model ``N_l u =
+    (n/f) φ0(u)``), at rest."""
+    return factors.D_l.filter(data.y) - factors.apply_N_l(data.u)
 
 
 @dataclass(frozen=True)
