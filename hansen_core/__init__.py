@@ -20,8 +20,10 @@ from .lti import TransferFunction
 from .model import ModelStructure, Plant, hat
 from .nonlinear import NONLINEARITIES, backlash, deadzone, saturation
 from .multistart import Minimum, multi_start
-from .optimizer import (STATUS_MESSAGES, TERMINATION_MESSAGES, IdentificationResult, IterationRecord,
-                        gauss_newton, result_from_history)
+from .bootstrap import BootstrapResult, bootstrap
+from .noise import NoiseModel, estimate_noise
+from .optimizer import (STATUS_MESSAGES, TERMINATION_MESSAGES, GaussNewtonRun, IdentificationResult,
+                        IterationRecord, RunState, check_termination, gauss_newton, result_from_history)
 from .problems import METHOD_LABELS, METHODS, DirectProblem, HansenProblem, make_problem
 from .validation import Validation, validate
 from .report import report_html
@@ -39,6 +41,8 @@ __all__ = [
     "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "make_problem",
     "IdentificationResult", "IterationRecord", "STATUS_MESSAGES", "gauss_newton",
     "result_from_history", "identify", "TERMINATION_MESSAGES", "multi_start", "Minimum",
+    "GaussNewtonRun", "RunState", "check_termination", "bootstrap", "BootstrapResult",
+    "NoiseModel", "estimate_noise",
     "Validation", "validate", "report_html", "CostSurface", "cost_surface", "step_directions",
     "TransferFunction", "ModelStructure", "Plant", "hat",
     "NONLINEARITIES", "backlash", "deadzone", "saturation",

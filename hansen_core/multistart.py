@@ -4,29 +4,30 @@ them and keep the lowest.
 The starts are θ0 and a scrambled Sobol design (:mod:`scipy.stats.qmc`) in a box around
 it, restricted to the model set (C must stabilise each start's linear part). Each start
 runs :func:`~hansen_core.optimizer.gauss_newton` to its end; the result is the run with the
-lowest V_N among the converged ones (among all, when none converged), and it lists every
+lowest V_N among the successes (among all, when none succeeded), and it lists every
 distinct minimum found with how many starts reached it and the Gauss–Newton path of the
-run that represents it.
+run that represents it. A start that cannot be run (its model loop diverges, ψ overflows)
+is a failed start, counted in the message, never an exception; when the best end point is
+not a success (e.g. "inadequate": ε still depends on the input), the message says that
+the global minimum may not have been found.
 """
 
 from __future__ import annotations
 
-import copy
-import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import numpy as np
 
 from . import _validate
+from ._threads import map_on_copies
 from .errors import HansenError
-from .optimizer import IdentificationResult, gauss_newton
-from .problems import Problem
+from .optimizer import STATUS_MESSAGES, IdentificationResult, assess_uncertainty, confirm_minimum, gauss_newton
+from .problems import Problem, is_exact_fit
+from .starts import MAX_STARTS, start_points
 
 __all__ = ["Minimum", "multi_start", "start_points", "MAX_STARTS", "PATH_POINTS"]
 
-MAX_STARTS = 1024
 #: Two minima are the same when their θ agree to this, relative to max(|θ_j|, 0.1)…
 SAME_THETA = 1e-4
 #: The most iterates a :attr:`Minimum.path` keeps: at most MAX_STARTS × 200 θ in all (about
@@ -69,41 +70,6 @@ def _path(result: IdentificationResult) -> tuple[tuple[float, ...], ...]:
         keep = np.unique(np.linspace(0, len(thetas) - 1, PATH_POINTS).round().astype(int))
         thetas = [thetas[k] for k in keep]
     return tuple(thetas)
-
-
-def start_points(problem: Problem, theta0: Any, starts: int, *, seed: int = 0,
-                 fixed: tuple[str, ...] = ()) -> np.ndarray:
-    """θ0 and ``starts − 1`` points of a scrambled Sobol design in the box around it.
-
-    The box is θ0_j ± max(0.5, |θ0_j|/2) for the linear parameters and
-    [0, θ0_w + max(0.2, θ0_w)] for the nonlinearity's (its lower bound for a saturation);
-    fixed parameters stay at θ0. Points outside the model set are skipped; up to 16× the
-    points needed are drawn.
-    """
-    st = problem.structure
-    theta0 = st.theta(theta0, "theta0")
-    starts = _validate.integer("starts", starts, lo=1, hi=MAX_STARTS)
-    half = np.maximum(0.5, np.abs(theta0) / 2)
-    lo, hi = theta0 - half, theta0 + half
-    if st.nl_index is not None:
-        i = st.nl_index
-        lo[i] = st.lower_bounds()[i] if st.nonlinearity == "saturation" else 0.0
-        hi[i] = theta0[i] + max(0.2, theta0[i])
-    points = [theta0]
-    if starts > 1:
-        m = math.ceil(math.log2(16 * starts))
-        from scipy.stats import qmc  # imported on use: scipy.stats is slow to import (lti.filter)
-
-        unit = qmc.Sobol(d=theta0.size, scramble=True, seed=seed).random_base2(m)
-        for p in qmc.scale(unit, lo, hi):
-            for j, name in enumerate(st.param_names):
-                if name in fixed:
-                    p[j] = theta0[j]
-            if problem.infeasibility(p) is None:
-                points.append(p)
-                if len(points) == starts:
-                    break
-    return np.array(points)
 
 
 def _distinct(results: list[IdentificationResult], points: np.ndarray) -> tuple[Minimum, ...]:
@@ -158,37 +124,48 @@ def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jo
     fixed = (fixed,) if isinstance(fixed, str) else tuple(fixed)
     points = start_points(problem, theta0, starts, seed=seed, fixed=fixed)
 
-    def run(chunk: list[int]) -> list[tuple[int, IdentificationResult | None]]:
-        own = problem if jobs == 1 else copy.deepcopy(problem)
-        out = []
-        for k in chunk:
-            try:
-                out.append((k, gauss_newton(own, points[k], **options)))
-            except HansenError:  # e.g. the loop diverges at this start: not a minimum
-                out.append((k, None))
-            if progress is not None and jobs == 1:
-                progress(len(out), len(points))
-        return out
+    def run(own, k: int) -> IdentificationResult | str:
+        try:
+            return gauss_newton(own, points[k], **{**options, "check": False, "confirm": False})
+        except (HansenError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return str(exc)  # e.g. the loop diverges at this start: not a minimum
 
-    chunks = [list(range(len(points)))[i::jobs] for i in range(jobs)]
-    if jobs == 1:
-        pairs = run(chunks[0])
-    else:
-        with ThreadPoolExecutor(jobs) as pool:
-            pairs = [p for part in pool.map(run, chunks) for p in part]
-    pairs = sorted((k, r) for k, r in pairs if r is not None)
+    pairs = map_on_copies(problem, len(points), run, jobs, progress=progress)
+    failed = [r for _, r in pairs if isinstance(r, str)]
+    pairs = [(k, r) for k, r in pairs if not isinstance(r, str)]
     if not pairs:
-        raise HansenError("no start could be run: the model loop diverges at every start point")
+        raise HansenError(f"no start could be run ({len(failed)} tried): " + (failed[0] if failed else ""))
     results = [r for _, r in pairs]
     used = points[[k for k, _ in pairs]]
     minima = _distinct(results, used)
     pool_ = [r for r in results if r.success] or results
     best = min(pool_, key=lambda r: r.cost)
     n_conv = sum(r.success for r in results)
-    note = (f" [best of {len(results)} starts: {len(minima)} distinct end point(s), "
-            f"{n_conv} start(s) converged; the lowest V_N = {minima[0].cost:.6g} was reached by "
-            f"{minima[0].count}]")
+    costs = [m.cost for m in minima]
+    note = (f" [best of {len(points)} starts: {len(minima)} distinct end point(s)"
+            + (f" with V_N from {min(costs):.6g} to {max(costs):.6g}" if len(minima) > 1 else "")
+            + f", {n_conv} start(s) converged"
+            + (f", {len(failed)} could not be run" if failed else "")
+            + f"; the lowest V_N = {minima[0].cost:.6g} was reached by {minima[0].count}]")
     if minima[0].cost < best.cost * (1 - 1e-9):  # a lower point that did not converge
         note += (f"; a start that did not converge ended lower (V_N = {minima[0].cost:.6g}): "
                  "more iterations may help")
-    return replace(best, message=best.message + note, minima=minima)
+    if not best.success:
+        note += ("; no start reached an adequate minimum: the global minimum may not have been found, "
+                 "or the model structure is wrong — try more starts, a wider box around θ0, or another model")
+    best = replace(best, message=best.message + note, minima=minima)
+    exact = is_exact_fit(problem, best.cost)  # a global minimum: nothing to confirm or correct
+    if options.get("confirm", True) and best.success and not exact:
+        lower, _ = confirm_minimum(problem, best.theta, best.cost, fixed)
+        if lower is not None:
+            other, other_cost = lower
+            best = replace(best, status="local_minimum", success=False, message=(
+                f"{STATUS_MESSAGES['local_minimum']}: V_N = {other_cost:.4g} at θ = "
+                f"[{', '.join(f'{v:.4g}' for v in other)}], below the best of the starts, "
+                f"V_N = {best.cost:.4g}{note}; use more starts, or a wider box around θ0"))
+    if options.get("check", True) and best.success and not exact:
+        best = assess_uncertainty(problem, best)
+    elif best.success and not exact:
+        best = replace(best, interval_note="the scheme's bias at this noise level was not checked "
+                                           "(check=False); the interval is the small-noise theory's")
+    return best

@@ -175,7 +175,7 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
                                    data_filter=settings.data_filter)
             res = gauss_newton(problem, settings.theta0, iterations=settings.iterations,
                                step=settings.step, tol=settings.tol, ftol=settings.ftol,
-                               gtol=settings.gtol, fixed=settings.fixed)
+                               gtol=settings.gtol, fixed=settings.fixed, check=False)
             est, cost, n_iter, status, ok = res.theta, res.cost, res.n_iter, res.status, res.success
         except HansenError as exc:  # e.g. θ0 gives an unstable model loop for this method
             est = np.full(settings.structure.n_params, np.nan)

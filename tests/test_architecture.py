@@ -15,9 +15,9 @@ CORE = Path(__file__).resolve().parent.parent / "hansen_core"
 
 #: The layers, bottom first; a module may import only modules of lower layers.
 LAYERS = [
-    ["errors"], ["_validate", "_jit"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
-    ["factors"], ["data"], ["experiment"], ["youla"], ["problems", "diagnostics"], ["optimizer"],
-    ["multistart", "validation", "surface"], ["identify"],
+    ["errors"], ["_validate", "_jit", "_threads"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
+    ["factors"], ["data"], ["experiment", "noise"], ["youla"], ["problems", "diagnostics"],
+    ["uncertainty", "starts"], ["optimizer"], ["multistart", "validation", "surface", "bootstrap", "summary"], ["identify"],
     ["study", "io", "report"], ["warmup", "cli"], ["__init__"], ["__main__"],
 ]
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}

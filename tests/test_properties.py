@@ -432,7 +432,8 @@ def step_cases(draw) -> Case:
 @st.composite
 def theta0_cases(draw) -> Case:
     """θ0 of the wrong length, with NaN or junk entries, not a sequence, or outside the model
-    set (|â| >= 1, or C = 1 not stabilizing b̂/(z + â))."""
+    set (C = 1 not stabilizing b̂/(z + â); an open-loop unstable â with a stabilising C is in the
+    Hansen scheme's model set)."""
     kind = draw(st.sampled_from(["length", "junk-entry", "not-a-sequence", "outside"]))
     if kind == "length":
         theta0 = draw(st.lists(st.floats(0.0, 0.5), max_size=6).filter(lambda t: len(t) != 3))
@@ -447,7 +448,7 @@ def theta0_cases(draw) -> Case:
         return Case(_gauss_newton, dict(theta0=value), "`theta0` must be")
     a = draw(st.floats(-3.0, 3.0))
     b = draw(st.floats(-3.0, 3.0))
-    assume(not (abs(a) < 1 and _stabilizes(PAPER_CONTROLLER, _first_order(a, b))))
+    assume(not _stabilizes(PAPER_CONTROLLER, _first_order(a, b)))
     return Case(_gauss_newton, dict(theta0=(a, b, 0.05)), "`theta0` is outside the model set")
 
 
