@@ -23,11 +23,13 @@ from .factors import CoprimeFactors, coprime_factors
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import NONLINEARITIES, ModelStructure, Plant
+from .bootstrap import bootstrap
 from .multistart import multi_start
 from .optimizer import IdentificationResult, gauss_newton
 from .problems import METHODS, make_problem
 from .report import SURFACE_POINTS, plotly_js, report_html
 from .study import StudySettings, run_study, sigma2_for_snr
+from .summary import parameter_table, shows_bias
 from .surface import MAX_GRID, MIN_GRID
 from .validation import validate
 
@@ -171,8 +173,11 @@ def _identify_options(p: argparse.ArgumentParser):
                    help="Gauss–Newton runs from θ0 and K − 1 space-filling starts around it; the "
                         "lowest V_N is kept and the distinct minima listed; default 1")
     g.add_argument("--validate", action="store_true",
-                   help="validate the estimate: fit %% of β and of y, autocorrelation of ε and its "
-                        "cross-correlation with α, with 99 %% bands")
+                   help="validate the estimate: fit %% of β and of y, autocorrelation of ε, and the "
+                        "correlations of ε with the past of α, α² and α³, with 99 %% bands")
+    g.add_argument("--bootstrap", type=_count("--bootstrap"), default=0, metavar="B",
+                   help="also run a parametric bootstrap of the identified loop with B resamples "
+                        "(a few hundred): intervals that hold at low SNR; default 0 (off)")
     g.add_argument("--gradient", choices=("exact", "paper"), default="exact",
                    help="ψ by exact sensitivities (5.5)-(5.6), or the paper's memoryless (6.11); default exact")
     g.add_argument("--fix", nargs="+", default=[], metavar="NAME",
@@ -234,9 +239,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--runs", type=_count("--runs"), default=20, help="realizations K per level; default 20")
     g.add_argument("--methods", nargs="+", choices=METHODS, default=["hansen-exact"], metavar="METHOD",
                    help="any of hansen-exact, hansen-paper, direct; default hansen-exact")
-    g.add_argument("--theta0", type=_number("--theta0"), nargs=3, default=None,
-                   metavar=("A", "B", "W"), help="initial θ[0] of every run; default the model's, "
-                                                 "0.1 0.4 0 (6.12)")
+    g.add_argument("--theta0", type=_number("--theta0"), nargs="+", default=None, metavar="THETA",
+                   help="initial θ[0] of every run, in the order of the model's parameters; default "
+                        "the model's, 0.1 0.4 0 (6.12) for the paper's")
+    g.add_argument("--model-na", type=_count("--model-na"), default=None,
+                   help="poles of the model's linear part; default the plant's")
+    g.add_argument("--model-nb", type=_count("--model-nb"), default=None,
+                   help="numerator coefficients of the model's linear part; default the plant's")
+    g.add_argument("--model-nonlinearity", choices=NONLINEARITIES, default=None,
+                   help="the model's nonlinearity; default the plant's")
     g.add_argument("--iterations", type=_count("--iterations"), default=50, help="most Gauss–Newton steps")
     g.add_argument("--jobs", type=_count("--jobs"), default=0,
                    help="worker processes; 0 = all cores (default), 1 = serial in this process")
@@ -258,10 +269,18 @@ def _cmd_study(args: argparse.Namespace) -> int:
     args_one = argparse.Namespace(**{**vars(args), "sigma2": 0.0})
     base = _settings(args_one)
     levels = sigma2_for_snr(base, args.snr_db) if args.snr_db else tuple(args.sigma2)
+    plant = base.plant.structure
+    structure = ModelStructure(args.model_na if args.model_na is not None else plant.na,
+                               args.model_nb if args.model_nb is not None else plant.nb,
+                               args.model_nonlinearity or plant.nonlinearity)
     settings = StudySettings(base=base, sigma2=levels, runs=args.runs, methods=tuple(args.methods),
-                             nominal=_nominal(args), seed=args.seed,
+                             nominal=_nominal(args), seed=args.seed, structure=structure,
                              theta0=None if args.theta0 is None else tuple(args.theta0),
                              iterations=args.iterations)
+    if not settings.base.true_theta(structure):
+        raise HansenError(f"the model ({structure.na} pole(s), {structure.nb} numerator coefficient(s)) "
+                          f"shares no parameter with the plant ({plant.na}, {plant.nb}): a study compares "
+                          "estimates with the truth; give --model-na/--model-nb of the plant's orders")
     jobs = args.jobs
     if jobs < 0:
         raise HansenError(f"`--jobs` must be >= 0, got {jobs}")
@@ -307,6 +326,7 @@ class _Fit:
     truth: dict[str, float] | None
     problem: Any
     result: IdentificationResult
+    boot: Any = None
 
 
 def _fit(args: argparse.Namespace) -> _Fit:
@@ -338,7 +358,10 @@ def _fit(args: argparse.Namespace) -> _Fit:
         result = multi_start(problem, theta0, args.starts, jobs=min(2, os.cpu_count() or 1), **options)
     else:
         result = gauss_newton(problem, theta0, **options)
-    return _Fit(factors, data, truth, problem, result)
+    boot = None
+    if args.bootstrap:
+        boot = bootstrap(problem, result, args.bootstrap, seed=args.seed, jobs=min(2, os.cpu_count() or 1))
+    return _Fit(factors, data, truth, problem, result, boot)
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
@@ -355,9 +378,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             out["truth"] = truth
         if checked is not None:
             out["validation"] = checked.to_json_dict()
+        if fit.boot is not None:
+            out["bootstrap"] = fit.boot.to_json_dict()
         sys.stdout.write(json.dumps(out, allow_nan=False, default=_json_default) + "\n")
     else:
         sys.stdout.write(_report(result, truth, factors.bezout_residual))
+        if fit.boot is not None:
+            sys.stdout.write(_bootstrap_report(fit.boot, truth))
         if checked is not None:
             sys.stdout.write("\nvalidation\n" + checked.summary() + "\n")
     return 0
@@ -393,26 +420,48 @@ def _report(result, truth: dict[str, float] | None, residual: float) -> str:
     lines = [f"{result.message} after {result.n_iter} iteration(s), {result.nfev} predictor runs",
              f"V_N = {result.cost:.6g}   (Bezout residual of the factors {residual:.2g})"]
     lines += [f"warning: {w}" for w in result.warnings]
-    lines += ["", f"{'param':>6} {'estimate':>14} {'std.err':>10} {'low95':>12} {'high95':>12}"
-              + (f" {'true':>10} {'error':>11}" if truth else "")]
-    notes = result.std_error_notes
-    intervals = result.intervals(0.95)
-    for k, v, s in zip(result.param_names, result.theta, result.std_errors):
-        if k in intervals:
-            lo, hi = intervals[k]
-            row = f"{k:>6} {v:>14.8f} {s:>10.2g} {lo:>12.6g} {hi:>12.6g}"
+    rows = parameter_table(result, truth)
+    biased, truthful = shows_bias(rows), bool(truth)
+    lines += ["", f"{'param':>6} {'estimate':>14} {'std.err':>10}" + (f" {'bias':>10}" if biased else "")
+              + f" {'low95':>12} {'high95':>12}" + (f" {'true':>10} {'error':>11}" if truthful else "")]
+    for r in rows:
+        if r.interval is not None:
+            lo, hi = r.interval
+            line = (f"{r.name:>6} {r.estimate:>14.8f} {r.std_error:>10.2g}"
+                    + (f" {r.bias:>10.2g}" if biased and r.bias is not None else f" {'—':>10}" if biased else "")
+                    + f" {lo:>12.6g} {hi:>12.6g}")
         else:
-            row = f"{k:>6} {v:>14.8f} {'—':>10} {'(' + notes.get(k, 'none') + ')':>25}"
-        if truth and k in truth:
-            row += f" {truth[k]:>10.6g} {v - truth[k]:>11.3e}"
-        elif truth:
-            row += f" {'—':>10} {'—':>11}"
-        lines.append(row)
+            line = (f"{r.name:>6} {r.estimate:>14.8f} {'—':>10}" + (f" {'—':>10}" if biased else "")
+                    + f" {'(' + r.note + ')':>25}")
+        if truthful:
+            line += f" {r.true:>10.6g} {r.error:>11.3e}" if r.true is not None else f" {'—':>10} {'—':>11}"
+        lines.append(line)
+    if biased:
+        lines.append("bias: of the estimate at this noise level, from re-simulating the identified loop; "
+                     "the interval is corrected for it")
+    if result.interval_note:
+        lines.append(f"intervals: {result.interval_note}")
     if result.minima:
         lines += ["", "end points of the starts (lowest V_N first)"]
     for m in result.minima:
         theta = "  ".join(f"{n}={x:.6g}" for n, x in zip(result.param_names, m.theta))
         lines.append(f"  V_N = {m.cost:.6g}  {theta}  {m.status}, reached by {m.count} start(s)")
+    return "\n".join(lines) + "\n"
+
+
+def _bootstrap_report(boot, truth: dict[str, float] | None) -> str:
+    lines = ["", f"parametric bootstrap: {boot.converged} of {boot.resamples} refits converged "
+             f"(noise: {boot.noise.describe()})",
+             f"{'param':>6} {'std.err':>10} {'bias':>10} {'low95':>12} {'high95':>12}"]
+    intervals = boot.intervals(0.95)
+    for k, s, b in zip(boot.param_names, boot.std_errors, boot.bias):
+        if k in intervals:
+            lo, hi = intervals[k]
+            lines.append(f"{k:>6} {s:>10.2g} {b:>10.2g} {lo:>12.6g} {hi:>12.6g}")
+        else:
+            lines.append(f"{k:>6} {'—':>10} {'—':>10} {'(held fixed)' if k in boot.fixed else '(none)':>25}")
+    if boot.note:
+        lines.append(f"bootstrap: {boot.note}")
     return "\n".join(lines) + "\n"
 
 
@@ -429,6 +478,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted\n")
         return 130
+    except BrokenPipeError:  # the reader left (`… | head`): nothing more to say, and no traceback
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except Exception as exc:  # a bug of ours: one line, not a traceback (HANSEN_DEBUG=1 shows it)
         if os.environ.get("HANSEN_DEBUG"):
             raise

@@ -43,6 +43,7 @@ import numpy as np
 from .errors import HansenError
 from .model import hat
 from .optimizer import IdentificationResult
+from .summary import parameter_table, shows_bias
 from .problems import HansenProblem
 from .surface import cost_surface
 from .validation import Validation, validate
@@ -187,10 +188,15 @@ def _two_signals(t: np.ndarray, first: np.ndarray, second: np.ndarray,
         annotations=[_title(titles[0], 0.5, 1.0), _title(titles[1], 0.5, 0.44)]))
 
 
-def _band_lines(lags: np.ndarray, band: float, name: str, color: str, dash: str) -> list[dict[str, Any]]:
-    x = [float(lags[0]), float(lags[-1])]
-    return [dict(type="scatter", x=x, y=[s * band] * 2, mode="lines", name=name, showlegend=s > 0,
-                 line=dict(color=color, dash=dash, width=1), hoverinfo="skip") for s in (1, -1)]
+def _band_lines(lags: np.ndarray, band, name: str, color: str, dash: str) -> list[dict[str, Any]]:
+    """± the band: one level over all lags (a number), or one per lag (an array, as steps)."""
+    if np.ndim(band) == 0:
+        x, y = [float(lags[0]), float(lags[-1])], [float(band)] * 2
+        shape = "linear"
+    else:
+        x, y, shape = [float(t) for t in lags], [float(b) for b in band], "hvh"
+    return [dict(type="scatter", x=x, y=[s * b for b in y], mode="lines", name=name, showlegend=s > 0,
+                 line=dict(color=color, dash=dash, width=1, shape=shape), hoverinfo="skip") for s in (1, -1)]
 
 
 def _autocorr(v: Validation) -> dict[str, Any]:
@@ -201,13 +207,24 @@ def _autocorr(v: Validation) -> dict[str, Any]:
 
 
 def _crosscorr(v: Validation) -> dict[str, Any]:
-    outside = [bool(t >= 0 and abs(c) > v.joint_band) for t, c in zip(v.cross_lags, v.crosscorr)]
+    bad = set(v.outside())
+    outside = [int(t) in bad for t in v.cross_lags]
     data = [dict(type="bar", x=v.cross_lags.tolist(), y=_values(v.crosscorr),
                  name=f"r<sub>ε{v.input_name}</sub>(τ)",
                  marker=dict(color=["#e45756" if o else "#4c78a8" for o in outside]))]
     data += _band_lines(v.cross_lags, v.crosscorr_band, "99 % band per lag", "#888", "dash")
     data += _band_lines(v.cross_lags, v.joint_band, "joint 99 % band (the verdict)", "#e45756", "dot")
     return dict(data=data, layout=_layout(340, xaxis=_axis("lag τ"), yaxis=_axis("normalized")))
+
+
+def _dependence(v: Validation) -> dict[str, Any]:
+    dep = v.dependence
+    colors = {"linear": "#4c78a8", "quadratic": "#f58518", "cubic": "#54a24b"}
+    data = [dict(type="scatter", mode="lines+markers", x=dep.lags.tolist(),
+                 y=_values(np.abs(dep.correlation[i]) / dep.sigma[i]), name=f"{t}",
+                 line=dict(color=colors.get(t, "#888"), width=1.5)) for i, t in enumerate(dep.tests)]
+    data += _band_lines(dep.lags, dep.joint_z(), "joint 99 % band (the verdict)", "#e45756", "dot")[:1]
+    return dict(data=data, layout=_layout(340, xaxis=_axis("lag τ"), yaxis=_axis("|z|")))
 
 
 def _output(v: Validation, y: np.ndarray) -> dict[str, Any]:
@@ -351,10 +368,16 @@ def _figures(problem: Any, result: IdentificationResult, truth: Mapping[str, flo
                               "r<sub>ε</sub>(τ)/r<sub>ε</sub>(0) with its 99 % band. In the Hansen scheme "
                               "ε is the noise filtered by D<sub>l</sub>, so it need not be white.",
                               _autocorr(validation)),
-                 ReportFigure("crosscorrelation", f"Validation: cross-correlation of ε with {x}",
-                              f"The test that matters: a right model leaves ε independent of {x}. Dashed: "
-                              "the 99 % band of each lag; dotted: the joint 99 % band over lags 0…M on "
-                              "which the verdict is taken (red bars leave it).", _crosscorr(validation)),
+                 ReportFigure("crosscorrelation", f"Validation: cross-correlation of ε with the past of {x}",
+                              f"The linear test: a right model leaves ε independent of the past of {x} "
+                              "(ε<sub>t</sub> against " + x + "<sub>t−τ</sub>). Dashed: the 99 % band of each lag "
+                              "(it accounts for the fit); dotted: the joint band over lags 0…M (red bars "
+                              "leave it).", _crosscorr(validation)),
+                 ReportFigure("nonlinear_tests", f"Validation: ε against {x}, {x}² and {x}³",
+                              "Every test of the verdict as a z-value (the correlation over its standard "
+                              "deviation if ε were independent of the input): linear, quadratic (an even "
+                              "nonlinearity the model misses) and cubic (an odd one). Dotted: the joint 99 % "
+                              "band of all of them, on which the verdict is taken.", _dependence(validation)),
                  ReportFigure("output", "Validation: y re-simulated",
                               "The measured y against the identified loop re-simulated without noise: "
                               f"fit {validation.fit_y:.1f} %.", _output(validation, data.y))]
@@ -391,26 +414,32 @@ def _settings_html(settings: Mapping[str, Any]) -> str:
 
 
 def _estimate_table(result: IdentificationResult, truth: Mapping[str, float] | None) -> str:
-    """Estimate, std.err and the 95 % interval; "—" with the reason where there is none."""
-    intervals = result.intervals(0.95)
-    notes = result.std_error_notes
-    has_truth = bool(truth) and any(n in truth for n in result.param_names)
-    head = ["parameter", "estimate", "std. error", "95 % interval"] + (["true", "error"] if has_truth else [])
-    rows = []
-    for k, (name, value) in enumerate(zip(result.param_names, result.theta)):
-        if name in intervals:
-            lo, hi = intervals[name]
-            cells = [f"{float(value):.6g}", f"{float(result.std_errors[k]):.3g}", f"[{lo:.6g}, {hi:.6g}]"]
+    """Estimate, std.err, the estimated bias and the 95 % interval (:func:`~hansen_core.summary.parameter_table`);
+    "—" with the reason where there is none; what the interval is worth under the table."""
+    rows = parameter_table(result, truth)
+    biased = shows_bias(rows)
+    has_truth = any(r.true is not None for r in rows)
+    head = (["parameter", "estimate", "std. error"] + (["bias"] if biased else []) + ["95 % interval"]
+            + (["true", "error"] if has_truth else []))
+    body = []
+    for r in rows:
+        if r.interval is not None:
+            lo, hi = r.interval
+            cells = [f"{r.estimate:.6g}", f"{r.std_error:.3g}"]
+            cells += [f"{r.bias:.3g}" if r.bias is not None else "—"] if biased else []
+            cells += [f"[{lo:.6g}, {hi:.6g}]"]
         else:
-            why = html.escape(notes.get(name, "no standard error"))
-            cells = [f"{float(value):.6g}", f"— <span class='why'>({why})</span>", "—"]
+            cells = [f"{r.estimate:.6g}", f"— <span class='why'>({html.escape(r.note)})</span>"]
+            cells += ["—"] if biased else []
+            cells += ["—"]
         if has_truth:
-            cells += ([f"{float(truth[name]):.6g}", f"{float(value) - float(truth[name]):.3e}"]
-                      if name in truth else ["—", "—"])
-        rows.append(f"<tr><th>{html.escape(hat(name))}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+            cells += [f"{r.true:.6g}", f"{r.error:.3e}"] if r.true is not None else ["—", "—"]
+        body.append(f"<tr><th>{html.escape(r.label)}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     header = "".join(f"<th>{h}</th>" for h in head)
+    note = (f"<p class='caption' id='interval-note'>Intervals: {html.escape(result.interval_note)}.</p>"
+            if result.interval_note else "")
     return (f"<table class='estimate' id='estimate'><thead><tr>{header}</tr></thead>"
-            f"<tbody>{''.join(rows)}</tbody></table>")
+            f"<tbody>{''.join(body)}</tbody></table>{note}")
 
 
 def _minima_table(result: IdentificationResult) -> str:
@@ -522,7 +551,7 @@ def report_html(problem: Any, result: IdentificationResult, settings: Mapping[st
                for n, f in enumerate(figs)]
     if validation is not None:
         summary = "".join(f"<li>{html.escape(line)}</li>" for line in validation.summary().splitlines())
-        verdict = (f"<div class='status {'ok' if validation.independent else 'warn'}'>"
+        verdict = (f"<div class='status {'ok' if validation.adequate else 'warn'}'>"
                    f"<ul>{summary}</ul></div>")
     else:
         verdict = f"<div class='status bad'>No validation: {html.escape(missing or '')}</div>"

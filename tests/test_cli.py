@@ -293,10 +293,11 @@ def _parse_report(text):
     status, cost = _STATUS_LINE.fullmatch(lines[0]), _COST_LINE.fullmatch(lines[1])
     assert status and cost and lines[2] == "", lines[:3]
     header = lines[3].split()
-    assert header == ["param", "estimate", "std.err", "low95", "high95", "true", "error"], header
+    assert header in (["param", "estimate", "std.err", "low95", "high95", "true", "error"],
+                      ["param", "estimate", "std.err", "bias", "low95", "high95", "true", "error"]), header
     table = {}
     for line in lines[4:]:
-        if not line:
+        if not line or line.startswith(("bias:", "intervals:")):
             break
         name, *numbers = line.split()
         table[name] = dict(zip(header[1:], map(float, numbers), strict=True))
@@ -331,7 +332,9 @@ def test_identify_text_report(capsys, argv):
         estimate = obj["theta"][name]
         assert row["estimate"] == pytest.approx(estimate, abs=5e-9)          # 8 decimals
         assert row["std.err"] == pytest.approx(obj["std_errors"][name], rel=0.05, abs=1e-300)
-        lo, hi = obj["intervals_95"][name]  # θ̂ ± 1.96 σ̂, printed %.6g
+        if "bias" in row:  # the scheme's bias at this SNR, estimated by re-simulation, %.2g
+            assert row["bias"] == pytest.approx(obj["bias"][name], rel=0.05, abs=1e-300)
+        lo, hi = obj["intervals_95"][name]  # θ̂ − bias ± 1.96 σ̂, printed %.6g
         assert (row["low95"], row["high95"]) == (pytest.approx(lo, rel=1e-5, abs=1e-12),
                                                  pytest.approx(hi, rel=1e-5, abs=1e-12))
         assert row["true"] == TRUTH[name]                                    # %.6g of 0.2, 0.5, 0.1

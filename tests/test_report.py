@@ -25,8 +25,9 @@ from hansen_core.report import plotly_js, report_figures, report_html
 
 REPO = Path(__file__).resolve().parent.parent
 TRUTH = {"a": 0.2, "b": 0.5, "w": 0.1}
-#: convergence, α/β, autocorrelation, cross-correlation, re-simulated y, cost surface
-FIGURES = ["convergence", "alpha_beta", "autocorrelation", "crosscorrelation", "output", "cost_surface"]
+#: convergence, α/β, autocorrelation, cross-correlation, the nonlinear tests, re-simulated y, cost surface
+FIGURES = ["convergence", "alpha_beta", "autocorrelation", "crosscorrelation", "nonlinear_tests", "output",
+           "cost_surface"]
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +153,7 @@ def test_a_missing_validation_is_said_and_its_plots_left_out(problem, result, mo
     monkeypatch.setattr(report, "validate", diverges)
     page = report_html(problem, result)
     assert "No validation: the model loop diverges at sample 7" in page
-    assert page.count("class='plot'") == len(FIGURES) - 3
+    assert page.count("class='plot'") == len(FIGURES) - 4  # the four validation figures
 
 
 def test_the_direct_method_shows_u_and_y(problem, result):

@@ -11,7 +11,7 @@ import pytest
 from hansen_core.cli import main
 
 #: convergence, α/β, autocorrelation, cross-correlation, re-simulated y, cost surface
-N_FIGURES = 6
+N_FIGURES = 7  # convergence, α/β, autocorrelation, cross-correlation, the nonlinear tests, y, the cost surface
 SCREENSHOT = "/tmp/hansen_report_offline.png"
 #: A plot's div (plotly gives it the class js-plotly-plot) has rendered when it holds the svg.
 RENDERED = ".plot-container svg.main-svg"
