@@ -121,11 +121,13 @@ LINEAR_MODEL = Lesson(
     title="A wrong model: a linear model of the backlash plant",
     story="""
 The plant has a backlash, but this lesson fits a **linear** model b̂/(z + â) (nonlinearity
-*none*) to the paper's data at σ² = 5·10⁻⁶. On the **Identification** page press **Run**: it
-converges — a converged fit is not yet a right model. Look at V_N and open the **Validation**
-tab: β is fitted to about 74 % and y, re-simulated, to about 66 %. Now choose the
-nonlinearity *backlash* and run again: V_N falls about 25-fold and the fits rise to about 95 %
-and 93 % — what the linear model left in ε was the backlash.
+*none*) to the paper's data at σ² = 5·10⁻⁶. On the **Identification** page press **Run**:
+Gauss–Newton converges, but the status is **not adequate** — a converged fit is not yet a right
+model: ε still depends on the past of α. Open the **Validation** tab: the linear and cubic tests
+leave their band, β is fitted to about 74 % and y, re-simulated, to about 66 %. Now choose the
+nonlinearity *backlash* and run again: **converged**, V_N falls about 25-fold, every test stays
+inside its band and the fits rise to about 95 % and 93 % — what the linear model left in ε was
+the backlash.
 """,
     settings=Settings(experiment=ExperimentSpec(sigma2=5e-6), ident=IdentSpec(model_nl="none")),
     next_page="views/identification.py",
@@ -151,19 +153,19 @@ here, stays far less biased: its weakness is coloured noise (see that lesson).
     next_label="Run the study on the Monte Carlo page",
 )
 
-#: The paper's gradient (6.11) at the paper's noise level; seed 1, where its run stalls
-#: (with other seeds it reaches the iteration limit; it converges with none of seeds 0–19).
+#: The paper's gradient (6.11) at the paper's noise level, seed 1: it stalls (with other seeds it
+#: may reach the iteration limit; it converges with none of seeds 0–7), the exact one converges.
 PAPER_GRADIENT = Lesson(
     key="paper-gradient",
     title="The paper's gradient (6.11) stalls where the exact one converges",
     story="""
 The paper's gradient (6.11) sets the backlash derivative to zero while the backlash is stuck;
 the exact sensitivities carry it through. On the **Identification** page the variant is the
-*paper's (6.11)*, at σ² = 5·10⁻⁶: press **Run** and read the status — **stalled** after about two
-dozen iterations, because near the minimum its step is not always downhill (with another seed
-it may run into the iteration limit instead). Choose *exact sensitivities* and run again:
-**converged** in 6 iterations, at the same θ̂ to about 10⁻⁵ — the exact gradient can tell that
-it has arrived.
+*paper's (6.11)*, at σ² = 5·10⁻⁶: press **Run** and read the status — **stalled** after about
+twenty iterations: near the minimum its Gauss–Newton step is not downhill, so the run creeps on
+only by probing V_N next to θ (the steps of size 0 in step mode) until that stops paying. Choose
+*exact sensitivities* and run again: **converged** in 6 iterations, about 10⁻⁴ from where the
+paper's gradient stopped — the exact gradient can tell that it has arrived.
 """,
     settings=Settings(experiment=ExperimentSpec(sigma2=5e-6, seed=1), ident=IdentSpec(gradient="paper")),
     next_page="views/identification.py",

@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_core import (HansenError, IdentificationResult, gauss_newton, hat, multi_start,
-                         result_from_history, write_history_csv)
+from hansen_core import (GaussNewtonRun, HansenError, IdentificationResult, bootstrap, gauss_newton,
+                         hat, multi_start, result_from_history, write_history_csv)
+from hansen_core.summary import parameter_table, shows_bias
 
 from . import compute, display, figures, kept, state, validation_view
 from .settings import NONLINEARITY_LABEL, IdentSpec, Settings, spec_key
@@ -260,10 +260,9 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
     """Step mode: one Gauss–Newton step (5.9) per click of "Next iteration", shown with its
     status (:func:`steps_chart` draws the steps so far); "Reset steps" goes back to θ[0].
 
-    Each click runs :func:`hansen_core.gauss_newton` with ``iterations=1`` from the last
-    point and keeps its accepted iterate. A call that ends otherwise (converged, stalled,
-    diverged, not identifiable) or the iteration limit of the settings ends step mode with
-    that call's result over the whole path. Steps of other settings (``ident`` or ``meta``,
+    Each click takes the next iterate of a :class:`hansen_core.GaussNewtonRun`, resumed
+    from its kept state: the same iterates as a whole Run. When the run ends (converged,
+    stalled, diverged, not identifiable, the iteration limit) step mode ends with its result. Steps of other settings (``ident`` or ``meta``,
     e.g. the experiment key) are dropped. Returns the steps (``records``, ``note``,
     ``result`` once ended) or None.
     """
@@ -302,32 +301,37 @@ def _step_note(record, before: float) -> str:
 
 def _step(walked: dict[str, Any] | None, problem, ident: IdentSpec, truth: Mapping[str, float],
           meta: Mapping[str, Any]) -> dict[str, Any]:
+    """One click of "Next iteration": the next iterate of the very run a whole Run takes.
+
+    The run's whole state (:class:`hansen_core.RunState`: θ, V_N, the iterates and the
+    counters — nothing of the data's size) is kept between clicks and resumed, so step mode
+    takes the same iterates as an unbroken run, to the last bit."""
     options = ident.options()
-    limit = options.pop("iterations")
     if walked is None:
         compute.ensure_compiled(problem, ident.theta0())
+        run = GaussNewtonRun(problem, ident.theta0(), **options)
         walked = {"records": [], "names": problem.structure.param_names, "fixed": options["fixed"],
                   "truth": dict(truth), "ident_key": spec_key(ident), **meta, "nfev": 0, "note": "",
-                  "result": None}
-    if walked["result"] is not None:
+                  "result": None, "state": None}
+    elif walked["result"] is not None:
         return walked
+    else:
+        run = GaussNewtonRun(problem, state=walked["state"], **options)
     records = list(walked["records"])
-    result = gauss_newton(problem, records[-1].theta if records else ident.theta0(), iterations=1,
-                          **options)
-    offset = walked["nfev"]
-    if not records:
-        records.append(result.history[0])
     notes = []
-    for record in result.history[1:]:
-        before = records[-1].cost
-        records.append(replace(record, iteration=len(records), nfev=offset + record.nfev))
-        notes.append(_step_note(records[-1], before))
-    nfev = offset + result.nfev
-    ended = result.status != "max_iterations" or len(records) > limit
-    final = replace(result, history=tuple(records), n_iter=len(records) - 1, nfev=nfev) if ended else None
+    for record in run:
+        before = records[-1].cost if records else None
+        records.append(record)
+        if before is not None:
+            notes.append(_step_note(record, before))
+            break
+    run.settle()  # a step that ends the run says so at once
+    final = run.result() if run.done else None
     if not notes:
         notes.append("No step: the point already meets a stopping test.")
-    return {**walked, "records": records, "nfev": nfev, "note": " ".join(notes), "result": final}
+    nfev = final.nfev if final is not None else run.state.nfev
+    return {**walked, "records": records, "nfev": nfev, "note": " ".join(notes), "result": final,
+            "state": run.state}
 
 
 def _step_status(walked: dict[str, Any], limit: int) -> None:
@@ -410,7 +414,7 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
             continue
         with tab:
             if label == "Convergence and estimate":
-                _estimate_section(store, result, saved["truth"])
+                _estimate_section(store, result, saved["truth"], problem if fits else None)
             elif label == "Cost surface":
                 after_estimate()
             elif not fits:
@@ -439,8 +443,15 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     return result
 
 
-def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[str, float]) -> None:
-    """The convergence chart (Figure 6.1), the estimate table and the starts' end points."""
+#: The largest record the bootstrap button offers to resample (B refits of N samples each).
+BOOTSTRAP_MAX_N = 20_000
+BOOTSTRAP_RESAMPLES = 200
+
+
+def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[str, float],
+                      problem=None) -> None:
+    """The convergence chart (Figure 6.1), the estimate table with what its intervals are
+    worth, the bootstrap on demand, and the starts' end points."""
     display.chart(figures.convergence(result.to_frame(), result.param_names, truth),
                   key=f"fig_convergence_{store}")
     # The table takes the page's width, so that its interval column never scrolls away.
@@ -449,31 +460,86 @@ def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[s
                  column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
                                 "true": st.column_config.NumberColumn(format="%.4f"),
                                 "error": st.column_config.NumberColumn(format="%.2e")})
-    st.caption("± std. error and the 95 % interval θ̂ ± 1.96 σ̂ from the sandwich covariance "
-               "with a Newey–West middle, which holds for the coloured ε of the scheme "
-               "(calibrated over 200 seeded runs: benchmarks/calibration.py). At low SNR the "
-               "scheme's own bias (section 4.2 b) makes the interval miss the truth more often.")
+    if result.interval_note:
+        st.warning(f"Intervals: {result.interval_note}.", icon=":material/info:")
+    biased = np.isfinite(np.asarray(result.bias, dtype=float)).any() if np.size(result.bias) else False
+    st.caption("± std. error from the sandwich covariance (a Newey–West middle, for the coloured ε of "
+               "the scheme; the bread is V_N's curvature over ± one std. error) pooled with the spread "
+               "of the identified loop re-simulated"
+               + (", and the scheme's bias at this noise level (section 4.2 b) estimated the same way; "
+                  "the 95 % interval is θ̂ − bias ± 1.96 σ̂, cut at ŵ ≥ 0" if biased else
+                  "; the 95 % interval is θ̂ ± 1.96 σ̂, cut at ŵ ≥ 0")
+               + ". Calibrated on eight loops at 16–34 dB (benchmarks/honesty.py).")
+    if problem is not None and result.success:
+        _bootstrap(store, result, problem)
     if result.minima:
         st.markdown("**End points of the starts** (lowest V_N first)")
         st.dataframe(minima_table(result), hide_index=True, key=f"minima_table_{store}")
 
 
-def estimate_table(result: IdentificationResult, truth: Mapping[str, float]) -> pd.DataFrame:
-    """θ̂ with its std. error and 95 % interval as text, "—" and the reason where there is none."""
-    names = result.param_names
-    notes = result.std_error_notes
-    intervals = result.intervals(0.95)
-    table = pd.DataFrame({
-        "parameter": [hat(n) for n in names], "estimate": result.theta,
-        "± std. error": [f"{s:.2e}" if n in intervals else f"— ({notes.get(n, 'none')})"
-                         for n, s in zip(names, result.std_errors)],
+def _bootstrap(store: str, result: IdentificationResult, problem) -> None:
+    """A button that runs the parametric bootstrap of :func:`hansen_core.bootstrap` for this
+    result, and its table once it has run (kept with the run)."""
+    key = f"{store}_bootstrap"
+    saved = st.session_state.get(key)
+    if saved is not None and saved[0] is not result:
+        st.session_state.pop(key, None)
+        saved = None
+    n = problem.data.n
+    if saved is None:
+        if n > BOOTSTRAP_MAX_N:
+            st.caption(f"The bootstrap refits {BOOTSTRAP_RESAMPLES} re-simulated records: offered up to "
+                       f"N = {BOOTSTRAP_MAX_N:,} samples (this record has {n:,}); `python -m hansen_core "
+                       "identify --bootstrap B` runs it for any N.")
+            return
+        if st.button(f"Bootstrap the intervals ({BOOTSTRAP_RESAMPLES} resamples)", key=f"boot_{store}",
+                     icon=":material/replay:",
+                     help="Re-simulates the identified loop with the estimated noise and identifies each "
+                          "record again: intervals that also hold where the small-noise theory does not"):
+            with st.spinner(f"Refitting {BOOTSTRAP_RESAMPLES} re-simulated records …"):
+                try:
+                    boot = bootstrap(problem, result, BOOTSTRAP_RESAMPLES, jobs=2)
+                except HansenError as exc:
+                    st.error(f"No bootstrap: {exc}", icon=":material/error:")
+                    return
+            st.session_state[key] = (result, boot)
+            saved = st.session_state[key]
+        else:
+            return
+    boot = saved[1]
+    st.markdown(f"**Parametric bootstrap**: {boot.converged} of {boot.resamples} refits converged; "
+                f"noise {boot.noise.describe()}")
+    st.dataframe(bootstrap_table(boot), hide_index=True, key=f"boot_table_{store}")
+    if boot.note:
+        st.warning(f"Bootstrap: {boot.note}.", icon=":material/warning:")
+
+
+def bootstrap_table(boot) -> pd.DataFrame:
+    """The bootstrap's standard error, bias and basic 95 % interval per parameter."""
+    intervals = boot.intervals(0.95)
+    return pd.DataFrame({
+        "parameter": [hat(n) for n in boot.param_names],
+        "± std. error": [f"{s:.2e}" if n in intervals else "— (held fixed)"
+                         for n, s in zip(boot.param_names, boot.std_errors)],
+        "bias": [f"{b:.2e}" if n in intervals else "—" for n, b in zip(boot.param_names, boot.bias)],
         "95 % interval": [f"[{intervals[n][0]:.5g}, {intervals[n][1]:.5g}]" if n in intervals else "—"
-                          for n in names]})
-    if truth:
-        true = np.array([truth.get(n, np.nan) for n in names])
-        if np.isfinite(true).all():
-            table.insert(1, "true", true)
-            table.insert(3, "error", result.theta - true)
+                          for n in boot.param_names]})
+
+
+def estimate_table(result: IdentificationResult, truth: Mapping[str, float]) -> pd.DataFrame:
+    """θ̂ with its std. error, the estimated bias (where it was estimated) and the 95 % interval
+    as text (:func:`hansen_core.summary.parameter_table`), "—" and the reason where there is none."""
+    rows = parameter_table(result, truth)
+    table = pd.DataFrame({
+        "parameter": [r.label for r in rows], "estimate": [r.estimate for r in rows],
+        "± std. error": [f"{r.std_error:.2e}" if r.interval is not None else f"— ({r.note})" for r in rows],
+        "95 % interval": [f"[{r.interval[0]:.5g}, {r.interval[1]:.5g}]" if r.interval is not None else "—"
+                          for r in rows]})
+    if shows_bias(rows):
+        table.insert(3, "bias", [f"{r.bias:.2e}" if r.bias is not None else "—" for r in rows])
+    if all(r.true is not None for r in rows):
+        table.insert(1, "true", [r.true for r in rows])
+        table.insert(3, "error", [r.error for r in rows])
     return table
 
 

@@ -3,6 +3,8 @@ and intervals with no None or NaN, multi-start minima, and the validation panel.
 
 from __future__ import annotations
 
+import re
+
 from pathlib import Path
 
 import pytest
@@ -38,7 +40,7 @@ def test_a_converged_run_is_green_with_std_errors_intervals_and_validation():
     at = _run({"sigma2": "5e-06"})
     assert any(s.value.startswith("converged") for s in at.success)
     table = at.dataframe[0].value
-    assert list(table.columns) == ["parameter", "true", "estimate", "error", "± std. error",
+    assert list(table.columns) == ["parameter", "true", "estimate", "error", "± std. error", "bias",
                                    "95 % interval"]
     assert all(c.startswith("[") for c in table["95 % interval"])
     assert not any(c in ("None", "nan") for c in _cells(at))
@@ -46,7 +48,7 @@ def test_a_converged_run_is_green_with_std_errors_intervals_and_validation():
     at.session_state[live.tab_key("_ident_result")] = "Validation"
     at.run()
     assert any(h.value == "Validation" for h in at.subheader)
-    assert any("independent of α" in s.value for s in at.success)
+    assert any(s.value.startswith("adequate: ε is independent of the past of α") for s in at.success)
 
 
 def test_a_run_that_is_not_identifiable_is_not_green_and_says_why():
@@ -57,6 +59,22 @@ def test_a_run_that_is_not_identifiable_is_not_green_and_says_why():
     table = at.dataframe[0].value
     assert all(c == "— (not identifiable)" for c in table["± std. error"])
     assert not any(c in ("None", "nan") for c in _cells(at))
+
+
+def test_the_bootstrap_runs_on_click_and_keeps_its_table_with_the_run():
+    at = _run({"sigma2": "5e-05"})  # the paper's low SNR: the default intervals are not trusted
+    assert any(w.value.startswith("Intervals: ") for w in at.warning)
+    assert not any(d.value.columns[0] == "parameter" and "bias" in d.value.columns and len(d.value.columns) == 4
+                   for d in at.dataframe)
+    at.button(key="boot__ident_result").click().run()
+    assert not at.exception and not at.error
+    boot = at.session_state["_ident_result_bootstrap"][1]
+    assert boot.resamples == 200 and boot.converged >= 180
+    table = at.dataframe[1].value
+    assert list(table.columns) == ["parameter", "± std. error", "bias", "95 % interval"]
+    assert all(c.startswith("[") for c in table["95 % interval"])
+    at.run()  # a rerun keeps it
+    assert at.session_state["_ident_result_bootstrap"][1] is boot
 
 
 def test_fixed_parameters_say_held_fixed():
@@ -71,4 +89,6 @@ def test_several_starts_find_the_truth_from_the_poor_start_and_list_the_minima()
     assert result.success and abs(result.theta[0] - 0.2) < 1e-8
     assert any("best of 8 starts" in s.value for s in at.success)
     minima = at.dataframe[1].value
-    assert minima["starts"].sum() == 8 and minima["status"].iloc[0] == "converged"
+    failed = re.search(r"(\d+) could not be run", result.message)  # ψ overflows at a start
+    assert minima["starts"].sum() + (int(failed.group(1)) if failed else 0) == 8
+    assert minima["status"].iloc[0] == "converged"

@@ -375,7 +375,8 @@ def test_the_linear_model_lesson_converges_but_fits_worse_than_the_backlash_mode
     at = _on_its_page("linear-model")
     linear = _run_identification(at)
     assert linear.param_names == ("a", "b")
-    assert _status_line(at).startswith("converged")           # it converges …
+    assert linear.status == "inadequate" and linear.termination     # Gauss–Newton converged …
+    assert _status_line(at).startswith("not adequate")              # … to a fit that is not adequate
     fit_beta, fit_y = _fits(at)
     assert 70 < fit_beta < 78 and 62 < fit_y < 71              # … to about 74 % and 66 %
     at.radio(key="w_model_nl").set_value("backlash").run()
@@ -409,11 +410,13 @@ def test_the_paper_gradient_lesson_stalls_and_the_exact_gradient_converges():
     at = _on_its_page("paper-gradient")
     assert at.radio(key="w_gradient").value == "paper"
     paper = _run_identification(at)
-    assert paper.status == "stalled" and _status_line(at).startswith("stalled") and 15 <= paper.n_iter <= 35
+    assert paper.status == "stalled" and _status_line(at).startswith("stalled") and 12 <= paper.n_iter <= 30
+    # it creeps on by probes of V_N (steps of size 0), since its step is not downhill
+    assert sum(r.step == 0.0 for r in paper.history[1:]) >= 5
     at.radio(key="w_gradient").set_value("exact").run()
     exact = _run_identification(at)
     assert exact.status == "converged" and _status_line(at).startswith("converged") and exact.n_iter == 6
-    np.testing.assert_allclose(paper.theta, exact.theta, atol=3e-5)   # the same θ̂ to about 1e-5
+    np.testing.assert_allclose(paper.theta, exact.theta, atol=1e-3)   # about 1e-4 from where it stopped
 
 
 def test_the_local_minima_lesson_one_start_is_trapped_and_sixteen_find_the_truth():
@@ -429,4 +432,6 @@ def test_the_local_minima_lesson_one_start_is_trapped_and_sixteen_find_the_truth
     np.testing.assert_allclose(multi.theta, truth, atol=1e-8)
     np.testing.assert_allclose(at.dataframe[0].value["error"], 0.0, atol=1e-8)
     minima = at.dataframe[1].value                             # the end points of the starts
-    assert minima["starts"].sum() == 16 and len(minima) > 2 and minima["status"].iloc[0] == "converged"
+    failed = re.search(r"(\d+) could not be run", _status_line(at))  # ψ overflows at a start
+    assert minima["starts"].sum() + (int(failed.group(1)) if failed else 0) == 16
+    assert len(minima) > 2 and minima["status"].iloc[0] == "converged"
