@@ -44,7 +44,7 @@ import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -55,7 +55,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from hansen_core import (ExperimentSettings, HansenError, ModelStructure, Plant,  # noqa: E402
                          TransferFunction, coprime_factors, gauss_newton, identify, make_problem,
                          simulate, validate)
-from hansen_core.lti import STABILITY_RADIUS, poly_radius  # noqa: E402
 from hansen_core.study import sigma2_for_snr  # noqa: E402
 
 #: A converged run farther than this from the truth of noise-free data (relative to
