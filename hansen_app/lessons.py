@@ -71,7 +71,7 @@ and stays stable.
 * **Monte Carlo**: the accuracy against σ²; the direct method is left out, and the page says
   why — its output-error predictor runs the model open loop.
 """,
-    settings=Settings(experiment=ExperimentSpec(a=-1.0, b=0.5, w=0.1, sigma2=5e-6, c_num="0.8"),
+    settings=Settings(experiment=ExperimentSpec(plant_theta={"a": -1.0, "b": 0.5, "w": 0.1}, sigma2=5e-6, c_num="0.8"),
                       factors=FactorSpec(p0_num="0.4", p0_den="1, -1")),
     next_page="views/experiment.py",
     next_label="See the poles on the Experiment page",
@@ -184,7 +184,7 @@ V_N does not depend on θ there. Open *stopping tests and starts*, set **starts*
 again: the best start ends at the truth (0.2, 0.5, 0.1), and the table of end points lists
 where the other starts stopped.
 """,
-    settings=Settings(ident=IdentSpec(theta0_a=-0.5, theta0_b=1.0, theta0_w=0.3)),
+    settings=Settings(ident=IdentSpec(theta0_by_name={"a": -0.5, "b": 1.0, "w": 0.3})),
     next_page="views/identification.py",
     next_label="Fall into the trap on the Identification page",
 )

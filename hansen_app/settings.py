@@ -8,6 +8,16 @@ the name of its URL query parameter. From the declaration come
   in ``problems`` by its parameter name and replaced by the default;
 * ``to_dict()``: every value under its parameter name (the settings exports).
 
+A parameter vector — the plant's θ and θ[0] — is one field holding ``{key: value}`` by the
+parameter's name (:func:`vector_setting`), driven by the model structure's ``param_names``,
+so the dashboard has no cap on the order or on the nonlinearity's parameters. In URLs each
+element is a parameter of its own, named by a prefix and the key: ``theta0_a``, ``theta0_a2``,
+``theta0_w``; ``a``, ``a2``, ``b``, ``w`` for the plant — the form the dashboard's links always
+had, so old links still open the same settings. As in those links, ``a1`` shares the key of
+``a``, ``b1`` that of ``b`` and a saturation's ``c`` that of ``w`` (:func:`parameter_key`).
+Each element is bound to a widget like a field, by its URL name (``theta0_a2``, ``a2``):
+:meth:`_Spec.value`, :meth:`_Spec.with_value`, :meth:`_Spec.meta` take those names too.
+
 The groups also build the core's objects (:class:`~hansen_core.ExperimentSettings`,
 :class:`~hansen_core.CoprimeFactors`, :class:`~hansen_core.ModelStructure`, θ[0], the
 Hansen or direct problem, :class:`~hansen_core.StudySettings`), so every page validates
@@ -29,6 +39,7 @@ Settings           all groups together: the URL of the whole dashboard
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -39,15 +50,31 @@ from hansen_core import (MAX_SAMPLES, METHODS, MIN_SAMPLES, NONLINEARITIES, Copr
                          ExperimentSettings, HansenError, ModelStructure, Plant, StudySettings,
                          TransferFunction, coprime_factors, explicit_factors, make_problem,
                          sigma2_for_snr)
+from hansen_core.nonlinear import NONLINEARITY, STATIC_NONLINEARITIES
+from hansen_core.nonlinear import NONLINEARITY_LABEL as NONLINEARITY_LABEL
 
 __all__ = ["ExperimentSpec", "FactorSpec", "IdentSpec", "StudySpec", "CompareSpec", "UploadSpec",
            "ViewSpec", "Settings", "parse_coefficients", "parse_levels", "spec_key",
-           "NONLINEARITY_LABEL", "MAX_TEXT"]
+           "NONLINEARITY_LABEL", "MAX_TEXT", "ORDERS", "ORDER_LABEL", "NOMINAL_NONLINEARITIES",
+           "parameter_key", "vector_setting"]
 
 #: Longest text a URL parameter may put into a text field.
 MAX_TEXT = 200
-NONLINEARITY_LABEL = {"backlash": "backlash", "deadzone": "dead-zone", "saturation": "saturation",
-                      "none": "none (linear)"}
+#: The linear orders the dashboard offers (na = nb) and how they are named.
+ORDERS = (1, 2, 3)
+ORDER_LABEL = {1: "1st order", 2: "2nd order", 3: "3rd order"}
+#: The choices of φ0 of a nominal model: none or a static nonlinearity of the registry.
+NOMINAL_NONLINEARITIES = ("none",) + STATIC_NONLINEARITIES
+#: Keys that the old dashboard's fields shared: a1 with a, b1 with b, a saturation's c with w.
+_SHARED_KEY = {"a1": "a", "b1": "b", "c": "w"}
+#: The keys of parameter vectors: the linear part's, and the nonlinearities' (by the registry).
+_LINEAR_KEY = re.compile(r"^[ab](?:[2-9]|10)?$")
+#: Of each nonlinearity parameter's key: (its lowest lower bound, the first kind's example value).
+_NL_KEYS: dict[str, tuple[float, float]] = {}
+for _kind in NONLINEARITY.values():
+    for _i, _p in enumerate(_kind.parameters):
+        _low, _example = _NL_KEYS.get(_SHARED_KEY.get(_p, _p), (_kind.lower[_i], _kind.example[_i]))
+        _NL_KEYS[_SHARED_KEY.get(_p, _p)] = (min(_low, _kind.lower[_i]), _example)
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
 
@@ -85,6 +112,35 @@ def setting(default: Any, url: str, *, choices: Sequence[Any] | None = None, lo:
     return field(default=default, metadata={
         "url": url, "choices": None if choices is None else tuple(choices), "lo": lo, "hi": hi,
         "kind": kind or type(default), "shared": shared})
+
+
+def parameter_key(name: str) -> str:
+    """The key of the parameter ``name`` in a vector setting and its URL: the name, except
+    that ``a1``, ``b1`` and ``c`` share the keys ``a``, ``b`` and ``w`` (as in the old links)."""
+    return _SHARED_KEY.get(name, name)
+
+
+def _is_key(key: str) -> bool:
+    return bool(_LINEAR_KEY.match(key)) or key in _NL_KEYS
+
+
+def vector_setting(prefix: str, defaults: Mapping[str, float] | None = None) -> Any:
+    """A declared parameter vector: ``{key: value}`` by :func:`parameter_key` (stored as sorted
+    pairs, so the settings stay hashable), each element the URL parameter ``prefix + key``.
+
+    With ``defaults``, an element not given is its default there (else 0 for the linear part,
+    the nonlinearity's ``example`` for its parameters) and one equal to it is dropped; without,
+    an element not given is None (the model's default, resolved by the group's :meth:`value`).
+    """
+    return field(default=(), metadata={
+        "url": prefix, "vector": True, "defaults": None if defaults is None else dict(defaults),
+        "choices": None, "lo": None, "hi": None, "kind": float, "shared": True})
+
+
+def _pairs(value: Any) -> tuple[tuple[str, float], ...]:
+    """A vector setting's value as sorted ``(key, float)`` pairs (from a mapping or pairs)."""
+    items = value.items() if isinstance(value, Mapping) else value
+    return tuple(sorted((parameter_key(str(k)), float(v)) for k, v in items))
 
 
 def _format(value: Any) -> str:
@@ -137,32 +193,122 @@ def _parse(meta: Mapping[str, Any], raw: Any) -> Any:
 
 
 class _Spec:
-    """What every settings group shares: its URL parameters and its plain dict."""
+    """What every settings group shares: its URL parameters and its plain dict.
+
+    Names are those of the fields or, for a vector setting, of its elements (their URL
+    parameter names, ``theta0_a2``); a group with vector settings has a ``structure()``,
+    whose ``param_names`` say which elements it uses.
+    """
+
+    def __post_init__(self) -> None:
+        for f in self._vectors():
+            pairs = _pairs(getattr(self, f.name))
+            bad = [k for k, _ in pairs if not _is_key(k)]
+            if bad:
+                raise HansenError(f"`{f.name}` has no parameter {bad[0]!r}")
+            if f.metadata["defaults"] is not None:  # canonical: a default is not stored
+                pairs = tuple((k, v) for k, v in pairs if v != self._default(f, k))
+            object.__setattr__(self, f.name, pairs)
+
+    @classmethod
+    def _vectors(cls) -> list:
+        return [f for f in fields(cls) if f.metadata.get("vector")]
+
+    @classmethod
+    def _element(cls, name: str):
+        """``(vector field, key)`` of the element ``name``, or None for a plain field."""
+        if name in cls.__dataclass_fields__:
+            return None
+        for f in cls._vectors():
+            prefix = f.metadata["url"]
+            if name.startswith(prefix) and _is_key(name[len(prefix):]):
+                return f, name[len(prefix):]
+        return None
+
+    @staticmethod
+    def _default(f, key: str) -> float | None:
+        defaults = f.metadata["defaults"]
+        if defaults is None:
+            return None
+        if key in defaults:
+            return defaults[key]
+        return _NL_KEYS[key][1] if key in _NL_KEYS else 0.0
+
+    def _explicit(self, f) -> dict[str, float]:
+        return dict(getattr(self, f.name))
+
+    def element(self, f, key: str) -> float | None:
+        """An element's value: as given, else its default (None: the model's)."""
+        return self._explicit(f).get(key, self._default(f, key))
+
+    def __getattr__(self, name: str) -> Any:
+        # Elements read like fields (``spec.a2``, ``spec.theta0_w``), as in the old flat groups.
+        found = type(self)._element(name) if not name.startswith("_") else None
+        if found is None:
+            raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}")
+        return self.element(*found)
 
     @classmethod
     def url_name(cls, name: str) -> str:
-        """The URL parameter (and widget) name of the field ``name``."""
-        return cls.__dataclass_fields__[name].metadata["url"]
+        """The URL parameter (and widget) name of the field or element ``name``."""
+        return name if cls._element(name) else cls.__dataclass_fields__[name].metadata["url"]
 
     @classmethod
     def meta(cls, name: str) -> Mapping[str, Any]:
-        """The declaration of the field ``name`` (url, choices, lo, hi, kind, shared)."""
-        return cls.__dataclass_fields__[name].metadata
+        """The declaration of the field or element ``name`` (url, choices, lo, hi, kind, shared)."""
+        found = cls._element(name)
+        if found is None:
+            return cls.__dataclass_fields__[name].metadata
+        f, key = found
+        lo = hi = None
+        if key in _NL_KEYS and f.metadata["defaults"] is not None:  # a plant's: within the kinds' bounds
+            lo, hi = _NL_KEYS[key][0], 5.0
+        return {**f.metadata, "url": name, "vector": False, "lo": lo, "hi": hi}
 
     def value(self, name: str) -> Any:
-        """The value a widget shows for the field ``name`` (a default resolved where the
-        field leaves it open, e.g. θ[0] of :class:`IdentSpec`)."""
-        return getattr(self, name)
+        """The value a widget shows for the field or element ``name`` (a default resolved
+        where the field leaves it open, e.g. θ[0] of :class:`IdentSpec`)."""
+        found = type(self)._element(name)
+        return getattr(self, name) if found is None else self.element(*found)
+
+    def with_value(self, name: str, value: Any):
+        """The group with the field or element ``name`` set to ``value``."""
+        found = type(self)._element(name)
+        if found is None:
+            return replace(self, **{name: value})
+        f, key = found
+        return replace(self, **{f.name: {**self._explicit(f), key: value}})
+
+    def _keys(self) -> list[str]:
+        """The element keys the group's structure uses, in θ order."""
+        return [parameter_key(n) for n in self.structure().param_names]
 
     def to_dict(self) -> dict[str, Any]:
-        """Every shared field's value (as :meth:`value` resolves it) under its URL parameter name."""
-        return {f.metadata["url"]: self.value(f.name) for f in fields(self) if f.metadata["shared"]}
+        """Every shared field's value (as :meth:`value` resolves it) under its URL parameter
+        name; of a vector, the elements the structure uses."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            if not f.metadata["shared"]:
+                continue
+            if f.metadata.get("vector"):
+                out.update({f.metadata["url"] + k: self.value(f.metadata["url"] + k) for k in self._keys()})
+            else:
+                out[f.metadata["url"]] = self.value(f.name)
+        return out
 
     def to_query(self) -> dict[str, str]:
-        """The shared fields that differ from the defaults, as URL parameter strings."""
+        """The shared fields that differ from the defaults, as URL parameter strings (of a
+        vector, every element given)."""
         default = type(self)()
-        return {f.metadata["url"]: _format(getattr(self, f.name)) for f in fields(self)
-                if f.metadata["shared"] and getattr(self, f.name) != getattr(default, f.name)}
+        out: dict[str, str] = {}
+        for f in fields(self):
+            if not f.metadata["shared"]:
+                continue
+            if f.metadata.get("vector"):
+                out.update({f.metadata["url"] + k: _format(v) for k, v in getattr(self, f.name)})
+            elif getattr(self, f.name) != getattr(default, f.name):
+                out[f.metadata["url"]] = _format(getattr(self, f.name))
+        return out
 
     @classmethod
     def from_query(cls, params: Mapping[str, Any], problems: list[str] | None = None):
@@ -171,25 +317,34 @@ class _Spec:
         A value that is not valid is replaced by the default; its message, naming the
         parameter, is appended to ``problems`` when a list is given.
         """
-        values = {}
-        for f in fields(cls):
-            url = f.metadata["url"]
-            if not f.metadata["shared"] or url not in params:
-                continue
+        values: dict[str, Any] = {}
+
+        def parse(name: str, url: str, meta: Mapping[str, Any], default: Any) -> Any:
             raw = params[url]
             try:
-                values[f.name] = _parse(f.metadata, raw)
+                return _parse(meta, raw)
             except ValueError as why:
                 if problems is not None:
-                    default = "the model's default" if f.default is None else _format(f.default)
-                    problems.append(f"URL parameter `{url}`={str(raw)[:40]!r} {why}; using {default}")
+                    shown = "the model's default" if default is None else _format(default)
+                    problems.append(f"URL parameter `{url}`={str(raw)[:40]!r} {why}; using {shown}")
+                raise
+
+        for f in fields(cls):
+            url = f.metadata["url"]
+            if not f.metadata["shared"]:
+                continue
+            if f.metadata.get("vector"):
+                vector = {}
+                for name in params:
+                    found = cls._element(str(name))
+                    if found is not None and found[0] is f:
+                        with contextlib.suppress(ValueError):
+                            vector[found[1]] = parse(name, name, cls.meta(name), cls._default(f, found[1]))
+                values[f.name] = vector
+            elif url in params:
+                with contextlib.suppress(ValueError):
+                    values[f.name] = parse(f.name, url, f.metadata, f.default)
         return cls(**values)
-
-
-def _by_order(structure: ModelStructure, a: float, a2: float, b: float, b2: float,
-              w: float) -> tuple[float, ...]:
-    lin = (a, b) if structure.na == 1 else (a, a2, b, b2)
-    return lin + ((w,) if structure.nl_index is not None else ())
 
 
 @dataclass(frozen=True)
@@ -198,14 +353,15 @@ class ExperimentSpec(_Spec):
 
     Attributes
     ----------
-    plant_order : 1 or 2
-        ``b/(z+a)`` (6.1) or ``(b1 z + b2)/(z² + a1 z + a2)``.
+    plant_order : int
+        ``na = nb``: ``b/(z+a)`` (6.1), ``(b1 z + b2)/(z² + a1 z + a2)``, … (:data:`ORDERS`).
     plant_nl : str
-        The plant's nonlinearity, backlash (6.2)-(6.3) by default.
-    a, a2, b, b2 : float
-        Linear part (``a2``, ``b2`` for the second order only).
-    w : float
-        Backlash or dead-zone width, or saturation level.
+        The plant's nonlinearity (:data:`hansen_core.NONLINEARITIES`), backlash (6.2)-(6.3) by default.
+    plant_theta : {key: float}
+        The plant's θ by parameter (:func:`parameter_key`; URL ``a``, ``a2``, ``b``, ``w``, …):
+        the linear part, 0 where not given except a = 0.2, b = 0.5 (6.1), and the
+        nonlinearity's parameters (``w``: backlash or dead-zone width, or saturation level,
+        0.1; another kind's: its ``example``). Read one as ``spec.a2``.
     sigma2 : float
         Variance σ² of the white noise e (>= 0).
     h_num, h_den : str
@@ -218,13 +374,9 @@ class ExperimentSpec(_Spec):
         Controller C (6.4).
     """
 
-    plant_order: int = setting(1, "plant_order", choices=(1, 2))
+    plant_order: int = setting(1, "plant_order", choices=ORDERS)
     plant_nl: str = setting("backlash", "plant_nl", choices=NONLINEARITIES)
-    a: float = setting(0.2, "a")
-    a2: float = setting(0.0, "a2")
-    b: float = setting(0.5, "b")
-    b2: float = setting(0.0, "b2")
-    w: float = setting(0.1, "w", lo=0.0, hi=5.0)
+    plant_theta: Mapping[str, float] = vector_setting("", {"a": 0.2, "b": 0.5, "w": 0.1})
     sigma2: float = setting(0.0, "sigma2", lo=0.0, hi=1.0)
     h_num: str = setting("1", "h_num")
     h_den: str = setting("1", "h_den")
@@ -238,9 +390,14 @@ class ExperimentSpec(_Spec):
     def structure(self) -> ModelStructure:
         return ModelStructure(self.plant_order, self.plant_order, self.plant_nl)
 
+    @staticmethod
+    def plant_field(name: str) -> str:
+        """The element holding the plant's parameter ``name`` (``"a1"`` → ``"a"``, ``"c"`` → ``"w"``)."""
+        return parameter_key(name)
+
     def plant(self) -> Plant:
         structure = self.structure()
-        return Plant(structure, _by_order(structure, self.a, self.a2, self.b, self.b2, self.w))
+        return Plant(structure, tuple(self.value(k) for k in self._keys()))
 
     def controller(self) -> TransferFunction:
         return _tf(self.c_num, self.c_den, "C", "controller C")
@@ -282,7 +439,7 @@ class FactorSpec(_Spec):
     ul_den: str = setting("1", "ul_den")
     vl_num: str = setting("1", "vl_num")
     vl_den: str = setting("1", "vl_den")
-    p0_nl: str = setting("none", "p0_nl", choices=("none", "deadzone", "saturation"))
+    p0_nl: str = setting("none", "p0_nl", choices=NOMINAL_NONLINEARITIES)
     p0_nl_par: float = setting(0.05, "p0_nl_par", lo=0.0, hi=5.0)
 
     def nominal(self) -> TransferFunction:
@@ -307,11 +464,6 @@ class FactorSpec(_Spec):
         return f
 
 
-#: θ[0] fields of IdentSpec per parameter name (a1 shares a's field, c shares w's).
-_THETA0_FIELD = {"a": "theta0_a", "a1": "theta0_a", "a2": "theta0_a2", "b": "theta0_b",
-                 "b1": "theta0_b", "b2": "theta0_b2", "w": "theta0_w", "c": "theta0_w"}
-
-
 @dataclass(frozen=True)
 class IdentSpec(_Spec):
     """An identification run: the model P(θ), θ[0] and the Gauss–Newton options.
@@ -319,10 +471,12 @@ class IdentSpec(_Spec):
     Attributes
     ----------
     model_order, model_nl :
-        The model's linear order (1 or 2) and nonlinearity (6.10).
-    theta0_a, theta0_a2, theta0_b, theta0_b2, theta0_w : float or None
-        θ[0] per parameter (``a`` and ``a1`` share a field, ``w`` and ``c`` another);
-        None: the model's :meth:`~hansen_core.ModelStructure.default_theta0` (6.12).
+        The model's linear order (na = nb, :data:`ORDERS`) and nonlinearity (6.10).
+    theta0_by_name : {key: float}
+        θ[0] by parameter (:func:`parameter_key`: ``a`` and ``a1`` share a key, ``w`` and
+        ``c`` another; URL ``theta0_a``, ``theta0_a2``, ``theta0_w``, …); a parameter not
+        given takes the model's :meth:`~hansen_core.ModelStructure.default_theta0` (6.12).
+        Read one as ``spec.theta0_a2`` (None: not given).
     step : float
         Step γ of (5.9), in (0, 1].
     iterations : int
@@ -340,13 +494,9 @@ class IdentSpec(_Spec):
         The data filter L of (5.7).
     """
 
-    model_order: int = setting(1, "model_order", choices=(1, 2))
+    model_order: int = setting(1, "model_order", choices=ORDERS)
     model_nl: str = setting("backlash", "model_nl", choices=NONLINEARITIES)
-    theta0_a: float | None = setting(None, "theta0_a", kind=float)
-    theta0_a2: float | None = setting(None, "theta0_a2", kind=float)
-    theta0_b: float | None = setting(None, "theta0_b", kind=float)
-    theta0_b2: float | None = setting(None, "theta0_b2", kind=float)
-    theta0_w: float | None = setting(None, "theta0_w", kind=float)
+    theta0_by_name: Mapping[str, float] = vector_setting("theta0_")
     step: float = setting(1.0, "step", lo=0.01, hi=1.0)
     iterations: int = setting(50, "iterations", lo=1, hi=1000)
     tol: float = setting(1e-9, "tol", lo=1e-15, hi=1.0)
@@ -363,25 +513,22 @@ class IdentSpec(_Spec):
 
     @staticmethod
     def theta0_field(name: str) -> str:
-        """The field holding θ[0] of the parameter ``name`` (``"a1"`` → ``"theta0_a"``)."""
-        return _THETA0_FIELD[name]
+        """The element holding θ[0] of the parameter ``name`` (``"a1"`` → ``"theta0_a"``)."""
+        return "theta0_" + parameter_key(name)
 
     def theta0(self) -> tuple[float, ...]:
         """θ[0] in the order of the model's parameters (6.12)."""
-        structure = self.structure()
-        default = structure.default_theta0()
-        return tuple(default[i] if getattr(self, _THETA0_FIELD[n]) is None
-                     else float(getattr(self, _THETA0_FIELD[n]))
-                     for i, n in enumerate(structure.param_names))
+        given = dict(self.theta0_by_name)
+        return tuple(given.get(k, d) for k, d in zip(self._keys(), self.structure().default_theta0()))
 
     def value(self, name: str) -> Any:
-        if name.startswith("theta0_") and getattr(self, name) is None:
-            structure = self.structure()
-            for n, v in zip(structure.param_names, structure.default_theta0()):
-                if _THETA0_FIELD[n] == name:
+        found = self._element(name)
+        if found is not None and self.element(*found) is None:  # θ[0] not given: the model's
+            for k, v in zip(self._keys(), self.structure().default_theta0()):
+                if "theta0_" + k == name:
                     return v
             return 0.0
-        return getattr(self, name)
+        return super().value(name)
 
     @property
     def method(self) -> str:
@@ -550,13 +697,17 @@ def spec_key(*specs: _Spec) -> str:
 
 
 def _check_unique_names() -> None:
+    """Every URL parameter, a vector's elements included (a nonlinearity's parameter named
+    like another setting would clash with it), belongs to one field."""
+    keys = [p + str(k) for p in "ab" for k in ("", *range(2, 11))] + list(_NL_KEYS)
     seen: dict[str, str] = {}
     for group, spec in Settings.groups().items():
         for f in fields(spec):
             url = f.metadata["url"]
-            if url in seen:
-                raise RuntimeError(f"URL parameter {url!r} of {group} is also in {seen[url]}")
-            seen[url] = group
+            for name in ([url + k for k in keys] if f.metadata.get("vector") else [url]):
+                if name in seen:
+                    raise RuntimeError(f"URL parameter {name!r} of {group} is also in {seen[name]}")
+                seen[name] = group
 
 
 _check_unique_names()

@@ -3,8 +3,9 @@
 The settings (:class:`~hansen_app.settings.Settings`, one frozen dataclass per group) live
 in ``st.session_state`` under a non-widget key, so they survive page changes (Streamlit
 drops a widget's state when its page is not shown). Each widget is bound to one field of
-one group: it is seeded from the field on every run and its ``on_change`` callback
-commits the new value with :func:`dataclasses.replace`. The URL's query parameters
+one group (or to one element of a parameter vector, e.g. θ[0]'s ``theta0_a2``): it is seeded
+from the field on every run and its ``on_change`` callback commits the new value with the
+group's ``with_value``. The URL's query parameters
 mirror the settings, so a teacher can share a link that opens the same experiment.
 """
 
@@ -89,7 +90,7 @@ def bind(group_name: str, name: str, clamp: Callable[[Any], Any] | None = None) 
     if clamp is not None:
         value = _coerce(group_name, name, clamp(shown))
         if value != shown:
-            _put(group_name, replace(spec, **{name: value}))
+            _put(group_name, spec.with_value(name, value))
             shown = value
     wk = widget_key(group_name, name)
     st.session_state[wk] = list(shown) if isinstance(shown, tuple) else shown
@@ -99,7 +100,7 @@ def bind(group_name: str, name: str, clamp: Callable[[Any], Any] | None = None) 
 def commit(group_name: str, name: str) -> Any:
     """Copy a widget's value into its field (the widgets' ``on_change`` callback)."""
     value = _coerce(group_name, name, st.session_state[widget_key(group_name, name)])
-    _put(group_name, replace(group(group_name), **{name: value}))
+    _put(group_name, group(group_name).with_value(name, value))
     return value
 
 

@@ -84,22 +84,17 @@ def rank_deficiency(jac: np.ndarray, names: Sequence[str], scales: np.ndarray | 
 
 def identifiability_message(names: Sequence[str], structure: ModelStructure,
                             theta: np.ndarray) -> str:
-    """Why ``names`` are not identifiable, in the model's terms, with what to try."""
-    par = structure.param_names[structure.nl_index] if structure.nl_index is not None else None
+    """Why ``names`` are not identifiable, in the model's terms (the nonlinearity's record
+    says why its parameter may not be), with what to try."""
+    kind = structure.kind
     listed = ", ".join(hat(n) for n in names)
     text = f"V_N does not depend on {listed} at this θ"
-    if par is not None and par in names:
-        value = float(theta[structure.nl_index])
-        kind = structure.nonlinearity
-        if kind == "backlash":
-            text += (f" — the model's backlash never moves: {hat(par)} = {value:.4g} is wider than "
-                     f"the excitation; start from a smaller {hat(par)}")
-        elif kind == "deadzone":
-            text += (f" — the model's dead-zone passes nothing: {hat(par)} = {value:.4g} is wider "
-                     f"than its input; start from a smaller {hat(par)}")
-        else:
-            text += (f" — the model never saturates: ĉ = {value:.4g} is above its input, so the "
-                     "data say nothing about the level; start from a smaller ĉ or hold it fixed")
+    first = structure.nl_index
+    ours = [i for i, par in enumerate(kind.parameters) if par in names]
+    if ours:
+        i = ours[0]
+        text += " — " + kind.unidentified.format(label=hat(kind.parameters[i]),
+                                                 value=float(theta[first + i]))
     else:
         text += " — the excitation does not separate them; excite the loop more, or hold one fixed"
     return text
@@ -112,18 +107,8 @@ def unbounded_message(name: str, side: int, structure: ModelStructure, theta: np
     value = float(theta[j])
     label = hat(name)
     way = "above" if side > 0 else "below"
-    if j == structure.nl_index and side > 0:
-        kind = structure.nonlinearity
-        if kind == "saturation":
-            return (f"the data do not bound {label} from above: no sample of the model's input reaches "
-                    f"the saturation beyond {label} = {value:.4g}, so every larger level fits as well — "
-                    "the plant's saturation may never be reached; excite the loop more, or hold it fixed")
-        if kind == "backlash":
-            return (f"the data do not bound {label} from above: a wider backlash than {label} = {value:.4g} "
-                    "fits as well — the excitation does not move the plant's backlash enough to tell; "
-                    "excite the loop more, or hold it fixed")
-        return (f"the data do not bound {label} from above: a wider dead band than {label} = {value:.4g} "
-                "fits as well; excite the loop more, or hold it fixed")
+    if name in structure.kind.parameters and side > 0:
+        return structure.kind.unbounded.format(label=label, value=value)
     return (f"the data do not bound {label} from {way}: V_N does not change when {label} moves {way} "
             f"{value:.4g}; excite the loop more, or hold it fixed")
 
@@ -185,7 +170,7 @@ def _stuck_gain(structure: ModelStructure, theta: np.ndarray, controller=None) -
     (a pole at radius :data:`SETTLING_RADIUS` or beyond, e.g. an integrator: it ramps, and
     the loop moves the backlash again long before the static gain is reached), or a
     controller with integral action (its output ramps likewise)."""
-    if structure.nonlinearity != "backlash":
+    if not structure.kind.holds:
         return 0.0
     num, den = structure.linear_polynomials(theta)
     if not structure.open_loop_radius(theta) < SETTLING_RADIUS:

@@ -9,7 +9,8 @@ nonlinearity (a Lur'e system), sample by sample:
           \\qquad (\\text{the linear part } B/A \\text{ of } P(\\theta),\\ (6.1), (6.10)) \\\\
     \\sum_{k=0}^{m} d_k z_{t-k} &= x_t - \\sum_{k=0}^{m} c_k y_{t-k}
           \\qquad (\\text{the loop } V_l z = \\alpha - U_l P(\\theta) z,\\ (5.4)) \\\\
-    p_t &= \\phi(z_t) \\qquad (\\text{the nonlinearity, e.g. backlash (6.2)-(6.3)})
+    p_t &= \\phi(z_t; s_{t-1}) \\qquad (\\text{the nonlinearity and its state } s,
+          \\text{ e.g. backlash (6.2)-(6.3)})
 
 ``x`` is the exogenous input, filtered outside the loop: for the predictor it is
 ``V_l``'s denominator applied to α, for the closed-loop experiment it is
@@ -20,16 +21,20 @@ For the predictor the same pass also runs the output recursion
 ``ff β = fy y − fz φ0(z)``, i.e. β(θ) = D_l P(θ) z − N_l z (5.3) with ``D_l = fy/ff`` and
 ``N_l = fz/ff`` (φ0 the nominal nonlinearity, the identity for a linear P0), and the
 forward sensitivities (5.5)-(5.6) with respect to θ = [a_1..a_na, b_1..b_nb, nonlinearity
-parameter]. The output recursion runs inside the loop rather than as ``lfilter``
+parameters]. The output recursion runs inside the loop rather than as ``lfilter``
 afterwards because ψ has one row per parameter: filtered separately, the rows cost as
 much as the loop itself.
 
 Each of the three recursions is one named function below — :func:`model_sample` (5.4),
 :func:`output_sample` (5.3), :func:`sensitivity_sample` (5.5)-(5.6) — and the
-nonlinearity is :func:`hansen_core.nonlinear.step` / :func:`~hansen_core.nonlinear.derivative`;
-numba inlines them all into :func:`lure_loop`. The arguments come in named groups
-(:class:`Linear`, :class:`Loop`, :class:`Nonlinearity`, :class:`OutputRecursion`,
-:class:`Signals`, :class:`Sensitivities`).
+nonlinearity is :func:`hansen_core.nonlinear.step` / :func:`~hansen_core.nonlinear.derivative`
+(dispatchers generated from the registry :data:`hansen_core.nonlinear.NONLINEARITY`, the nominal
+φ0 through :func:`~hansen_core.nonlinear.static_step` / :func:`~hansen_core.nonlinear.slope`);
+numba inlines them all into :func:`lure_loop`. The nonlinearity's parameters are a small tuple
+of floats and its state a small float array (a backlash has one parameter and one float of
+state, its edge), so a kind with several parameters or more state runs through the same loop.
+The arguments come in named groups (:class:`Linear`, :class:`Loop`, :class:`Nonlinearity`,
+:class:`OutputRecursion`, :class:`Signals`, :class:`Sensitivities`).
 
 The kernel is compiled with numba, on first use (:mod:`hansen_core._jit`: importing numba
 is left to the first run); ``lure_loop.py_func`` is the very same code,
@@ -43,9 +48,9 @@ import contextlib
 from collections import namedtuple
 from collections.abc import Iterator
 
+from . import nonlinear
 from ._jit import materialize, njit
-
-from .nonlinear import derivative, slope, step
+from .nonlinear import derivative, slope, static_step, step
 
 __all__ = ["lure_loop", "model_sample", "output_sample", "sensitivity_sample", "Linear", "Loop",
            "Nonlinearity", "OutputRecursion", "Signals", "Sensitivities", "OK", "uncompiled",
@@ -60,13 +65,18 @@ Linear = namedtuple("Linear", ["a", "b"])
 #: The loop ``d z = x − c y``: the controller ``c(z)/d(z)`` aligned to one length m+1 in
 #: descending powers of z, ``d[0] != 0`` (tuples of floats).
 Loop = namedtuple("Loop", ["c", "d"])
-#: The nonlinearity φ: its code (:data:`hansen_core.nonlinear.NL_CODE`), parameter, the
-#: backlash edge ``s0`` before the first sample, its derivative ``ds0`` with respect to θ
-#: ((n_theta,) array), and ``paper``: the paper's memoryless gradient (6.11) instead of the
-#: exact one.
-Nonlinearity = namedtuple("Nonlinearity", ["kind", "par", "s0", "ds0", "paper"])
+#: The nonlinearity φ: its code (:data:`hansen_core.nonlinear.NL_CODE`), its parameters
+#: ``par`` (a tuple of :data:`~hansen_core.nonlinear.MAX_PARAMETERS` floats,
+#: :func:`~hansen_core.nonlinear.parameter_tuple`), its ``state`` ((n_state,) floats, e.g.
+#: the backlash edge: read as the state before the first sample, *written* with the state
+#: after the last, so a signal run in chunks equals the whole run), the state's derivative
+#: ``dstate`` with respect to θ
+#: ((n_theta, n_state) floats, read and written likewise; ``(0, n_state)`` without
+#: sensitivities), and ``paper``: the paper's memoryless gradient (6.11) instead of the exact one.
+Nonlinearity = namedtuple("Nonlinearity", ["kind", "par", "state", "dstate", "paper"])
 #: ``ff β = fy y − fz φ0(z)`` in powers of z^-1 (tuples of one length q+1, ``ff[0] != 0``),
-#: φ0 of code ``kind`` and parameter ``par``; ``active`` False skips it (experiment, direct).
+#: φ0 static of code ``kind`` and parameters ``par`` (as φ's); ``active`` False skips it
+#: (experiment, direct).
 OutputRecursion = namedtuple("OutputRecursion", ["active", "fy", "fz", "ff", "kind", "par"])
 #: The work arrays, written: loop signal ``z`` (the plant or model input), φ's output ``p``,
 #: linear output ``y`` ((N,) floats), ``mode`` ((N,) int8: +1 moving up / above, −1
@@ -77,7 +87,7 @@ Signals = namedtuple("Signals", ["z", "p", "y", "mode", "beta"])
 Sensitivities = namedtuple("Sensitivities", ["dz", "dp", "dy", "dbeta"])
 
 #: The output recursion switched off.
-NO_OUTPUT = OutputRecursion(False, (0.0,), (0.0,), (1.0,), 0, 0.0)
+NO_OUTPUT = OutputRecursion(False, (0.0,), (0.0,), (1.0,), 0, nonlinear.parameter_tuple(()))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -105,38 +115,39 @@ def output_sample(t, out, yt, zt, y, z, beta):  # pragma: no cover - compiled; p
     """``(β_t, φ0'(z_t))``: the output recursion ``ff β = fy y − fz φ0(z)``, i.e. (5.3)
     ``β(θ) = D_l P(θ) z − N_l z``, and the slope of φ0 at this sample (for (5.5))."""
     _, fy, fz, ff, kind, par = out
-    v0, _, m0 = step(kind, par, 0.0, zt)
+    v0, m0 = static_step(kind, par, zt)
     acc = fy[0] * yt - fz[0] * v0
     for k in range(1, len(ff)):
         if k <= t:
-            v, _, _ = step(kind, par, 0.0, z[t - k])
+            v, _ = static_step(kind, par, z[t - k])
             acc += fy[k] * y[t - k] - fz[k] * v - ff[k] * beta[t - k]
-    return acc * (1.0 / ff[0]), slope(kind, m0)
+    return acc * (1.0 / ff[0]), slope(kind, par, zt, m0)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def sensitivity_sample(t, lin, loop, nl, mt, ds, sig, sens):  # pragma: no cover - compiled
+def sensitivity_sample(t, lin, loop, kind, par, state, ds, paper, zt, mt, sig, sens):  # pragma: no cover
     """Sample t of the sensitivity equations (5.5)-(5.6), for every parameter j of θ:
 
     * ``∂y_t = −Σ a_k ∂y_{t−k} + Σ b_k ∂p_{t−k} − y_{t−k}[j = a_k] + p_{t−k}[j = b_k]``
     * ``d_0 ∂z_t = −Σ_{k≥0} c_k ∂y_{t−k} − Σ_{k≥1} d_k ∂z_{t−k}``  (5.6)
-    * ``∂p_t`` and the edge's ``∂s_t`` (in ``ds``) from
+    * ``∂p_t`` and the state's ``∂s_t`` (row j of ``ds``) from
       :func:`hansen_core.nonlinear.derivative` (exact, or the paper's (6.11)).
 
-    ``lin``, ``loop``, ``nl``, ``sig`` and ``sens`` are the groups :func:`lure_loop` takes
-    (:class:`Linear`, :class:`Loop`, :class:`Nonlinearity`, :class:`Signals`,
-    :class:`Sensitivities`; of ``sig`` the past ``y`` and ``p`` are read, of ``sens`` the
-    rows of ``dz``, ``dp``, ``dy`` up to t are read and sample t written); ``mt`` is φ's
-    mode at t and ``ds`` the edge's running derivative ((n_theta,), updated in place).
+    ``lin``, ``loop``, ``sig`` and ``sens`` are the groups :func:`lure_loop` takes
+    (:class:`Linear`, :class:`Loop`, :class:`Signals`, :class:`Sensitivities`; of ``sig`` the
+    past ``y`` and ``p`` are read, of ``sens`` the rows of ``dz``, ``dp``, ``dy`` up to t are
+    read and sample t written); ``kind, par, state, ds, paper`` are the fields of
+    :class:`Nonlinearity` (unpacked once by the caller: an array taken from a tuple costs a
+    reference count per sample), ``ds`` the state's running derivative, updated in place;
+    ``zt`` and ``mt`` are φ's input and mode at t.
 
     One call per sample, the parameters looped inside: arrays handed to an inlined function
     are reference-counted per call, which once per parameter cost a factor of four.
     """
     (a, b), (c, d) = lin, loop
-    kind, paper = nl[0], nl[4]
     _, p, y, _, _ = sig
     dz, dp, dy, _ = sens
-    na, jn = len(a), len(a) + len(b)  # jn: index of the nonlinearity parameter in θ
+    na, jn = len(a), len(a) + len(b)  # jn: index of the first nonlinearity parameter in θ
     for j in range(dy.shape[0]):
         acc = 0.0
         for k in range(1, na + 1):
@@ -157,8 +168,7 @@ def sensitivity_sample(t, lin, loop, nl, mt, ds, sig, sens):  # pragma: no cover
             if k <= t:
                 acc -= c[k] * dy[j, t - k] + d[k] * dz[j, t - k]
         dzt = acc * (1.0 / d[0])
-        dpt, dsj = derivative(kind, mt, dzt, ds[j], 1.0 if j == jn else 0.0, paper)
-        ds[j] = dsj
+        dpt = derivative(kind, par, state, zt, mt, dzt, ds, j, j - jn, paper)
         dy[j, t] = dyt
         dz[j, t] = dzt
         dp[j, t] = dpt
@@ -172,8 +182,8 @@ def output_sensitivity(t, out, sl0, z, dy, dz, dbeta):  # pragma: no cover - com
         acc = fy[0] * dy[j, t] - fz[0] * sl0 * dz[j, t]
         for k in range(1, len(ff)):
             if k <= t:
-                _, _, m = step(kind, par, 0.0, z[t - k])
-                acc += (fy[k] * dy[j, t - k] - fz[k] * slope(kind, m) * dz[j, t - k]
+                _, m = static_step(kind, par, z[t - k])
+                acc += (fy[k] * dy[j, t - k] - fz[k] * slope(kind, par, z[t - k], m) * dz[j, t - k]
                         - ff[k] * dbeta[j, t - k])
         dbeta[j, t] = acc * (1.0 / ff[0])
 
@@ -199,9 +209,9 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
     Returns
     -------
     diverged_at : int
-        ``OK`` (-1) or the first sample index at which the loop left ``limit``.
-    s_final : float
-        Backlash edge after the last sample (for chunked runs).
+        ``OK`` (-1) or the first sample index at which the loop left ``limit``. The state
+        after the last sample (for chunked runs) is in ``nl.state``, its derivative in
+        ``nl.dstate``.
 
     Notes
     -----
@@ -218,17 +228,16 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
     # reference count (measured: 14x slower).
     z, p, y, mode, beta = sig
     dz, dp, dy, dbeta = sens
-    kind, par, s, ds0, paper = nl
+    kind, par, state, ds, paper = nl
     active = out[0]
     nth = dz.shape[0]
-    ds = ds0[:nth].copy()
     for t in range(x.shape[0]):
         yt, zt = model_sample(t, x, lin, loop, y, z, p)  # (5.4)
         y[t] = yt
         z[t] = zt
         if not (abs(zt) <= limit):
-            return t, s
-        pt, s, mt = step(kind, par, s, zt)  # φ, e.g. (6.2)-(6.3)
+            return t
+        pt, mt = step(kind, par, state, zt)  # φ, e.g. (6.2)-(6.3); updates its state
         p[t] = pt
         mode[t] = mt
         sl0 = 1.0
@@ -236,14 +245,14 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
             bt, sl0 = output_sample(t, out, yt, zt, y, z, beta)  # (5.3)
             beta[t] = bt
         if nth:
-            sensitivity_sample(t, lin, loop, nl, mt, ds, sig, sens)  # (5.5)-(5.6)
+            sensitivity_sample(t, lin, loop, kind, par, state, ds, paper, zt, mt, sig, sens)  # (5.5)-(5.6)
             if active:
                 output_sensitivity(t, out, sl0, z, dy, dz, dbeta)  # ψ (5.5)
-    return OK, s
+    return OK
 
 
 _COMPILED = ("lure_loop", "model_sample", "output_sample", "sensitivity_sample",
-             "output_sensitivity", "step", "slope", "derivative")
+             "output_sensitivity", "step", "static_step", "slope", "derivative")
 
 
 @contextlib.contextmanager
@@ -252,15 +261,17 @@ def uncompiled() -> Iterator[None]:
 
     For checking that compiled and plain results agree, and for measuring what the
     compilation buys; everything that calls the kernel through this module follows. The
-    kernel's helpers and the nonlinearity's step functions are swapped too, so the whole
-    sample loop is plain Python.
+    kernel's helpers and the nonlinearity's dispatchers and step functions (in
+    :mod:`hansen_core.nonlinear`) are swapped too, so the whole sample loop is plain Python.
     """
     materialize()  # the dispatchers in place first, so that the block restores them
-    space = globals()
-    saved = {name: space[name] for name in _COMPILED}
-    for name, f in saved.items():
-        space[name] = getattr(f, "py_func", f)  # nesting is harmless
+    spaces = ((globals(), _COMPILED), (vars(nonlinear), nonlinear.COMPILED))
+    saved = [(space, {name: space[name] for name in names}) for space, names in spaces]
+    for space, functions in saved:
+        for name, f in functions.items():
+            space[name] = getattr(f, "py_func", f)  # nesting is harmless
     try:
         yield
     finally:
-        space.update(saved)
+        for space, functions in saved:
+            space.update(functions)

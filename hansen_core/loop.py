@@ -9,16 +9,17 @@ the output filter, which is new on every call (see :class:`LoopOutput`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from . import kernels
 from .model import ModelStructure
-from .nonlinear import NL_NONE
+from .nonlinear import MAX_PARAMETERS, NL_NONE, parameter_tuple
 
 __all__ = ["LureLoop", "LoopOutput", "OutputFilter", "GRADIENTS"]
 
-#: The two gradients of DESIGN.md: exact sensitivities, or the paper's memoryless (6.11).
+#: The two gradients: exact sensitivities (5.5)-(5.6), or the paper's memoryless (6.11).
 GRADIENTS = ("exact", "paper")
 
 
@@ -32,14 +33,15 @@ class OutputFilter:
     """The output ``ff β = fy y − fz φ0(z)`` that the loop also computes, in powers of z^-1.
 
     For the predictor, ``D_l = fy/ff`` and ``N_l = fz/ff`` (one denominator) and φ0 is the
-    nominal nonlinearity (``NL_NONE`` for a linear nominal model).
+    nominal nonlinearity, a static one (``NL_NONE`` for a linear nominal model) of code
+    ``kind`` with parameters ``par`` (a number, or a sequence for several).
     """
 
     fy: np.ndarray
     fz: np.ndarray
     ff: np.ndarray
     kind: int = NL_NONE
-    par: float = 0.0
+    par: Any = 0.0
 
     def __post_init__(self) -> None:
         sizes = {np.size(self.fy), np.size(self.fz), np.size(self.ff)}
@@ -50,7 +52,7 @@ class OutputFilter:
     def kernel_arguments(self) -> kernels.OutputRecursion:
         """The :class:`kernels.OutputRecursion` of :func:`kernels.lure_loop`."""
         return kernels.OutputRecursion(True, _coefficients(self.fy), _coefficients(self.fz),
-                                       _coefficients(self.ff), int(self.kind), float(self.par))
+                                       _coefficients(self.ff), int(self.kind), parameter_tuple(self.par))
 
 
 # LureLoop hands the kernel its groups as plain tuples in the order of the named ones
@@ -68,7 +70,9 @@ class LoopOutput:
     dz, dp, dy : (n_theta, N) sensitivities (one row per parameter), or None when not requested.
     mode : int8 array, +1/-1 moving up/down (or outside a dead band), 0 stuck/inside.
     diverged_at : first sample where the loop blew up, or None.
-    s_final : backlash edge after the last sample.
+    state : the nonlinearity's state after the last sample ((n_state,) floats, a new array:
+        the backlash edge), which a next chunk can start from; ``s_final`` is its first entry
+        (0.0 for a static nonlinearity).
     beta, dbeta : the output of the :class:`OutputFilter` and its (n_theta, N)
         sensitivities, or None (no output filter, no sensitivities requested, or a diverged
         run). ``dbeta`` is a new array on every call, not a work array: it becomes the
@@ -82,10 +86,15 @@ class LoopOutput:
     dy: np.ndarray | None
     mode: np.ndarray
     diverged_at: int | None
-    s_final: float
+    state: np.ndarray
     beta: np.ndarray | None = None
     dbeta: np.ndarray | None = None
     dp: np.ndarray | None = None
+
+    @property
+    def s_final(self) -> float:
+        """The backlash edge after the last sample (the state's first entry; 0.0 without state)."""
+        return float(self.state[0]) if self.state.size else 0.0
 
 
 class LureLoop:
@@ -111,6 +120,11 @@ class LureLoop:
         self._loop = tuple(kernels.Loop(self.c, self.d))
         self.structure = structure
         self.paper = gradient == "paper"
+        self._code = structure.nl_code
+        self._par = structure.nl_slice
+        self._pad = (0.0,) * (MAX_PARAMETERS - len(structure.kind.parameters))
+        self._kind = structure.kind
+        self._no_state, self._no_dstate = np.empty(0), np.empty((0, structure.kind.state_size))
         self.output = output
         self._has_output = output is not None
         self._out_args = tuple(output.kernel_arguments() if output is not None else kernels.NO_OUTPUT)
@@ -130,26 +144,36 @@ class LureLoop:
         return (*self._sens, np.empty(shape) if self._has_output else self._none)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = False,
-                 s0: float | None = None) -> LoopOutput:
+                 state0: Any = None) -> LoopOutput:
+        """Run the loop at θ (with its sensitivities when ``jacobian``), the nonlinearity
+        from its initial state (:meth:`ModelStructure.initial_state`) or from ``state0``
+        (e.g. the ``state`` of the run of the previous chunk, whose derivative is then
+        taken as zero)."""
         theta = np.asarray(theta, dtype=float)
         st = self.structure
-        a, b, par = st.split(theta)
-        s_init, ds0 = st.initial_edge(theta)
-        if s0 is not None:
-            s_init = float(s0)
+        a, b = theta[: st.na].tolist(), theta[st.na: st.na + st.nb].tolist()
+        par = theta[self._par]
         if jacobian:
+            state, dstate = st.initial_state(theta, par)
             dz, dp, dy, dbeta = self._sensitivities()
-        else:
+        else:  # a static kind's empty state can be shared: nothing writes it
+            state = self._kind.initial_state(par)[0] if self._kind.state_size else self._no_state
+            dstate = self._no_dstate
             dz = dp = dy = dbeta = self._none
-            ds0 = ds0[:0]
-        status, s_final = kernels.lure_loop(
-            self.x, (tuple(a.tolist()), tuple(b.tolist())), self._loop,
-            (st.nl_code, par, s_init, ds0, self.paper), self._out_args,
+        if state0 is not None:
+            state = np.array(state0, dtype=float).ravel()
+            if state.size != dstate.shape[1]:
+                raise ValueError(f"`state0` must have {dstate.shape[1]} values for a "
+                                 f"{st.kind.label}, got {state.size}")
+            dstate = np.zeros_like(dstate)
+        status = kernels.lure_loop(
+            self.x, (tuple(a), tuple(b)), self._loop,
+            (self._code, tuple(par.tolist()) + self._pad, state, dstate, self.paper), self._out_args,
             self._signals, (dz, dp, dy, dbeta), self.limit)  # Linear, ..., Sensitivities
         diverged = status != kernels.OK
         return LoopOutput(self._z, self._p, self._y, dz if jacobian else None,
                           dy if jacobian else None, self._mode,
-                          int(status) if diverged else None, float(s_final),
+                          int(status) if diverged else None, state,
                           self._beta if self._has_output else None,
                           dbeta if jacobian and self._has_output and not diverged else None,
                           dp if jacobian else None)

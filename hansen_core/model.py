@@ -6,15 +6,17 @@ poles and ``nb`` numerator coefficients,
 
     B(z)/A(z) = (b1 z^(na-1) + ... + b_nb z^(na-nb)) / (z^na + a1 z^(na-1) + ... + a_na),
 
-after a nonlinearity φ that is a backlash (width ``w``), a dead-zone (width
-``w``), a saturation (level ``c``) or none. θ is ordered ``[a1..a_na, b1..b_nb,
-nonlinearity parameter]``; the first-order model keeps the paper's names
-``a, b, w``.
+after a nonlinearity φ of the registry :data:`hansen_core.nonlinear.NONLINEARITY`: a
+backlash (width ``w``), a dead-zone (width ``w``), a saturation (level ``c``) or none. θ is
+ordered ``[a1..a_na, b1..b_nb, nonlinearity parameters]``; the first-order model keeps the
+paper's names ``a, b, w``. What depends on the nonlinearity (its parameters, their bounds
+and defaults, its state) comes from its record, :attr:`ModelStructure.kind`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -22,7 +24,7 @@ import numpy as np
 from . import _validate
 from .errors import HansenError
 from .lti import TransferFunction, poly_radius
-from .nonlinear import NL_CODE, NL_PARAMETER, NONLINEARITIES, _apply
+from .nonlinear import NL_CODE, NONLINEARITIES, NONLINEARITY, NonlinearityKind, _apply
 
 __all__ = ["NONLINEARITIES", "NL_CODE", "ModelStructure", "Plant", "PAPER_MODEL", "PAPER_PLANT", "hat",
            "PAPER_THETA0"]
@@ -46,9 +48,9 @@ class ModelStructure:
         Number of poles (``>= 1``).
     nb : int
         Number of numerator coefficients, ``1 <= nb <= na`` (strictly proper).
-    nonlinearity : {"backlash", "deadzone", "saturation", "none"}
-        Backlash (6.2)-(6.3) and dead-zone have a width ``w >= 0``, saturation a
-        level ``c > 0``.
+    nonlinearity : str
+        One of :data:`NONLINEARITIES` (the registry's names): backlash (6.2)-(6.3) and
+        dead-zone have a width ``w >= 0``, saturation a level ``c > 0``, none no parameter.
     """
 
     na: int = 1
@@ -61,14 +63,18 @@ class ModelStructure:
         _validate.choice("nonlinearity", self.nonlinearity, NONLINEARITIES)
 
     @property
+    def kind(self) -> NonlinearityKind:
+        """The nonlinearity's record (:data:`hansen_core.nonlinear.NONLINEARITY`)."""
+        return NONLINEARITY[self.nonlinearity]
+
+    @cached_property
     def param_names(self) -> tuple[str, ...]:
         if self.na == 1 and self.nb == 1:
             lin = ("a", "b")
         else:
             lin = tuple(f"a{k}" for k in range(1, self.na + 1)) + tuple(
                 f"b{k}" for k in range(1, self.nb + 1))
-        nl = NL_PARAMETER[self.nonlinearity]
-        return lin + ((nl,) if nl else ())
+        return lin + self.kind.parameters
 
     @property
     def n_params(self) -> int:
@@ -76,20 +82,24 @@ class ModelStructure:
 
     @property
     def nl_code(self) -> int:
-        return NL_CODE[self.nonlinearity]
+        return self.kind.code
 
     @property
     def nl_index(self) -> int | None:
-        """Index of the nonlinearity parameter in θ (None for a linear model)."""
-        return self.na + self.nb if NL_PARAMETER[self.nonlinearity] else None
+        """Index of the (first) nonlinearity parameter in θ (None for a linear model)."""
+        return self.na + self.nb if self.kind.parameters else None
 
-    def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(a, b, nonlinearity parameter)`` from θ (the parameter is 0 for "none")."""
+    @property
+    def nl_slice(self) -> slice:
+        """Where the nonlinearity's parameters are in θ (empty for a linear model)."""
+        return slice(self.na + self.nb, self.na + self.nb + len(self.kind.parameters))
+
+    def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(a, b, nonlinearity parameters)`` from θ (the last empty for "none")."""
         theta = np.asarray(theta, dtype=float)
         a = np.ascontiguousarray(theta[: self.na])
         b = np.ascontiguousarray(theta[self.na: self.na + self.nb])
-        par = float(theta[self.na + self.nb]) if self.nl_index is not None else 0.0
-        return a, b, par
+        return a, b, np.ascontiguousarray(theta[self.nl_slice])
 
     def linear_polynomials(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Numerator and denominator of B/A in descending powers of z (unvalidated, fast)."""
@@ -101,22 +111,29 @@ class ModelStructure:
         num, den = self.linear_polynomials(np.asarray(theta, dtype=float))
         return TransferFunction(tuple(num), tuple(den), "P(θ) linear part")
 
-    def initial_edge(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
-        """Centred initial backlash edge ``s_0 = w/2`` (so ``p_0 = 0``) and its derivative."""
-        ds0 = np.zeros(self.n_params)
-        if self.nonlinearity != "backlash":
-            return 0.0, ds0
-        ds0[self.nl_index] = 0.5
-        return 0.5 * float(theta[self.nl_index]), ds0
+    def initial_state(self, theta: np.ndarray, par: np.ndarray | None = None,
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """The nonlinearity's state before the first sample and its derivative with respect
+        to θ, ``(state_0, ∂state_0/∂θ)`` of shapes ``(n_state,)`` and ``(n_theta, n_state)``,
+        by the kind's rule (the backlash: centred, ``s_0 = w/2``, so ``p_0 = 0``). ``par``:
+        the nonlinearity's parameters when already taken from θ."""
+        kind = self.kind
+        if par is None:
+            par = np.asarray(theta, dtype=float)[self.nl_slice]
+        state, dpar = kind.initial_state(par)
+        dstate = np.zeros((self.n_params, kind.state_size))
+        if kind.state_size:
+            dstate[self.nl_slice] = dpar
+        return state, dstate
 
     def nonlinearity_output(self, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """φ(q) of the model at θ over a whole signal, from the centred initial state (the
-        identity for a linear model)."""
+        """φ(q) of the model at θ over a whole signal, from its initial state (the identity
+        for a linear model)."""
         q = np.ascontiguousarray(q, dtype=float)
-        if self.nl_index is None:
+        if not self.kind.parameters:
             return q.copy()
-        s0, _ = self.initial_edge(theta)
-        return _apply(self.nl_code, float(theta[self.nl_index]), s0, q)[0]
+        par = np.asarray(theta, dtype=float)[self.nl_slice]
+        return _apply(self.nl_code, par, self.initial_state(theta, par)[0], q)[0]
 
     def theta(self, values: Any, name: str = "theta") -> np.ndarray:
         """Validate a parameter vector (length, finite, nonlinearity parameter in range).
@@ -140,13 +157,7 @@ class ModelStructure:
             raise HansenError(f"`{name}` must have {self.n_params} values "
                               f"({', '.join(self.param_names)}), got {len(seq)}")
         out = np.array([_validate.real(f"{name}.{k}", v) for k, v in zip(self.param_names, seq)])
-        i = self.nl_index
-        if i is not None:
-            label = f"{name}.{self.param_names[i]}"
-            if self.nonlinearity == "saturation":
-                _validate.real(label, out[i], lo=0.0, lo_open=True)
-            else:
-                _validate.real(label, out[i], lo=0.0)
+        self.kind.check(out[self.nl_slice], f"{name}.")
         return out
 
     def infeasibility(self, theta: np.ndarray) -> str | None:
@@ -157,41 +168,36 @@ class ModelStructure:
         and only the direct method, whose predictor runs open loop, needs it stable
         (:meth:`open_loop_radius`).
         """
-        i = self.nl_index
-        if i is not None:
-            if self.nonlinearity == "saturation" and not theta[i] > 0:
-                return f"saturation level {self.param_names[i]} must be > 0"
-            if theta[i] < 0:
-                return f"{self.param_names[i]} must be >= 0"
-        return None
+        return self.kind.infeasibility(np.asarray(theta, dtype=float)[self.nl_slice])
 
     def open_loop_radius(self, theta: np.ndarray) -> float:
         """The largest pole magnitude of the linear part B/A (>= 1: open-loop unstable)."""
         return poly_radius(np.concatenate([[1.0], np.asarray(theta[: self.na], dtype=float)]))
 
     def lower_bounds(self) -> np.ndarray:
-        """Box bounds of θ used to project a step (−inf except the nonlinearity parameter)."""
+        """Box bounds of θ used to project a step (−inf except the nonlinearity's parameters)."""
         lo = np.full(self.n_params, -np.inf)
-        if self.nl_index is not None:
-            lo[self.nl_index] = 0.0 if self.nonlinearity != "saturation" else 1e-12
+        lo[self.nl_slice] = self.kind.projection_lower
         return lo
 
     def describe(self, theta: Any) -> str:
         lin = self.linear_part(theta)
-        if self.nl_index is None:
+        if not self.kind.parameters:
             return str(lin)
-        return f"{lin} ∘ {self.nonlinearity}({self.param_names[-1]}={theta[self.nl_index]:g})"
+        values = np.asarray(theta, dtype=float)[self.nl_slice]
+        pars = ", ".join(f"{n}={v:g}" for n, v in zip(self.kind.parameters, values))
+        return f"{lin} ∘ {self.nonlinearity}({pars})"
 
     def to_dict(self) -> dict[str, Any]:
         return {"na": self.na, "nb": self.nb, "nonlinearity": self.nonlinearity}
 
     def default_theta0(self) -> tuple[float, ...]:
         """The initial θ[0] used when none is given: the paper's (6.12) for its model; for
-        others 0.1 per a, 0.4 per b, then 0 (a width) or 1 (a saturation level)."""
+        others 0.1 per a, 0.4 per b, then the nonlinearity's defaults (its record's
+        ``default``: 0 for a width, 1 for a saturation level)."""
         if self == ModelStructure():
             return PAPER_THETA0
-        nl = {"backlash": (0.0,), "deadzone": (0.0,), "saturation": (1.0,), "none": ()}[self.nonlinearity]
-        return (0.1,) * self.na + (0.4,) * self.nb + nl
+        return (0.1,) * self.na + (0.4,) * self.nb + self.kind.default
 
     @property
     def hat_names(self) -> tuple[str, ...]:
@@ -222,10 +228,11 @@ class Plant:
     @classmethod
     def first_order(cls, a: float, b: float, w: float,
                     nonlinearity: str = "backlash") -> "Plant":
-        """``b/(z+a) ∘ φ(w)``, the family of the paper's example."""
+        """``b/(z+a) ∘ φ(w)``, the family of the paper's example (``w`` a sequence for a
+        nonlinearity with several parameters; ignored for none)."""
         s = ModelStructure(1, 1, nonlinearity)
-        theta = (a, b) if s.nl_index is None else (a, b, w)
-        return cls(s, theta)
+        nl = tuple(w) if np.ndim(w) else (w,)
+        return cls(s, (a, b) + (nl if s.kind.parameters else ()))
 
     def as_dict(self) -> dict[str, float]:
         return dict(zip(self.structure.param_names, self.theta))
@@ -242,8 +249,8 @@ class Plant:
         if (mine.na, mine.nb) != (theirs.na, theirs.nb):
             return {}
         out = dict(zip(mine.param_names[: mine.na + mine.nb], self.theta[: mine.na + mine.nb]))
-        if mine.nonlinearity == theirs.nonlinearity and mine.nl_index is not None:
-            out[mine.param_names[mine.nl_index]] = self.theta[mine.nl_index]
+        if mine.nonlinearity == theirs.nonlinearity:
+            out.update(zip(mine.kind.parameters, self.theta[mine.nl_slice]))
         return out
 
 

@@ -22,7 +22,8 @@ def start_points(problem: Problem, theta0: Any, starts: int, *, seed: int = 0,
     """θ0 and ``starts − 1`` points of a scrambled Sobol design in the box around it.
 
     The box is θ0_j ± max(0.5, |θ0_j|/2) for the linear parameters and
-    [0, θ0_w + max(0.2, θ0_w)] for the nonlinearity's (its lower bound for a saturation);
+    [lower bound, θ0_w + max(0.2, θ0_w)] for each of the nonlinearity's (the lower bound 0 for
+    a width, just above 0 for a saturation level);
     with ``radius`` it is θ0_j ± radius · max(|θ0_j|, 0.1) for every parameter instead (a
     narrow box, cut at the lower bounds). Fixed parameters stay at θ0. Points outside the
     model set are skipped; up to 16× the points needed are drawn.
@@ -36,10 +37,10 @@ def start_points(problem: Problem, theta0: Any, starts: int, *, seed: int = 0,
     else:
         half = np.maximum(0.5, np.abs(theta0) / 2)
         lo, hi = theta0 - half, theta0 + half
-    if st.nl_index is not None and radius is None:
-        i = st.nl_index
-        lo[i] = st.lower_bounds()[i] if st.nonlinearity == "saturation" else 0.0
-        hi[i] = theta0[i] + max(0.2, theta0[i])
+    if radius is None:  # the nonlinearity's parameters: from their lower bounds up
+        i = st.nl_slice
+        lo[i] = st.lower_bounds()[i]
+        hi[i] = theta0[i] + np.maximum(0.2, theta0[i])
     points = [theta0]
     if starts > 1:
         m = math.ceil(math.log2(16 * starts))

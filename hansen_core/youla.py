@@ -96,8 +96,8 @@ class HansenPredictor:
         self.structure = structure or ModelStructure()
         self.factors = factors
         c, d, X = factors.loop_polynomials()
-        kind, par = factors.nominal_nonlinearity or ("none", 0.0)
-        output = OutputFilter(*factors.beta_polynomials(), NL_CODE[kind], float(par))
+        kind, par = factors.nominal_nonlinearity or ("none", ())
+        output = OutputFilter(*factors.beta_polynomials(), NL_CODE[kind], par)
         self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient,
                               output)
 

@@ -18,16 +18,18 @@ def _by_sample(sens: np.ndarray, n: int) -> np.ndarray:
 
 def _run_plain(fun, x, a, b, c, d, kind, par, s0, limit=1e12):
     """Call the kernel ``fun`` without sensitivities: (0, 0) sensitivity arrays mean
-    n_theta = 0 in either layout."""
+    n_theta = 0 in either layout. ``s0``: the backlash edge, the state of one float; the
+    kernel writes the final state into the array it is given."""
     n = x.size
     z, p, y, mode = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, np.int8)
     none = np.zeros((0, 0))
+    state = np.array([s0], dtype=float)
     a, b, c, d = [tuple(float(v) for v in poly) for poly in (a, b, c, d)]
-    status, s_final = fun(x, kernels.Linear(a, b), kernels.Loop(c, d),
-                          kernels.Nonlinearity(kind, par, s0, np.zeros(0), False), kernels.NO_OUTPUT,
-                          kernels.Signals(z, p, y, mode, np.zeros(0)),
-                          kernels.Sensitivities(none, none.copy(), none.copy(), none.copy()), limit)
-    return status, s_final, dict(z=z, p=p, y=y, mode=mode)
+    status = fun(x, kernels.Linear(a, b), kernels.Loop(c, d),
+                 kernels.Nonlinearity(kind, (float(par),), state, np.zeros((0, 1)), False),
+                 kernels.NO_OUTPUT, kernels.Signals(z, p, y, mode, np.zeros(0)),
+                 kernels.Sensitivities(none, none.copy(), none.copy(), none.copy()), limit)
+    return status, float(state[0]), dict(z=z, p=p, y=y, mode=mode)
 
 
 def _loop_outputs(loop: LureLoop, theta) -> dict:

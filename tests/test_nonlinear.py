@@ -336,3 +336,147 @@ def test_backlash_width_derivative_matches_finite_differences_on_and_near_its_ed
         np.testing.assert_allclose(dp, expected, rtol=0, atol=1e-7)
         # not vacuous: stuck samples where the exact derivative is not 0, and every mode
         assert np.any((mode == 0) & (np.abs(fd) > 0.4)) and set(mode.tolist()) == {-1, 0, 1}
+
+
+# --- the registry: one record per nonlinearity, every entry checked the same way ---------
+
+from hansen_core.nonlinear import (DISPATCH_SOURCE, KINDS, NL_CODE, NL_PARAMETER,  # noqa: E402
+                                   NONLINEARITIES, NONLINEARITY, STATIC_NONLINEARITIES, _apply)
+
+#: A parameter value per kind for the checks below (inside every bound, breakpoints apart).
+_CHECK_VALUE = 0.2
+
+
+def _check_par(kind) -> np.ndarray:
+    return np.array([_CHECK_VALUE * (1 + i) for i in range(len(kind.parameters))])
+
+
+def _open_loop(kind, q, par, gradient="exact"):
+    """The sample loop run open (z = q exactly) on a first-order model of ``kind`` with
+    b = 0 (y = 0): its p, mode, final state and ∂p/∂(φ's parameters) rows."""
+    from hansen_core.loop import LureLoop
+    from hansen_core.model import ModelStructure
+    structure = ModelStructure(1, 1, kind.name)
+    loop = LureLoop(np.asarray(q, float), np.zeros(1), np.ones(1), structure, gradient)
+    out = loop(np.concatenate([[0.3, 0.0], par]), jacobian=True)
+    np.testing.assert_array_equal(out.z, q)
+    return out.p.copy(), out.mode.copy(), out.state.copy(), out.dp[2:].copy()
+
+
+def test_the_old_tables_are_the_registry():
+    assert NONLINEARITIES == tuple(NONLINEARITY) == tuple(k.name for k in KINDS)
+    assert NL_CODE == {k.name: k.code for k in KINDS} and len(set(NL_CODE.values())) == len(KINDS)
+    assert NL_PARAMETER == {k.name: (k.parameters[0] if k.parameters else None) for k in KINDS}
+    assert {n: NL_PARAMETER[n] for n in ("backlash", "deadzone", "saturation", "none")} == {
+        "backlash": "w", "deadzone": "w", "saturation": "c", "none": None}
+    assert STATIC_NONLINEARITIES == tuple(k.name for k in KINDS if k.static and k.parameters)
+    assert {"deadzone", "saturation"} <= set(STATIC_NONLINEARITIES)
+    assert "backlash" not in STATIC_NONLINEARITIES
+    for k in KINDS:  # every kind has its branch in the generated dispatchers
+        assert f"kind == {k.code}:  # {k.name}" in DISPATCH_SOURCE
+
+
+@pytest.mark.parametrize("kind", KINDS, ids=[k.name for k in KINDS])
+def test_every_entry_is_reachable_from_the_model_structure_and_the_cli(kind):
+    from hansen_core import cli
+    from hansen_core.model import ModelStructure
+    st = ModelStructure(2, 2, kind.name)
+    assert st.kind is kind and st.nl_code == kind.code
+    assert st.param_names == ("a1", "a2", "b1", "b2") + kind.parameters
+    assert st.default_theta0()[4:] == kind.default
+    np.testing.assert_array_equal(st.lower_bounds()[4:], kind.projection_lower)
+    assert st.infeasibility(np.array(st.default_theta0())) is None or kind.lower_open
+    state, dstate = st.initial_state(np.array([0.1, 0.0, 0.4, 0.0, *_check_par(kind)]))
+    assert state.shape == (kind.state_size,) and dstate.shape == (st.n_params, kind.state_size)
+    parser = cli.build_parser()
+    choices = {a.dest: a.choices for sub in parser._subparsers._group_actions[0].choices.values()
+               for a in sub._actions if a.dest.endswith("nonlinearity") and a.choices}
+    assert choices and all(kind.name in c for c in choices.values()), choices
+
+
+@pytest.mark.parametrize("kind", [k for k in KINDS if k.breakpoints is not None],
+                         ids=[k.name for k in KINDS if k.breakpoints is not None])
+@pytest.mark.parametrize("gradient", ["exact", "paper"])
+def test_every_static_entry_matches_finite_differences_at_and_around_its_breakpoints(kind, gradient):
+    # For every static kind, at each breakpoint exactly, ±1e-3 around it and far away: the
+    # sample loop's value equals the numpy path's; its slope ∂p/∂q and each parameter's
+    # ∂p/∂par equal the difference quotient of the piece the sample belongs to — the side
+    # whose mode is the sample's (central where both are).
+    par = _check_par(kind)
+    corners = np.array(kind.breakpoints(par), float)
+    q = np.concatenate([corners, corners + 1e-3, corners - 1e-3, [0.0, 3.0, -3.0]])
+    p, mode, _, dpar = _open_loop(kind, q, par, gradient)
+    value, slope, numpy_mode, _ = _apply(kind.code, par, (), q)
+    np.testing.assert_array_equal(p, value)
+    np.testing.assert_array_equal(mode, numpy_mode)
+    h = 1e-7
+
+    def one_sided(f, x, m):
+        """The difference quotient of f at x on the side(s) where the mode stays m."""
+        (vp, mp), (vm, mm), (v0, _) = f(x + h), f(x - h), f(x)
+        sides = [(vp - v0) / h] * int(mp == m) + [(v0 - vm) / h] * int(mm == m)
+        assert sides, "a sample belongs to one of its neighbouring pieces"
+        return sides[0] if len(sides) == 1 else (vp - vm) / (2 * h)
+
+    def at(qq, pp):
+        v, _, m, _ = _apply(kind.code, pp, (), [qq])
+        return v[0], m[0]
+
+    for t, qt in enumerate(q):
+        assert slope[t] == pytest.approx(one_sided(lambda x: at(x, par), qt, mode[t]), abs=1e-6)
+        for i in range(par.size):
+            e = np.eye(par.size)[i]
+            fd = one_sided(lambda x: at(qt, par + (x - par[i]) * e), par[i], mode[t])
+            assert dpar[i, t] == pytest.approx(fd, abs=1e-6), (kind.name, qt, i)
+    assert set(mode.tolist()) == ({1} if not kind.parameters else {-1, 0, 1})  # every piece visited
+
+
+@pytest.mark.parametrize("kind", [k for k in KINDS if not k.static],
+                         ids=[k.name for k in KINDS if not k.static])
+def test_every_entry_with_state_matches_central_differences_and_runs_in_chunks(rng, kind):
+    # A signal that visits every mode; no sample within the step of a mode change, so the
+    # exact parameter derivative of the open loop is the central difference of p.
+    par, h = _check_par(kind), 1e-7
+    q = 2.0 * np.cumsum(rng.standard_normal(600)) / 25.0 * par[0] + par[0] * rng.standard_normal(600)
+    p, mode, state, dpar = _open_loop(kind, q, par)
+    assert set(mode.tolist()) == {-1, 0, 1}
+    for i in range(par.size):
+        e = h * np.eye(par.size)[i]
+        (pp, mp, _, _), (pm, mm, _, _) = _open_loop(kind, q, par + e), _open_loop(kind, q, par - e)
+        np.testing.assert_array_equal(mp, mode)
+        np.testing.assert_array_equal(mm, mode)
+        np.testing.assert_allclose(dpar[i], (pp - pm) / (2 * h), rtol=0, atol=1e-6)
+    # the state vector: a run in two chunks, the second from the first's final state, is the
+    # whole run — in the sample loop and on the numpy path
+    from hansen_core.loop import LureLoop
+    from hansen_core.model import ModelStructure
+    structure = ModelStructure(1, 1, kind.name)
+    theta = np.concatenate([[0.3, 0.0], par])
+    for split in (0, 1, 257, q.size):
+        first = LureLoop(q[:split], np.zeros(1), np.ones(1), structure)(theta)
+        p1, s1 = first.p.copy(), first.state.copy()
+        second = LureLoop(q[split:], np.zeros(1), np.ones(1), structure)(theta, state0=s1)
+        np.testing.assert_array_equal(np.concatenate([p1, second.p]), p)
+        np.testing.assert_array_equal(second.state, state)
+        v1, _, _, n1 = _apply(kind.code, par, structure.initial_state(theta)[0], q[:split])
+        v2, _, _, n2 = _apply(kind.code, par, n1, q[split:])
+        np.testing.assert_array_equal(np.concatenate([v1, v2]), p)
+        np.testing.assert_array_equal(n2, state)
+
+
+def test_a_state_of_the_wrong_size_is_refused():
+    from hansen_core.loop import LureLoop
+    from hansen_core.model import ModelStructure
+    loop = LureLoop(np.zeros(5), np.zeros(1), np.ones(1), ModelStructure())
+    with pytest.raises(ValueError, match=r"`state0` must have 1 values for a backlash, got 2"):
+        loop(np.array([0.2, 0.5, 0.1]), state0=[0.0, 1.0])
+
+
+@pytest.mark.parametrize("kind, values, match", [
+    ("saturation", [0.0], r"`theta0.c` must be > 0, got 0"),
+    ("deadzone", [-0.1], r"`theta0.w` must be >= 0, got -0.1"),
+    ("backlash", [0.1, 0.2], r"`theta0` must have 1 value\(s\) \(w\) for a backlash, got 2"),
+], ids=["saturation-level", "deadzone-width", "too-many"])
+def test_a_record_checks_its_parameters(kind, values, match):
+    with pytest.raises(HansenError, match=match):
+        NONLINEARITY[kind].check(values, "theta0.")
