@@ -3,7 +3,8 @@
 The report is :func:`hansen_core.report.report_html`: one self-contained file (plotly.js
 embedded, nothing fetched) with the settings, the estimates with standard errors and 95 %
 intervals, the status and warnings, and the convergence, α/β, validation and cost-surface
-figures, each downloadable as PNG and SVG in the browser.
+figures — the dashboard's own, from :mod:`hansen_core.figures` —, each downloadable as PNG
+and SVG in the browser.
 
 The file is about 5 MB and takes a few hundred predictor runs (the cost surface), so it is
 built on click, not on every rerun: ``st.download_button(data=...)`` takes a callable with

@@ -1,22 +1,27 @@
 """One self-contained HTML report of an identification run (issue 14, item 6).
 
-The report holds the settings, the estimate table with standard errors and 95 % intervals,
-the status with its message and warnings, and the figures: the convergence of θ[i] and of
-V_N (Figure 6.1), the signals α and β (6.8)-(6.9), the validation of
+The report holds the settings, the estimate table with standard errors and 95 % intervals
+(:func:`hansen_core.summary.parameter_table`, the table of the command line and of the
+dashboard too), the status with its message and warnings, and the figures: the convergence
+of θ[i] and of V_N (Figure 6.1), the signals α and β (6.8)-(6.9), the validation of
 :func:`hansen_core.validate` and the cost surface V_N (5.7) over two parameters with the
-Gauss–Newton path (:func:`hansen_core.surface.cost_surface`). It opens offline: plotly.js is embedded and nothing is fetched. Each
-figure offers a PNG and an SVG download, drawn in the browser by ``Plotly.downloadImage``
-(a button under the figure, and the camera and an SVG button in its modebar).
+Gauss–Newton path (:func:`hansen_core.surface.cost_surface`). It opens offline: plotly.js is
+embedded and nothing is fetched. Each figure offers a PNG and an SVG download, drawn in the
+browser by ``Plotly.downloadImage`` (a button under the figure, and the camera and an SVG
+button in its modebar).
 
-Design: the library never imports plotly (``tests/test_architecture.py``). The figures are
-therefore built here as plain dicts in plotly.js's own figure format (``data`` and
-``layout``, what ``Plotly.newPlot`` takes), and the JavaScript is the file the installed
-plotly *Python* package ships, ``plotly/package_data/plotly.min.js``, located with
-:func:`importlib.util.find_spec` — which finds the package without running it — and read
-as text (plotly 7.2 ships plotly.js 4.1.1, about 4.8 MB; the report is that size). Without
-plotly installed :func:`plotly_js` raises :class:`~hansen_core.errors.HansenError`, which the
-command line turns into one line and exit code 2. The same dicts would serve
-``plotly.graph_objects.Figure(fig)`` in the dashboard.
+Design: the figures are the dashboard's. They come from :mod:`hansen_core.figures`, the one
+figure source, which the dashboard draws with too: the same functions of the same result
+give the same figure, in the report on plotly's white template
+(:func:`hansen_core.figures.standalone`) where the dashboard takes Streamlit's theme. That
+module imports plotly, so this one imports it inside its functions, never at ``import
+hansen_core``. Each figure goes into the page as its ``Figure.to_json()``, drawn by
+``Plotly.newPlot``; the JavaScript is the file the installed plotly package ships,
+``plotly/package_data/plotly.min.js``, located with :func:`importlib.util.find_spec` —
+which finds the package without running it — and read as text (plotly 7.2 ships plotly.js
+4.1.1, about 4.8 MB; the report is that size). Without plotly installed :func:`plotly_js`
+raises :class:`~hansen_core.errors.HansenError`, which the command line turns into one line
+and exit code 2.
 
 >>> from hansen_core import ExperimentSettings, coprime_factors, gauss_newton, make_problem, simulate
 >>> problem = make_problem(simulate(ExperimentSettings(sigma2=5e-6)), factors=coprime_factors())
@@ -27,6 +32,7 @@ command line turns into one line and exit code 2. The same dicts would serve
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import html
 import importlib.util
@@ -44,36 +50,30 @@ from .errors import HansenError
 from .model import hat
 from .optimizer import IdentificationResult
 from .summary import parameter_table, shows_bias
-from .problems import HansenProblem
+from .estimators import estimator_of
 from .surface import cost_surface
 from .validation import Validation, validate
 
 __all__ = ["ReportFigure", "report_figures", "report_html", "surface_names",
-           "plotly_js", "SHOWN_SAMPLES", "SURFACE_POINTS"]
+           "plotly_js", "SURFACE_POINTS"]
 
-#: Samples the time plots open on (the axis zooms out to the rest).
-SHOWN_SAMPLES = 300
-#: Samples of a time signal written into the file (a larger N would make it megabytes).
-MAX_SAMPLES = 5000
 #: Grid points per axis of the cost surface (:func:`hansen_core.surface.cost_surface`).
 SURFACE_POINTS = 21
 
-#: Figure 6.1's line styles: ŵ solid, â dashed, b̂ dotted; colours for the rest.
-_STYLE = {"a": ("dash", "#1f77b4"), "b": ("dot", "#d62728"), "w": ("solid", "#2ca02c")}
-_PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
 #: The status box colours: a success is green, a result to distrust red, the rest amber.
 _STATUS_CLASS = {"converged": "ok", "diverged": "bad", "not_identifiable": "bad"}
 
 
 @dataclass(frozen=True)
 class ReportFigure:
-    """One figure of the report: ``figure`` is ``{"data": [...], "layout": {...}}`` in
-    plotly.js's format; ``name`` is the file name of its downloads."""
+    """One figure of the report: ``figure`` is the ``plotly.graph_objects.Figure`` of
+    :mod:`hansen_core.figures` (on the white template); ``name`` is the file name of its
+    downloads; ``caption`` is HTML."""
 
     name: str
     title: str
     caption: str
-    figure: dict[str, Any]
+    figure: Any
 
 
 # ------------------------------------------------------------------ plotly.js
@@ -103,152 +103,31 @@ def plotly_js() -> tuple[str, str]:
                       f"(in {', '.join(spec.submodule_search_locations)}): reinstall plotly")
 
 
-# ------------------------------------------------------------------ figure helpers
-
-
-def _style(name: str, i: int) -> tuple[str, str]:
-    return _STYLE.get(name, ("solid", _PALETTE[i % len(_PALETTE)]))
-
-
-def _values(x: Any) -> list[Any]:
-    """A JSON array: floats, with None (a gap) where a value is not finite."""
-    arr = np.asarray(x, dtype=float).ravel()
-    return [float(v) if math.isfinite(v) else None for v in arr.tolist()]
-
-
-def _title(text: str, x: float, y: float = 1.0) -> dict[str, Any]:
-    return dict(text=text, x=x, y=y, xref="paper", yref="paper", xanchor="center", yanchor="bottom",
-                showarrow=False, font=dict(size=14))
-
-
-def _layout(height: int, **extra: Any) -> dict[str, Any]:
-    """The common frame: white template, the legend below the plot."""
-    frame = dict(height=height, margin=dict(l=64, r=24, t=48, b=72), plot_bgcolor="#fff",
-                 paper_bgcolor="#fff", font=dict(family="Helvetica, Arial, sans-serif", size=13),
-                 legend=dict(orientation="h", y=-0.2, yanchor="top", x=0), hovermode="closest")
-    return {**frame, **extra}
-
-
-def _axis(title: str, **extra: Any) -> dict[str, Any]:
-    return dict(title=dict(text=title), showline=True, linecolor="#444", mirror=True, ticks="outside",
-                gridcolor="#e5e5e5", zeroline=False, **extra)
-
-
-def _hline(y: float, xref: str, yref: str, color: str, dash: str = "dash") -> dict[str, Any]:
-    return dict(type="line", xref=f"{xref} domain", x0=0, x1=1, yref=yref, y0=y, y1=y,
-                line=dict(color=color, dash=dash, width=1))
-
-
 # ------------------------------------------------------------------ the figures
 
 
-def _convergence(result: IdentificationResult, truth: Mapping[str, float] | None) -> dict[str, Any]:
-    """θ[i] per iteration (Figure 6.1: ŵ solid, â dashed, b̂ dotted) and V_N on a log axis."""
-    it = [r.iteration for r in result.history]
-    thetas = np.array([r.theta for r in result.history], dtype=float).reshape(len(it), -1)
-    data, shapes = [], []
-    for i, name in enumerate(result.param_names):
-        dash, color = _style(name, i)
-        data.append(dict(type="scatter", x=it, y=_values(thetas[:, i]), name=hat(name), mode="lines+markers",
-                         line=dict(dash=dash, color=color, width=2), marker=dict(size=5),
-                         xaxis="x", yaxis="y"))
-        if truth and name in truth:
-            shapes.append(_hline(float(truth[name]), "x", "y", color))
-    cost = [max(float(r.cost), 1e-300) if math.isfinite(r.cost) else None for r in result.history]
-    data.append(dict(type="scatter", x=it, y=cost, name="V<sub>N</sub>", mode="lines+markers",
-                     line=dict(color="#444", width=1.5), xaxis="x2", yaxis="y2"))
-    span = max(it[-1] if it else 0, 6)
-    xr = dict(range=[-0.3, span + 0.3], tick0=0, dtick=max(1, math.ceil(span / 10)))
-    return dict(data=data, layout=_layout(
-        400, shapes=shapes, hovermode="x",
-        xaxis=_axis("iteration i", domain=[0, 0.58], anchor="y", **xr),
-        yaxis=_axis("estimate", anchor="x"),
-        xaxis2=_axis("iteration i", domain=[0.7, 1], anchor="y2", **xr),
-        yaxis2=_axis("V<sub>N</sub>", anchor="x2", type="log", exponentformat="power"),
-        annotations=[_title("parameter estimates θ[i]" + ("  (true: thin dashed)" if shapes else ""), 0.29),
-                     _title("criterion V<sub>N</sub>(θ[i])  (5.7)", 0.85)]))
+def _figure_source():
+    """:mod:`hansen_core.figures`, imported on first use: it imports plotly."""
+    try:
+        from . import figures
+    except ImportError as exc:
+        raise HansenError(f"the HTML report draws its figures with plotly, which cannot be imported "
+                          f"({exc}): pip install plotly") from None
+    return figures
 
 
-def _two_signals(t: np.ndarray, first: np.ndarray, second: np.ndarray,
-                 names: tuple[str, str], titles: tuple[str, str]) -> dict[str, Any]:
-    """Two signals over time, one panel each, sharing the time axis, opened on the first
-    :data:`SHOWN_SAMPLES` samples."""
-    k = min(t.size, MAX_SAMPLES)
-    shown = [float(t[0]), float(t[min(SHOWN_SAMPLES, k - 1)])] if k else [0, 1]
-    data = [dict(type="scatter", x=_values(t[:k]), y=_values(first[:k]), name=names[0],
-                 line=dict(width=1.2, color="#ff7f0e"), xaxis="x", yaxis="y"),
-            dict(type="scatter", x=_values(t[:k]), y=_values(second[:k]), name=names[1],
-                 line=dict(width=1.2, color="#8c564b"), xaxis="x2", yaxis="y2")]
-    return dict(data=data, layout=_layout(
-        460, hovermode="x unified",
-        xaxis=_axis("", anchor="y", matches="x2", showticklabels=False, range=shown),
-        yaxis=_axis(names[0], domain=[0.56, 1], anchor="x"),
-        xaxis2=_axis("sample t", anchor="y2", range=shown),
-        yaxis2=_axis(names[1], domain=[0, 0.44], anchor="x2"),
-        annotations=[_title(titles[0], 0.5, 1.0), _title(titles[1], 0.5, 0.44)]))
-
-
-def _band_lines(lags: np.ndarray, band, name: str, color: str, dash: str) -> list[dict[str, Any]]:
-    """± the band: one level over all lags (a number), or one per lag (an array, as steps)."""
-    if np.ndim(band) == 0:
-        x, y = [float(lags[0]), float(lags[-1])], [float(band)] * 2
-        shape = "linear"
-    else:
-        x, y, shape = [float(t) for t in lags], [float(b) for b in band], "hvh"
-    return [dict(type="scatter", x=x, y=[s * b for b in y], mode="lines", name=name, showlegend=s > 0,
-                 line=dict(color=color, dash=dash, width=1, shape=shape), hoverinfo="skip") for s in (1, -1)]
-
-
-def _autocorr(v: Validation) -> dict[str, Any]:
-    data = [dict(type="bar", x=v.lags.tolist(), y=_values(v.autocorr), name="r<sub>ε</sub>(τ)",
-                 marker=dict(color="#4c78a8"))]
-    data += _band_lines(v.lags, v.autocorr_band, "99 % band", "#888", "dash")
-    return dict(data=data, layout=_layout(340, xaxis=_axis("lag τ"), yaxis=_axis("normalized")))
-
-
-def _crosscorr(v: Validation) -> dict[str, Any]:
-    bad = set(v.outside())
-    outside = [int(t) in bad for t in v.cross_lags]
-    data = [dict(type="bar", x=v.cross_lags.tolist(), y=_values(v.crosscorr),
-                 name=f"r<sub>ε{v.input_name}</sub>(τ)",
-                 marker=dict(color=["#e45756" if o else "#4c78a8" for o in outside]))]
-    data += _band_lines(v.cross_lags, v.crosscorr_band, "99 % band per lag", "#888", "dash")
-    data += _band_lines(v.cross_lags, v.joint_band, "joint 99 % band (the verdict)", "#e45756", "dot")
-    return dict(data=data, layout=_layout(340, xaxis=_axis("lag τ"), yaxis=_axis("normalized")))
-
-
-def _dependence(v: Validation) -> dict[str, Any]:
-    dep = v.dependence
-    colors = {"linear": "#4c78a8", "quadratic": "#f58518", "cubic": "#54a24b"}
-    data = [dict(type="scatter", mode="lines+markers", x=dep.lags.tolist(),
-                 y=_values(np.abs(dep.correlation[i]) / dep.sigma[i]), name=f"{t}",
-                 line=dict(color=colors.get(t, "#888"), width=1.5)) for i, t in enumerate(dep.tests)]
-    data += _band_lines(dep.lags, dep.joint_z(), "joint 99 % band (the verdict)", "#e45756", "dot")[:1]
-    return dict(data=data, layout=_layout(340, xaxis=_axis("lag τ"), yaxis=_axis("|z|")))
-
-
-def _output(v: Validation, y: np.ndarray) -> dict[str, Any]:
-    k = min(y.size, MAX_SAMPLES)
-    t = np.arange(k)
-    data = [dict(type="scatter", x=t.tolist(), y=_values(y[:k]), name="y measured",
-                 line=dict(color="#555", width=1.5)),
-            dict(type="scatter", x=t.tolist(), y=_values(v.y_sim[:k]), name="y re-simulated",
-                 line=dict(color="#f58518", width=1.5, dash="dot"))]
-    return dict(data=data, layout=_layout(
-        340, hovermode="x unified", xaxis=_axis("sample t", range=[0, min(SHOWN_SAMPLES, max(k - 1, 1))]),
-        yaxis=_axis("y")))
-
-
-# ------------------------------------------------------------------ the cost surface
+def _html(markdown: str) -> str:
+    """A caption of :mod:`hansen_core.figures` (plain text with `code` and V_N) as HTML."""
+    text = re.sub(r"`([^`]*)`", r"<code>\1</code>", html.escape(markdown, quote=False))
+    return re.sub(r"\b([A-Za-z])_(\w)\b", r"\1<sub>\2</sub>", text)
 
 
 def surface_names(result: IdentificationResult, params: Sequence[str] | None) -> tuple[str, str]:
-    """The two parameters of the cost surface: ``params`` checked, or by default the first
-    two free ones."""
+    """The two parameters of the cost surface: ``params`` checked, or by default the
+    dashboard's (:func:`hansen_core.figures.default_pair` of the free parameters)."""
     names = result.param_names
     if params is None:
-        free = [n for n in names if n not in result.fixed]
-        params = (free + [n for n in names if n not in free])[:2]
+        params = _figure_source().default_pair(names, result.fixed)
     params = tuple(params)
     if len(params) != 2 or params[0] == params[1] or not set(params) <= set(names):
         raise HansenError(f"the cost surface needs two different parameters of {', '.join(names)}, "
@@ -256,57 +135,20 @@ def surface_names(result: IdentificationResult, params: Sequence[str] | None) ->
     return params  # type: ignore[return-value]
 
 
-def _surface_axis(k: int, result: IdentificationResult,
-                  truth: Mapping[str, float] | None) -> tuple[float, float]:
-    """The range of parameter ``k`` on the cost surface: the Gauss–Newton path, θ̂ and the
-    truth, with a margin of at least four standard errors."""
-    name = result.param_names[k]
-    seen = [r.theta[k] for r in result.history] + [float(result.theta[k])]
-    if truth and name in truth:
-        seen.append(float(truth[name]))
-    lo, hi = min(seen), max(seen)
-    se = float(result.std_errors[k]) if k < result.std_errors.size else math.nan
-    pad = max(0.15 * (hi - lo), 4 * se if math.isfinite(se) else 0.0, 0.02 * max(1.0, abs(hi)))
-    return lo - pad, hi + pad
-
-
-def _surface(problem: Any, result: IdentificationResult, params: Sequence[str] | None,
-             points: int, truth: Mapping[str, float] | None) -> tuple[dict[str, Any], str]:
-    names = surface_names(result, params)
-    i, j = (result.param_names.index(n) for n in names)
-    grid = cost_surface(problem, result.theta, names, size=points, bounds={
-        names[0]: _surface_axis(i, result, truth), names[1]: _surface_axis(j, result, truth)})
-    x, y = grid.x, grid.y
-    positive = np.where(grid.feasible & (grid.cost > 0), grid.cost, np.nan)
-    z = np.log10(positive)
-    data = [dict(type="contour", x=_values(x), y=_values(y), z=[_values(r) for r in z],
-                 colorscale="Viridis", ncontours=24, connectgaps=False, name="log₁₀ V<sub>N</sub>",
-                 colorbar=dict(title=dict(text="log₁₀ V<sub>N</sub>"), thickness=12),
-                 hovertemplate=f"{hat(names[0])} = %{{x:.4g}}<br>{hat(names[1])} = %{{y:.4g}}"
-                               "<br>log₁₀ V<sub>N</sub> = %{z:.3f}<extra></extra>"),
-            dict(type="scatter", x=[r.theta[i] for r in result.history],
-                 y=[r.theta[j] for r in result.history], mode="lines+markers+text",
-                 text=[str(r.iteration) for r in result.history], textposition="top right",
-                 textfont=dict(color="#fff", size=11), name="Gauss–Newton path θ[i]",
-                 line=dict(color="#fff", width=2), marker=dict(color="#fff", size=7,
-                                                               line=dict(color="#000", width=1))),
-            dict(type="scatter", x=[float(result.theta[i])], y=[float(result.theta[j])], mode="markers",
-                 name="estimate θ̂", marker=dict(symbol="star", size=15, color="#ff7f0e",
-                                                 line=dict(color="#000", width=1)))]
-    if truth and all(n in truth for n in names):
-        data.append(dict(type="scatter", x=[float(truth[names[0]])], y=[float(truth[names[1]])],
-                         mode="markers", name="true θ",
-                         marker=dict(symbol="x", size=12, color="#d62728", line=dict(width=1))))
-    fixed = [f"{n} = {v:.4g}" for k, (n, v) in enumerate(zip(result.param_names, result.theta))
-             if k not in (i, j)]
-    dropped = int((~grid.feasible).sum())
-    caption = (f"V<sub>N</sub> (5.7) on a {x.size} × {y.size} grid of {html.escape(names[0])} and "
-               f"{html.escape(names[1])}" + (f", {html.escape(', '.join(fixed))} at the estimate" if fixed else "")
-               + "; contours of log₁₀ V<sub>N</sub>, the Gauss–Newton path numbered by iteration."
-               + (f" {dropped} grid point(s) outside the model set are left blank." if dropped else ""))
-    layout = _layout(520, xaxis=_axis(hat(names[0])), yaxis=_axis(hat(names[1])))
-    layout["legend"] = dict(orientation="h", y=-0.16, yanchor="top", x=0)
-    return dict(data=data, layout=layout), caption
+def _surface(problem: Any, result: IdentificationResult, pair: tuple[str, str], points: int,
+             truth: Mapping[str, float] | None) -> tuple[Any, str]:
+    """The dashboard's cost surface of ``result`` over ``pair`` with its default range ("fit
+    the path", :func:`hansen_core.figures.surface_ranges`) and the other parameters at θ̂,
+    and its caption."""
+    fg = _figure_source()
+    structure = problem.structure
+    names = structure.param_names
+    scene = fg.surface_scene(names, result=result, truth=truth)
+    scene = scene.with_directions(fg.gradient_arrows(problem, scene.start, result.fixed))
+    bounds = fg.surface_ranges(scene, (names.index(pair[0]), names.index(pair[1])), structure.lower_bounds())
+    grid = cost_surface(problem, result.theta, pair, size=points, bounds=dict(zip(pair, bounds)))
+    caption = fg.surface_caption(grid, scene, held_at="θ̂", nl_index=structure.nl_index)
+    return fg.cost_surface_figure(grid, scene), _html(caption)
 
 
 # ------------------------------------------------------------------ assembling
@@ -326,8 +168,9 @@ def report_figures(problem: Any, result: IdentificationResult, *,
                    validation: Validation | None = None,
                    surface_params: Sequence[str] | None = None,
                    surface_points: int = SURFACE_POINTS) -> list[ReportFigure]:
-    """The report's figures, in order: convergence, α/β (u/y for the direct method), the
-    three validation plots (left out when θ̂ has no validation) and the cost surface.
+    """The report's figures, in order: convergence, α/β (r, u and y for the direct method),
+    the validation (left out when θ̂ has no validation) and the cost surface — each the
+    dashboard's figure of ``result`` from :mod:`hansen_core.figures`, on the white template.
 
     ``validation`` is computed by :func:`hansen_core.validate` when not given.
     """
@@ -339,53 +182,36 @@ def report_figures(problem: Any, result: IdentificationResult, *,
 def _figures(problem: Any, result: IdentificationResult, truth: Mapping[str, float] | None,
              validation: Validation | None, surface_params: Sequence[str] | None,
              surface_points: int) -> list[ReportFigure]:
-    hist = ", ".join(f"{hat(n)} {d}" for n, (d, _) in _STYLE.items() if n in result.param_names)
+    fg = _figure_source()
+    hist = ", ".join(f"{hat(n)} {d}" for n, (d, _) in fg.PARAM_STYLE.items() if n in result.param_names)
     figs = [ReportFigure("convergence", "Convergence (Figure 6.1)",
                          "Parameter estimates per Gauss–Newton iteration"
                          + (f" ({html.escape(hist)})" if hist else "")
-                         + " and the criterion V<sub>N</sub> on a log axis.",
-                         _convergence(result, truth))]
+                         + " and the criterion V<sub>N</sub> on a log axis"
+                         + ("; the true values as thin dashed lines." if truth else "."),
+                         fg.convergence(result.to_frame(), result.param_names, truth))]
     data = problem.data
     t = np.arange(data.n, dtype=float)
-    more = f", up to {MAX_SAMPLES}" if data.n > MAX_SAMPLES else ""
-    if isinstance(problem, HansenProblem):
-        figs.append(ReportFigure("alpha_beta", "The signals α and β",
-                                 "α = U<sub>l</sub> r1 + V<sub>l</sub> r2 (6.8) and β = −N<sub>l</sub> u + "
-                                 "D<sub>l</sub> y (6.9), the input and output of the map the scheme "
-                                 f"identifies; the first {SHOWN_SAMPLES} samples (zoom out for more{more}).",
-                                 _two_signals(t, problem.alpha, problem.beta, ("α", "β"),
-                                              ("α = U<sub>l</sub> r1 + V<sub>l</sub> r2   (6.8)",
-                                               "β = −N<sub>l</sub> u + D<sub>l</sub> y   (6.9)"))))
-    else:
-        figs.append(ReportFigure("u_y", "The signals u and y",
-                                 "The direct method fits y from u, ignoring the feedback; the first "
-                                 f"{SHOWN_SAMPLES} samples (zoom out for more{more}).",
-                                 _two_signals(t, data.u, data.y, ("u", "y"),
-                                              ("plant input u", "plant output y"))))
+    more = f", up to {fg.MAX_POINTS}" if data.n > fg.MAX_POINTS else ""
+    shown = f"the first {fg.SHOWN_SAMPLES} samples (zoom out for more{more})"
+    record = estimator_of(problem)
+    figs.append(ReportFigure(record.signals_key, f"The signals {record.input_name} and {record.target_name}",
+                             f"{_html(record.input_title)} and {_html(record.target_title)}, the input and the "
+                             f"fitted signal of the map the {_html(record.label)} identifies "
+                             f"({_html(record.summary)}); {shown}.",
+                             fg.fitted_map(t, problem.input_signal, problem.target,
+                                           (record.input_name, record.target_name),
+                                           (record.input_title, record.target_title))))
     if validation is not None:
         x = validation.input_name
-        figs += [ReportFigure("autocorrelation", "Validation: autocorrelation of ε",
-                              "r<sub>ε</sub>(τ)/r<sub>ε</sub>(0) with its 99 % band. In the Hansen scheme "
-                              "ε is the noise filtered by D<sub>l</sub>, so it need not be white.",
-                              _autocorr(validation)),
-                 ReportFigure("crosscorrelation", f"Validation: cross-correlation of ε with the past of {x}",
-                              f"The linear test: a right model leaves ε independent of the past of {x} "
-                              "(ε<sub>t</sub> against " + x + "<sub>t−τ</sub>). Dashed: the 99 % band of each lag "
-                              "(it accounts for the fit); dotted: the joint band over lags 0…M (red bars "
-                              "leave it).", _crosscorr(validation)),
-                 ReportFigure("nonlinear_tests", f"Validation: ε against {x}, {x}² and {x}³",
-                              "Every test of the verdict as a z-value (the correlation over its standard "
-                              "deviation if ε were independent of the input): linear, quadratic (an even "
-                              "nonlinearity the model misses) and cubic (an odd one). Dotted: the joint 99 % "
-                              "band of all of them, on which the verdict is taken.", _dependence(validation)),
-                 ReportFigure("output", "Validation: y re-simulated",
-                              "The measured y against the identified loop re-simulated without noise: "
-                              f"fit {validation.fit_y:.1f} %.", _output(validation, data.y))]
-    surface, caption = _surface(problem, result, surface_params, surface_points, truth)
-    names = " and ".join(hat(n) for n in surface_names(result, surface_params))
-    figs.append(ReportFigure("cost_surface", f"The criterion over {names} with the Gauss–Newton path",
-                            caption, surface))
-    return figs
+        figs.append(ReportFigure("validation", f"Validation: ε against the past of {x}, and y re-simulated",
+                                 _html(fg.validation_caption(validation)),
+                                 fg.validation_figure(validation, data.y)))
+    pair = surface_names(result, surface_params)
+    surface, caption = _surface(problem, result, pair, surface_points, truth)
+    figs.append(ReportFigure("cost_surface", f"The criterion over {hat(pair[0])} and {hat(pair[1])} with the "
+                             "Gauss–Newton path", caption, surface))
+    return [dataclasses.replace(f, figure=fg.standalone(f.figure)) for f in figs]
 
 
 def _fmt(v: Any) -> str:
@@ -515,17 +341,18 @@ def report_html(problem: Any, result: IdentificationResult, settings: Mapping[st
 
     Parameters
     ----------
-    problem : HansenProblem or DirectProblem
+    problem : Problem (:mod:`hansen_core.estimators`)
         The problem the estimate was fitted on.
     result : IdentificationResult
     settings : mapping of a section name ("experiment", "factors", "identification", …) to a
         mapping of setting → value, shown as tables.
     truth : the true θ by name, when known (a simulation).
     validation : a :class:`~hansen_core.validation.Validation`; computed when not given.
-    surface_params, surface_points : the two parameters (default: the first two free ones)
-        and the grid points per axis of the cost surface
-        (:func:`hansen_core.surface.cost_surface`), which spans the Gauss–Newton path, θ̂ and
-        ``truth`` with a margin of four standard errors.
+    surface_params, surface_points : the two parameters (default: the dashboard's,
+        :func:`hansen_core.figures.default_pair`, b̂ and ŵ for the paper's model) and the grid
+        points per axis of the cost surface (:func:`hansen_core.surface.cost_surface`), whose
+        range is the dashboard's "fit the path" (:func:`hansen_core.figures.surface_ranges`):
+        everything drawn and θ̂ ± four standard errors, with a margin.
 
     Raises
     ------
@@ -547,8 +374,8 @@ def report_html(problem: Any, result: IdentificationResult, settings: Mapping[st
             + "".join(f"<button type='button' data-figure='{fid}' data-format='{fmt}' "
                       f"data-name='hansen_{f.name}'>Download {fmt.upper()}</button>" for fmt in ("png", "svg"))
             + "</div></section>")
-    payload = [{"id": f"figure-{n + 1}-{f.name}", "name": f"hansen_{f.name}", "figure": f.figure}
-               for n, f in enumerate(figs)]
+    payload = [{"id": f"figure-{n + 1}-{f.name}", "name": f"hansen_{f.name}",
+                "figure": json.loads(f.figure.to_json())} for n, f in enumerate(figs)]
     if validation is not None:
         summary = "".join(f"<li>{html.escape(line)}</li>" for line in validation.summary().splitlines())
         verdict = (f"<div class='status {'ok' if validation.adequate else 'warn'}'>"

@@ -3,6 +3,7 @@ hansen_app.report_view (issue 14, item 6). The browser half is tests/browser/tes
 
 from __future__ import annotations
 
+import base64
 import copy
 import html as _html
 import json
@@ -17,17 +18,17 @@ import pytest
 
 from hansen_app import report_view
 from hansen_app.settings import Settings
-from hansen_core import (ExperimentSettings, HansenError, TransferFunction, coprime_factors,
-                         gauss_newton, hat, make_problem, simulate)
+from hansen_core import (ExperimentSettings, HansenError, TransferFunction, coprime_factors, cost_surface,
+                         figures, gauss_newton, hat, make_problem, simulate, validate)
 from hansen_core import report
 from hansen_core.cli import main
 from hansen_core.report import plotly_js, report_figures, report_html
 
 REPO = Path(__file__).resolve().parent.parent
 TRUTH = {"a": 0.2, "b": 0.5, "w": 0.1}
-#: convergence, α/β, autocorrelation, cross-correlation, the nonlinear tests, re-simulated y, cost surface
-FIGURES = ["convergence", "alpha_beta", "autocorrelation", "crosscorrelation", "nonlinear_tests", "output",
-           "cost_surface"]
+#: convergence, α/β, the validation (the dashboard's 2×2 figure: ε's autocorrelation, its
+#: cross-correlation with α's past, the z-tests, y re-simulated), the cost surface
+FIGURES = ["convergence", "alpha_beta", "validation", "cost_surface"]
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +67,13 @@ def _payload(page: str) -> list[dict]:
     return json.loads(text, parse_constant=no_constant)
 
 
+def _array(value) -> np.ndarray:
+    """A plotly array from the figure JSON: a list, or plotly ≥ 6's {"dtype", "bdata"}."""
+    if isinstance(value, dict):
+        return np.frombuffer(base64.b64decode(value["bdata"]), dtype=value["dtype"])
+    return np.array(value, dtype=float)
+
+
 def test_the_report_embeds_the_plotly_bundle_and_fetches_nothing(page):
     js, version = plotly_js()
     assert re.fullmatch(r"\d+\.\d+\.\d+", version)
@@ -74,6 +82,17 @@ def test_the_report_embeds_the_plotly_bundle_and_fetches_nothing(page):
     assert "src=" not in rest and "<link" not in rest
     assert not re.search(r"https?://", rest), re.findall(r"https?://\S{0,40}", rest)
 
+
+
+def test_user_strings_in_the_settings_are_escaped(problem, result):
+    """A file name or a settings text is shown as text, never as HTML (issue 26)."""
+    hostile = "<img src=http://127.0.0.1:9/a.png>"
+    page = report_html(problem, result, {"experiment": {"--data": f"{hostile}.csv", "c_num": "<script>x()</script>"},
+                                         "<b>section</b>": "<a href=http://127.0.0.1:9/l>l</a>"})
+    rest = page.replace(plotly_js()[0], "")
+    assert "<img" not in rest and "<script>x()" not in rest and "<a href" not in rest and "<b>section" not in rest
+    assert f"<td>{_html.escape(hostile)}.csv</td>" in rest
+    assert "&lt;a href=http://127.0.0.1:9/l&gt;l&lt;/a&gt;" in rest
 
 def test_the_estimate_table_holds_estimates_std_errors_and_intervals(page, result):
     table = _table(page)
@@ -124,27 +143,61 @@ def test_the_convergence_figure_is_figure_6_1_with_a_log_cost_axis(page, result)
     fig = _payload(page)[0]["figure"]
     lines = {t["name"]: t["line"]["dash"] for t in fig["data"][:3]}
     assert lines == {hat("a"): "dash", hat("b"): "dot", hat("w"): "solid"}
-    assert fig["data"][0]["y"] == pytest.approx([r.theta[0] for r in result.history])
+    np.testing.assert_allclose(_array(fig["data"][0]["y"]), [r.theta[0] for r in result.history])
     assert fig["layout"]["yaxis2"]["type"] == "log"
     assert len(fig["layout"]["shapes"]) == 3  # the true values
 
 
 def test_alpha_beta_opens_on_the_first_300_samples(page, problem):
     fig = _payload(page)[1]["figure"]
-    assert fig["layout"]["xaxis2"]["range"] == [0, report.SHOWN_SAMPLES]
-    assert fig["data"][0]["y"] == pytest.approx(problem.alpha.tolist())
+    assert fig["layout"]["xaxis2"]["range"] == [0, figures.SHOWN_SAMPLES]
+    np.testing.assert_allclose(_array(fig["data"][0]["y"]), problem.alpha)
 
 
-def test_the_cost_surface_leaves_out_points_outside_the_model_set(problem, result):
-    # ŵ runs from 0: the grid reaches below it, where the model set ends (ŵ >= 0)
+def _same(report_figure, dashboard_figure) -> None:
+    """The report's figure is the dashboard's, on the report's white template."""
+    assert report_figure.to_json() == figures.standalone(dashboard_figure).to_json()
+
+
+def test_the_report_draws_the_dashboards_figures(problem, result):
+    drawn = report_figures(problem, result, truth=TRUTH, surface_points=11)
+    assert [f.name for f in drawn] == FIGURES
+    t = np.arange(problem.data.n, dtype=float)
+    _same(drawn[0].figure, figures.convergence(result.to_frame(), result.param_names, TRUTH))
+    _same(drawn[1].figure, figures.alpha_beta(t, problem.alpha, problem.beta))
+    v = validate(problem, result)
+    _same(drawn[2].figure, figures.validation_figure(v, problem.data.y))
+    assert drawn[2].caption == report._html(figures.validation_caption(v))
+    # the cost surface: the dashboard's default pair, range, overlays and caption
+    names = result.param_names
+    scene = figures.surface_scene(names, result=result, truth=TRUTH)
+    scene = scene.with_directions(figures.gradient_arrows(problem, scene.start))
+    pair = figures.default_pair(names)
+    bounds = figures.surface_ranges(scene, (1, 2), problem.structure.lower_bounds())
+    grid = cost_surface(problem, result.theta, pair, size=11, bounds=dict(zip(pair, bounds)))
+    _same(drawn[3].figure, figures.cost_surface_figure(grid, scene))
+    caption = figures.surface_caption(grid, scene, held_at="θ̂", nl_index=2)
+    assert drawn[3].caption == report._html(caption)
+    assert drawn[3].caption.startswith("V<sub>N</sub> on a 11 × 11 grid, the other parameters at θ̂")
+
+
+def test_the_page_holds_each_figure_as_plotly_writes_it(page, problem, result):
+    drawn = report_figures(problem, result, truth=TRUTH)
+    for shown, fig in zip(_payload(page), drawn):
+        expected = json.loads(fig.figure.to_json())
+        assert shown["figure"]["data"] == expected["data"]
+        assert shown["figure"]["layout"] == expected["layout"]
+
+
+def test_the_cost_surface_spans_the_path_and_stays_in_the_model_set(problem, result):
     surface = report_figures(problem, result, surface_params=("b", "w"), surface_points=11)[-1]
-    contour, path = surface.figure["data"][:2]
-    z = np.array(contour["z"], dtype=float)
-    assert z.shape == (11, 11)
-    w = np.array(contour["y"])
-    assert np.isnan(z[w < 0]).all() and np.isfinite(z[w >= 0]).all()
-    assert path["y"] == pytest.approx([r.theta[2] for r in result.history])
-    assert "left blank" in surface.caption
+    contour = surface.figure.data[0]
+    x, y = np.asarray(contour.x), np.asarray(contour.y)
+    assert len(x) == len(y) == 11 and y[0] == 0.0  # ŵ >= 0: the grid stops where the model set ends
+    path = np.array([r.theta for r in result.history])
+    assert x[0] < path[:, 1].min() and path[:, 1].max() < x[-1]
+    assert y[0] <= path[:, 2].min() and path[:, 2].max() < y[-1]
+    assert all(v is not None for row in contour.z for v in row) and "Blank" not in surface.caption
 
 
 def test_a_missing_validation_is_said_and_its_plots_left_out(problem, result, monkeypatch):
@@ -153,7 +206,7 @@ def test_a_missing_validation_is_said_and_its_plots_left_out(problem, result, mo
     monkeypatch.setattr(report, "validate", diverges)
     page = report_html(problem, result)
     assert "No validation: the model loop diverges at sample 7" in page
-    assert page.count("class='plot'") == len(FIGURES) - 4  # the four validation figures
+    assert page.count("class='plot'") == len(FIGURES) - 1  # the validation figure
 
 
 def test_the_direct_method_shows_u_and_y(problem, result):
@@ -221,7 +274,8 @@ def test_the_command_takes_identifys_options(tmp_path, cli):
     assert code == 0, err
     page = out.read_text(encoding="utf-8")
     assert "End points of the starts" in page and "(held fixed)" in page
-    assert "on a 7 × 7 grid of b and w, a = 0.2 at the estimate" in page
+    assert f"The criterion over {hat('b')} and {hat('w')}" in page
+    assert "V<sub>N</sub> on a 7 × 7 grid, the other parameters at θ̂" in page
     assert re.search(r"<th>--ftol</th><td>1e-10</td>", page)
 
 
@@ -301,3 +355,25 @@ def test_the_report_button_is_drawn_with_its_label():
     buttons = at.get("download_button")
     assert [b.proto.label for b in buttons] == ["Report (HTML)", "Report (HTML)"]
     assert [b.proto.disabled for b in buttons] == [False, True]
+
+
+def test_the_dashboard_draws_the_reports_figures(problem, result, clear_streamlit_caches):
+    # The Identification page's validation panel and cost surface (default controls, its
+    # 41 × 41 grid) against the report of the same run: the same figures but for the template.
+    from streamlit.testing.v1 import AppTest
+
+    def script(problem, result, truth):
+        from hansen_app import surface_view, validation_view
+        validation_view.show(problem, result, key="t")
+        surface_view.section(problem, "paper", result=result, truth=truth)
+
+    at = AppTest.from_function(script, args=(problem, result, TRUTH), default_timeout=60).run()
+    assert not at.exception
+    drawn = [json.loads(c.proto.spec) for c in at.get("plotly_chart")]
+    reported = [json.loads(f.figure.to_json()) for f in report_figures(problem, result, truth=TRUTH,
+                                                                       surface_points=41)[2:]]
+    assert len(drawn) == len(reported) == 2
+    for page_fig, report_fig in zip(drawn, reported):
+        assert page_fig["data"] == report_fig["data"]
+        assert ({k: v for k, v in page_fig["layout"].items() if k != "template"}
+                == {k: v for k, v in report_fig["layout"].items() if k != "template"})

@@ -10,8 +10,9 @@ import pytest
 
 from hansen_core.cli import main
 
-#: convergence, α/β, autocorrelation, cross-correlation, re-simulated y, cost surface
-N_FIGURES = 7  # convergence, α/β, autocorrelation, cross-correlation, the nonlinear tests, y, the cost surface
+#: convergence, α/β, the validation (the dashboard's 2×2 figure: autocorrelation, cross-correlation,
+#: the z-tests, y re-simulated; four figures of their own before the report drew the dashboard's), the cost surface
+N_FIGURES = 4
 SCREENSHOT = "/tmp/hansen_report_offline.png"
 #: A plot's div (plotly gives it the class js-plotly-plot) has rendered when it holds the svg.
 RENDERED = ".plot-container svg.main-svg"
