@@ -89,7 +89,7 @@ def _click_until_drawn(page, button: str, wanted: list[tuple[str, str | None, in
 def _reproduce(page, base: str, read_s: float = 0.0) -> float:
     """Seconds from the click on "Reproduce" to Figure 6.1's two charts drawn, in the page,
     the click coming ``read_s`` after the Overview is drawn (the browser loads plotly.js
-    once the page is drawn and it is idle: hansen_app.display.preload_components)."""
+    once the page is drawn and it is idle: hansen_app.startup.preload_components)."""
     page.goto(base)
     wait_for_app_idle(page, 120_000, expect_selector=REPRODUCE)
     page.wait_for_timeout(read_s * 1000)

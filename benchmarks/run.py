@@ -54,7 +54,9 @@ def monte_carlo(runs: int, executor) -> float:
     t = time.perf_counter()
     result = run_study(settings, executor)
     dt = time.perf_counter() - t
-    assert result.runs["success"].all()
+    # A few runs end unconverged since the end point is checked (issue 20: 2 of 100 at the
+    # quick size, one at the iteration limit, one stalled); the timing counts them all.
+    assert result.runs["success"].mean() >= 0.95, result.runs["status"].value_counts()
     assert np.all(np.abs(result.summary["bias"]) < 0.005)
     return dt
 

@@ -11,6 +11,7 @@ open-loop unstable model is the library's own message
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Mapping
 
 import numpy as np
 
@@ -18,9 +19,10 @@ from hansen_core import (CoprimeFactors, ExperimentData, Plant, StabilityError, 
                          TransferFunction)
 from hansen_core.factors import BEZOUT_TOLERANCE
 from hansen_core.lti import STABILITY_RADIUS, characteristic_polynomial
-from hansen_core.study import direct_refusal as study_direct_refusal
+from hansen_core.estimators import ESTIMATORS
 
-__all__ = ["Check", "experiment_checks", "LoopPoles", "loop_poles", "direct_refusal", "without_direct",
+__all__ = ["Check", "experiment_checks", "LoopPoles", "loop_poles", "refusals", "without_refused",
+           "refusal_note",
            "study_settings_note"]
 
 
@@ -134,22 +136,33 @@ def loop_poles(plant: Plant, controller: TransferFunction) -> LoopPoles:
     return LoopPoles(linear.poles(), np.roots(chi) if chi.size > 1 else np.zeros(0, complex))
 
 
-def direct_refusal(plant: Plant) -> str | None:
-    """Why the direct method is left out of a study of ``plant`` (None when it can run):
-    the library's own reason (:func:`hansen_core.study.direct_refusal`), quoted."""
-    reason = study_direct_refusal(plant)
-    if reason is None:
-        return None
-    return f"The direct method is left out: {reason}."
+def refusals(plant: Plant, methods) -> dict[str, str]:
+    """The estimators of ``methods`` that cannot identify ``plant``, each with the library's
+    reason (:meth:`hansen_core.estimators.Estimator.refusal`), quoted for the page."""
+    out = {}
+    for method in methods:
+        reason = ESTIMATORS[method].refusal(plant)
+        if reason is not None:
+            out[method] = f"The {ESTIMATORS[method].label} is left out: {reason}."
+    return out
 
 
-def without_direct(study: StudySettings, refusal: str | None) -> StudySettings | None:
-    """``study`` without the direct method when ``refusal`` says why it cannot run; None when
-    nothing would be left to run."""
-    if refusal is None or "direct" not in study.methods:
+def without_refused(study: StudySettings, refused: Mapping[str, str]) -> StudySettings | None:
+    """``study`` without the estimators ``refused`` names; None when nothing would be left."""
+    rest = tuple(m for m in study.methods if m not in refused)
+    if rest == study.methods:
         return study
-    rest = tuple(m for m in study.methods if m != "direct")
     return replace(study, methods=rest) if rest else None
+
+
+def refusal_note(refused: Mapping[str, str], methods) -> str | None:
+    """One sentence for the page: the reasons, and which estimators are run instead."""
+    if not refused:
+        return None
+    rest = [ESTIMATORS[m].label for m in methods if m not in refused]
+    run = (f" Only {' and '.join(rest)} {'is' if len(rest) == 1 else 'are'} run." if rest
+           else " Nothing is left to run.")
+    return " ".join(refused.values()) + run
 
 
 def study_settings_note(ident) -> tuple[str, str | None]:

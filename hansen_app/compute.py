@@ -13,8 +13,6 @@ four copies of 81 MB beside the cache's own, and every rerun paid the unpickling
 from __future__ import annotations
 
 import dataclasses
-import threading
-import time
 import weakref
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -22,9 +20,7 @@ from typing import Any, Callable
 import numpy as np
 import streamlit as st
 
-from hansen_core import (CoprimeFactors, ExperimentData, IdentificationResult, alpha_beta, gauss_newton,
-                         simulate)
-from hansen_core import warm_up as core_warm_up
+from hansen_core import CoprimeFactors, ExperimentData, IdentificationResult, alpha_beta, fit, simulate
 
 from .settings import ExperimentSpec, FactorSpec, IdentSpec, spec_key
 
@@ -128,63 +124,19 @@ def identify_cached(experiment: ExperimentSpec, factors: FactorSpec,
                     ident: IdentSpec) -> IdentificationResult:
     """A whole identification without live display (the overview's one-click example)."""
     prep = prepare(experiment, factors)
-    return gauss_newton(ident.problem(prep.data, prep.factors), ident.theta0(), **ident.options())
+    return fit(None, problem=ident.problem(prep.data, prep.factors), theta0=ident.theta0(),
+               **ident.options()).result
 
 
 def ensure_compiled(problem, theta0) -> None:
     """Compile the sample loop for this problem's orders before a live run starts, under a
     spinner: the kernel is specialised per model and factor order (hansen_core.kernels),
     and a new combination takes one to two seconds on first use (then it is cached on disk)."""
-    f = problem.factors
-    orders = (problem.structure.na, problem.structure.nb, f.loop_polynomials()[1].size,
-              f.beta_polynomials()[2].size)
-    _compiled(orders, problem, tuple(theta0))
+    _compiled((problem.scheme,) + problem.kernel_orders(), problem, tuple(theta0))
 
 
 @st.cache_resource(show_spinner="Compiling the sample loop for this model structure (once, a second "
                                 "or two) …", max_entries=64)
-def _compiled(orders: tuple[int, ...], _problem, _theta0: tuple[float, ...]) -> bool:
+def _compiled(orders: tuple, _problem, _theta0: tuple[float, ...]) -> bool:
     _problem.residual(np.asarray(_theta0, dtype=float))  # without ψ: the same signature
     return True
-
-
-#: The server's one warm-up thread (see :func:`start_warm_up`).
-_warm: dict[str, threading.Thread] = {}
-_warm_lock = threading.Lock()
-#: Seconds between the end of the first script run and the warm-up. The script's end is not
-#: the page on the screen: the server still sends the page and the browser draws it, 0.3–0.9 s
-#: on a cold server (measured), and the warm-up (numba's import and the kernel's load, 0.7 s
-#: of mostly GIL-holding Python) made that 0.3 s slower when it started at once.
-WARM_UP_DELAY_S = 1.0
-
-
-_sleep = time.sleep  # the warm-up's wait (tests replace it, not the time module's own)
-
-
-def _warm_up_after(delay: float) -> None:
-    _sleep(delay)
-    core_warm_up()
-
-
-def start_warm_up(delay: float = WARM_UP_DELAY_S) -> None:
-    """Compile the numba kernel, or load it from its on-disk cache, once per server process,
-    in a background thread, so that no page waits for it before it is drawn.
-
-    The first start after an install compiles for several seconds; pages that run the loop
-    meanwhile wait inside numba's compiler lock, under their own spinner, and the sidebar
-    says why (:func:`warming_up`). A daemon thread: it ends with the server. The app starts
-    it at the end of a script run, and the thread waits ``delay`` seconds for the page to be
-    drawn; a run started meanwhile loads the kernel itself.
-    """
-    with _warm_lock:
-        if "thread" not in _warm:
-            _warm["thread"] = threading.Thread(target=_warm_up_after, args=(delay,),
-                                               name="hansen-warm-up", daemon=True)
-            _warm["thread"].start()
-
-
-def warming_up() -> bool:
-    """Whether the kernel is not loaded yet: the warm-up thread has not been started (the
-    server's first page is drawn before it starts) or is still compiling or loading it."""
-    thread = _warm.get("thread")
-    return thread is None or thread.is_alive()

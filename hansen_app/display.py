@@ -7,10 +7,7 @@ common pole, which is harmless there); a reader is shown them with common factor
 
 from __future__ import annotations
 
-import json
 import time
-from functools import lru_cache
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -20,7 +17,7 @@ from hansen_core import (ExperimentSettings, HansenError, ModelStructure, Stabil
                          coprime_factors, gauss_newton, make_problem, simulate)
 from hansen_core.lti import require_stabilizing
 
-from . import figures, state
+from . import figures, safe, state
 from .checks import Check
 
 __all__ = ["reduced", "loop_fails", "show_checks", "ROW_PX", "page_style", "projector_on", "projector_toggle", "inputs",
@@ -81,14 +78,14 @@ def show_checks(checks: Sequence[Check], error: Exception | None, loop_failed: b
                   else Check(c.label, "not checked", None, f"not checked: {error}") for c in checks]
     for col, check in zip(st.columns(len(checks)), checks):
         if check.passed is None:
-            col.metric(check.label, check.value, help=check.reason)
+            col.metric(check.label, check.value, help=safe.message(check.reason))
         else:
             col.metric(check.label, check.value, delta="pass" if check.passed else "fail",
                        delta_color="normal" if check.passed else "inverse", delta_arrow="off",
-                       help=check.reason)
+                       help=safe.message(check.reason))
     unchecked = [c for c in checks if c.value == "not checked"]
     if unchecked:
-        st.caption(f"Not checked: {error}")
+        st.caption(f"Not checked: {safe.message(error)}")
 
 
 # ---------------------------------------------------------------- projector mode and sizes
@@ -121,70 +118,6 @@ PAGE_CSS = """<style>
 def page_style() -> None:
     """The dashboard's page CSS (:data:`PAGE_CSS`); a ``<style>`` takes no room on the page."""
     st.html(PAGE_CSS)
-
-
-#: Where Streamlit's frontend keeps its lazily loaded chunks, in the installed package.
-_STATIC_JS = Path(st.__file__).parent / "static" / "static" / "js"
-
-#: Streamlit's lazily loaded frontend chunks that the dashboard's results need: the charts
-#: (4.7 MB of JavaScript, plotly.js), the tables (glide-data-grid), and the download buttons
-#: and progress bar of a run (a first Run loaded them: 0.67 s to its table, 0.45 s after).
-PRELOADED_CHUNKS = ("PlotlyChart", "DataFrame", "DownloadButton", "Progress")
-
-#: Waits until the page's script runs are over (Streamlit marks the app ``notRunning``) and
-#: have stayed over for a second (a first load pauses briefly between runs), or 8 s at
-#: most; then until the browser is idle; then imports the chunks at URLS, one by one.
-_PRELOAD_JS = """<script>(() => {
-  const start = Date.now();
-  let quiet = 0;
-  const load = () => URLS.reduce(
-    (done, url) => done.then(() => import(url)).catch(() => {}), Promise.resolve());
-  const wait = () => {
-    const app = document.querySelector('[data-testid="stApp"]');
-    quiet = app && app.getAttribute("data-test-script-state") === "notRunning" ? quiet + 1 : 0;
-    if (quiet >= 4 || Date.now() - start > 8000) {
-      (window.requestIdleCallback || (f => setTimeout(f, 0)))(load, {timeout: 3000});
-    } else {
-      setTimeout(wait, 250);
-    }
-  };
-  setTimeout(wait, 250);
-})();</script>"""
-
-
-@lru_cache(maxsize=None)
-def _chunk(name: str) -> str | None:
-    """The URL path of the installed Streamlit's frontend chunk ``static/js/{name}.*.js``, or
-    None when this Streamlit has no such single file (its frontend is laid out otherwise)."""
-    found = sorted(_STATIC_JS.glob(f"{name}.*.js"))
-    if len(found) != 1:
-        return None
-    base = str(st.get_option("server.baseUrlPath") or "").strip("/")
-    return "/" + "/".join(part for part in (base, "static/js", found[0].name) if part)
-
-
-def preload_components() -> None:
-    """Have the browser load the components of a result (charts, tables, download buttons,
-    the progress bar: :data:`PRELOADED_CHUNKS`) once the page is drawn, before a result
-    asks for them.
-
-    Streamlit's frontend loads a component's JavaScript when a page first draws one: plotly's
-    is 4.7 MB. On the Overview the first chart is Figure 6.1, so a class's first click in a
-    new browser waited for the library as well as for the figure: 1.8–2.1 s, where a browser
-    that had it took 0.6–0.8 s; the first Run on the Identification page waited likewise for
-    the table's. This imports the same modules, by the URLs the frontend uses, once the
-    page's script run is over and the browser is idle (:data:`_PRELOAD_JS`), so the page
-    itself is not drawn later: an invisible chart that loaded plotly at once delayed the
-    Overview's first drawing by 0.5–0.7 s. The script is a constant but for the chunks' URL
-    paths, built from the installed files' names and the server's ``baseUrlPath`` and
-    written as an escaped JSON list; a chunk that is not found is left out, and an import
-    that fails does nothing.
-    In the sidebar, where its empty element takes no room that matters.
-    """
-    urls = [url for url in map(_chunk, PRELOADED_CHUNKS) if url is not None]
-    if urls:
-        listed = json.dumps(urls).replace("</", "<\\/")  # never a closing tag inside the script
-        st.html(_PRELOAD_JS.replace("URLS", listed), unsafe_allow_javascript=True)
 
 
 def projector_on() -> bool:

@@ -17,7 +17,10 @@ import pickle
 import secrets
 import threading
 from collections import OrderedDict
-from typing import Any, Mapping
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .runs import StoredRun
 
 __all__ = ["URL_PARAM", "MAX_BYTES", "MAX_ENTRIES", "put", "get", "held_bytes", "clear"]
 
@@ -30,10 +33,10 @@ _lock = threading.Lock()
 _runs: OrderedDict[str, tuple[int, bytes]] = OrderedDict()
 
 
-def put(run: Mapping[str, Any]) -> str | None:
-    """Keep ``run`` (a page's stored run: settings keys, truth, result); return its token,
-    or None when the run alone is larger than the store."""
-    blob = pickle.dumps(dict(run), protocol=pickle.HIGHEST_PROTOCOL)
+def put(run: "StoredRun") -> str | None:
+    """Keep ``run`` (a page's :class:`~hansen_app.runs.StoredRun`); return its token, or
+    None when the run alone is larger than the store."""
+    blob = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
     if len(blob) > MAX_BYTES:
         return None
     token = secrets.token_urlsafe(16)
@@ -46,7 +49,7 @@ def put(run: Mapping[str, Any]) -> str | None:
     return token
 
 
-def get(token: str) -> dict[str, Any] | None:
+def get(token: str) -> "StoredRun | None":
     """The run kept under ``token`` (a fresh copy), or None when it is not (or no longer) kept."""
     with _lock:
         entry = _runs.get(token)

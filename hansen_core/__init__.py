@@ -14,17 +14,18 @@ from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet
 from .errors import DataError, HansenError, StabilityError
 from .experiment import ExperimentData, ExperimentSettings, simulate
 from .factors import CoprimeFactors, coprime_factors, explicit_factors
-from .identify import identify
+from .estimators import ESTIMATORS, METHOD_LABELS, METHODS, Estimator, make_problem
+from .identify import Fit, fit, identify
 from .io import read_data_csv, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import ModelStructure, Plant, hat
-from .nonlinear import NONLINEARITIES, backlash, deadzone, saturation
+from .nonlinear import NONLINEARITIES, NONLINEARITY, NonlinearityKind, backlash, deadzone, saturation
 from .multistart import Minimum, multi_start
 from .bootstrap import BootstrapResult, bootstrap
 from .noise import NoiseModel, estimate_noise
 from .optimizer import (STATUS_MESSAGES, TERMINATION_MESSAGES, GaussNewtonRun, IdentificationResult,
                         IterationRecord, RunState, check_termination, gauss_newton, result_from_history)
-from .problems import METHOD_LABELS, METHODS, DirectProblem, HansenProblem, make_problem
+from .problems import DirectProblem, HansenProblem
 from .validation import Validation, validate
 from .report import report_html
 from .surface import CostSurface, cost_surface, step_directions
@@ -38,14 +39,15 @@ __all__ = [
     "DataError", "HansenError", "StabilityError",
     "DataSet", "MIN_SAMPLES", "MAX_SAMPLES", "ExperimentData", "ExperimentSettings", "simulate",
     "CoprimeFactors", "coprime_factors", "explicit_factors",
-    "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "make_problem",
+    "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "ESTIMATORS", "Estimator",
+    "make_problem", "fit", "Fit",
     "IdentificationResult", "IterationRecord", "STATUS_MESSAGES", "gauss_newton",
     "result_from_history", "identify", "TERMINATION_MESSAGES", "multi_start", "Minimum",
     "GaussNewtonRun", "RunState", "check_termination", "bootstrap", "BootstrapResult",
     "NoiseModel", "estimate_noise",
     "Validation", "validate", "report_html", "CostSurface", "cost_surface", "step_directions",
     "TransferFunction", "ModelStructure", "Plant", "hat",
-    "NONLINEARITIES", "backlash", "deadzone", "saturation",
+    "NONLINEARITIES", "NONLINEARITY", "NonlinearityKind", "backlash", "deadzone", "saturation",
     "HansenPredictor", "alpha_beta",
     "StudySettings", "StudyResult", "run_study", "sigma2_for_snr",
     "read_data_csv", "write_data_csv", "write_history_csv", "warm_up",

@@ -1,4 +1,22 @@
-"""numba's ``njit``, applied when a compiled function is first used rather than on import.
+"""The library's start-up machinery: numba's ``njit`` applied when a compiled function is first
+used rather than on import, and the list of what else is imported on use, and why.
+
+(The dashboard's own measures — the kernel's warm-up thread, the frontend chunks loaded ahead —
+are :mod:`hansen_app.startup`, whose docstring lists every start-up measure of the project.)
+
+**Imports on use.** ``import hansen_core`` is what a CSV read, a report and a first dashboard
+page pay, so the library's top-level imports are numpy and the standard library only. Each
+of these is imported inside the functions that use it, with the comment ``# imported on use``:
+
+* pandas (0.3 s): data frames of histories, studies and CSV files (``data``, ``io``,
+  ``optimizer``, ``study``, ``surface``, ``figures``);
+* scipy's ``signal`` (``lti.TransferFunction.filter``, ``noise``: about 0.7 s of a 1.3 s
+  import, which a first page that filters nothing need not wait for), ``linalg`` (the
+  Gauss–Newton step's LAPACK call, ``noise``: 0.15–0.3 s, mostly numpy.f2py pulled in by
+  scipy's array-API layer), ``stats`` (the Sobol starts) and ``special`` (normal quantiles);
+* plotly: only :mod:`hansen_core.figures`, which only the report and the dashboard import.
+
+**numba on first use.**
 
 Importing numba takes 0.15–0.25 s, which a first dashboard page (and ``import hansen_core``
 for a CSV or a report) paid although it runs no sample loop. :func:`njit` marks a function

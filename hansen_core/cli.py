@@ -20,13 +20,13 @@ from .data import DataSet
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import CoprimeFactors, coprime_factors
-from .io import read_data_csv, write_data_csv, write_history_csv
+from .io import read_data_csv, safe_cells, write_data_csv, write_history_csv
 from .lti import TransferFunction
 from .model import NONLINEARITIES, ModelStructure, Plant
 from .bootstrap import bootstrap
-from .multistart import multi_start
-from .optimizer import IdentificationResult, gauss_newton
-from .problems import METHODS, make_problem
+from .estimators import ESTIMATORS, method_names
+from .identify import fit
+from .optimizer import IdentificationResult
 from .report import SURFACE_POINTS, plotly_js, report_html
 from .study import StudySettings, run_study, sigma2_for_snr
 from .summary import parameter_table, shows_bias
@@ -155,8 +155,9 @@ def _identify_options(p: argparse.ArgumentParser):
                    help="numerator of the stable data filter L of (5.7); default 1")
     g.add_argument("--filter-den", type=_number("--filter-den"), nargs="+", default=[1.0], metavar="L",
                    help="denominator of the data filter L; default 1")
-    g.add_argument("--method", choices=("hansen", "direct"), default="hansen",
-                   help="the Hansen scheme (default), or the direct method that ignores the feedback")
+    g.add_argument("--method", choices=method_names(), default="hansen",
+                   help="the estimator: " + "; ".join(f"{e.name}: {e.summary}" for e in ESTIMATORS.values())
+                        + "; hansen (default) takes --gradient")
     g.add_argument("--iterations", type=_count("--iterations"), default=50,
                    help="most Gauss–Newton steps (5.9); default 50")
     g.add_argument("--step", type=_number("--step"), default=1.0, help="step size γ in (0, 1] of (5.9); default 1")
@@ -237,8 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--snr-db", type=_number("--snr-db"), nargs="+", metavar="DB",
                    help="noise levels as SNRs in dB (of the noise-free output); replaces --sigma2")
     g.add_argument("--runs", type=_count("--runs"), default=20, help="realizations K per level; default 20")
-    g.add_argument("--methods", nargs="+", choices=METHODS, default=["hansen-exact"], metavar="METHOD",
-                   help="any of hansen-exact, hansen-paper, direct; default hansen-exact")
+    g.add_argument("--methods", nargs="+", choices=tuple(ESTIMATORS), default=["hansen-exact"],
+                   metavar="METHOD", help="any of " + ", ".join(ESTIMATORS) + "; default hansen-exact")
     g.add_argument("--theta0", type=_number("--theta0"), nargs="+", default=None, metavar="THETA",
                    help="initial θ[0] of every run, in the order of the model's parameters; default "
                         "the model's, 0.1 0.4 0 (6.12) for the paper's")
@@ -288,13 +289,13 @@ def _cmd_study(args: argparse.Namespace) -> int:
     with executor:
         result = run_study(settings, executor)
     if args.out:
-        _write(result.runs.to_csv(index=False, float_format="%.17g"), args.out)
+        _write(safe_cells(result.runs).to_csv(index=False, float_format="%.17g"), args.out)
     if args.json:
         cols = ["method", "sigma2", "snr_db", "param", "true", "mean", "std", "bias", "rmse", "n",
                 "n_converged"]
         records = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                     for k, v in row.items()} for row in result.summary[cols].to_dict("records")]
-        sys.stdout.write(json.dumps({"summary": records}, default=_json_default) + "\n")
+        sys.stdout.write(json.dumps(safe_cells({"summary": records}), default=_json_default) + "\n")
     elif not args.out:
         sys.stdout.write(result.summary.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
     return 0
@@ -349,15 +350,11 @@ def _fit(args: argparse.Namespace) -> _Fit:
         data = simulate(settings)
         truth = settings.true_theta(structure) or None
     data_filter = TransferFunction(tuple(args.filter_num), tuple(args.filter_den), "L")
-    problem = make_problem(data, args.method, factors=factors, structure=structure,
-                           gradient=args.gradient, data_filter=data_filter)
-    theta0 = args.theta0 if args.theta0 is not None else structure.default_theta0()
-    options = dict(iterations=args.iterations, step=args.step, tol=args.tol, ftol=args.ftol,
-                   gtol=args.gtol, fixed=args.fix)
-    if args.starts != 1:
-        result = multi_start(problem, theta0, args.starts, jobs=min(2, os.cpu_count() or 1), **options)
-    else:
-        result = gauss_newton(problem, theta0, **options)
+    fitted = fit(data, args.method, factors=factors, structure=structure, theta0=args.theta0,
+                 gradient=args.gradient, data_filter=data_filter, starts=args.starts,
+                 jobs=min(2, os.cpu_count() or 1), iterations=args.iterations, step=args.step,
+                 tol=args.tol, ftol=args.ftol, gtol=args.gtol, fixed=args.fix)
+    problem, result = fitted.problem, fitted.result
     boot = None
     if args.bootstrap:
         boot = bootstrap(problem, result, args.bootstrap, seed=args.seed, jobs=min(2, os.cpu_count() or 1))
@@ -365,8 +362,8 @@ def _fit(args: argparse.Namespace) -> _Fit:
 
 
 def _cmd_identify(args: argparse.Namespace) -> int:
-    fit = _fit(args)
-    factors, data, truth, problem, result = fit.factors, fit.data, fit.truth, fit.problem, fit.result
+    done = _fit(args)
+    factors, data, truth, problem, result = done.factors, done.data, done.truth, done.problem, done.result
     checked = validate(problem, result) if args.validate else None
     if args.out:
         _write(write_history_csv(result), args.out)
@@ -378,13 +375,13 @@ def _cmd_identify(args: argparse.Namespace) -> int:
             out["truth"] = truth
         if checked is not None:
             out["validation"] = checked.to_json_dict()
-        if fit.boot is not None:
-            out["bootstrap"] = fit.boot.to_json_dict()
-        sys.stdout.write(json.dumps(out, allow_nan=False, default=_json_default) + "\n")
+        if done.boot is not None:
+            out["bootstrap"] = done.boot.to_json_dict()
+        sys.stdout.write(json.dumps(safe_cells(out), allow_nan=False, default=_json_default) + "\n")
     else:
         sys.stdout.write(_report(result, truth, factors.bezout_residual))
-        if fit.boot is not None:
-            sys.stdout.write(_bootstrap_report(fit.boot, truth))
+        if done.boot is not None:
+            sys.stdout.write(_bootstrap_report(done.boot, truth))
         if checked is not None:
             sys.stdout.write("\nvalidation\n" + checked.summary() + "\n")
     return 0
@@ -394,19 +391,19 @@ def _cmd_report(args: argparse.Namespace) -> int:
     plotly_js()  # without plotly, fail before the identification, not after it
     if not MIN_GRID <= args.grid <= MAX_GRID:
         raise HansenError(f"--grid must be in {MIN_GRID} … {MAX_GRID}, got {args.grid}")
-    fit = _fit(args)
+    done = _fit(args)
     settings: dict[str, dict[str, Any]] = {
         section: {option: getattr(args, dest) for option, dest in options}
         for section, options in args.sections.items()}
     if args.data:  # the simulation's options do not apply to measured data
         settings["experiment"] = {"--data": args.data, "--reference": args.reference}
     settings["factors"] = {k: v for k, v in settings["factors"].items() if k not in ("--data", "--reference")}
-    settings["identification"]["--theta0"] = list(fit.result.history[0].theta)  # the default, resolved
-    settings["identification"]["Bezout residual"] = fit.factors.bezout_residual
-    text = report_html(fit.problem, fit.result, settings, truth=fit.truth,
+    settings["identification"]["--theta0"] = list(done.result.history[0].theta)  # the default, resolved
+    settings["identification"]["Bezout residual"] = done.factors.bezout_residual
+    text = report_html(done.problem, done.result, settings, truth=done.truth,
                        surface_params=args.surface, surface_points=args.grid)
     _write(text, args.out)
-    sys.stdout.write(f"{fit.result.message}; report written to {args.out}\n")
+    sys.stdout.write(f"{done.result.message}; report written to {args.out}\n")
     return 0
 
 

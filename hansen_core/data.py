@@ -10,7 +10,7 @@ import numpy as np
 from . import _validate
 from .errors import DataError
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
 __all__ = ["DataSet", "as_dataset", "MIN_SAMPLES", "MAX_SAMPLES"]
@@ -66,7 +66,7 @@ class DataSet:
 
     def to_frame(self, alpha: np.ndarray | None = None, beta: np.ndarray | None = None) -> pd.DataFrame:
         """Columns ``t, r1, r2, u, y`` (and ``alpha, beta`` when given), the CSV format of :mod:`io`."""
-        import pandas as pd  # imported on use: 0.3 s of a first page's import
+        import pandas as pd  # imported on use (hansen_core._jit)
         cols = {"t": np.arange(self.n), "r1": self.r1, "r2": self.r2, "u": self.u, "y": self.y}
         if alpha is not None:
             cols["alpha"] = alpha

@@ -21,7 +21,7 @@ from .lti import ONE, TransferFunction, as_tf, require_stabilizing
 from .loop import LureLoop
 from .model import PAPER_PLANT, ModelStructure, Plant
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
 # DataSet, as_dataset, MIN_SAMPLES and MAX_SAMPLES live in :mod:`hansen_core.data`; re-exported here,

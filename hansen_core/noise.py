@@ -61,7 +61,7 @@ class NoiseModel:
         """The stationary variance of v, ``σ² Σ h_k²`` over the impulse response of 1/F."""
         if not self.ar:
             return self.sigma2
-        from scipy.signal import lfilter  # imported on use (lti.filter says why)
+        from scipy.signal import lfilter  # imported on use (hansen_core._jit)
 
         h = lfilter([1.0], (1.0, *self.ar), np.eye(1, 4096)[0])
         return self.sigma2 * float(h @ h)
@@ -110,7 +110,7 @@ def noise_estimate(data: DataSet, structure: ModelStructure, theta: np.ndarray) 
     data (see the module docstring). Exactly ``y − P(θ) u`` when every root of A is inside
     :data:`NOISE_RADIUS`; a root on or beyond it (an integrator, or a pole in [0.98, 1)) is
     pulled onto that circle first."""
-    from scipy.signal import lfilter  # imported on use (lti.filter says why)
+    from scipy.signal import lfilter  # imported on use (hansen_core._jit)
 
     theta = np.asarray(theta, dtype=float)
     num, den = structure.linear_polynomials(theta)  # descending powers of z, strictly proper
@@ -124,7 +124,7 @@ def noise_estimate(data: DataSet, structure: ModelStructure, theta: np.ndarray) 
 def _yule_walker(x: np.ndarray, order: int, acov: np.ndarray) -> tuple[np.ndarray, float]:
     if order == 0:
         return np.zeros(0), float(acov[0])
-    from scipy.linalg import solve_toeplitz  # imported on use
+    from scipy.linalg import solve_toeplitz  # imported on use (hansen_core._jit)
 
     phi = solve_toeplitz(acov[:order], acov[1:order + 1])
     return -phi, float(acov[0] - phi @ acov[1:order + 1])
@@ -175,7 +175,7 @@ def innovation_kurtosis(x: np.ndarray, max_order: int = 20) -> float:
     model = fit_autoregression(x, max_order)
     if not model.sigma2 > 0:
         return math.nan
-    from scipy.signal import lfilter  # imported on use (lti.filter says why)
+    from scipy.signal import lfilter  # imported on use (hansen_core._jit)
 
     v = np.asarray(x, dtype=float) - float(np.mean(x))
     u = lfilter((1.0, *model.ar), [1.0], v)[model.order:]

@@ -45,7 +45,7 @@ from .problems import Problem, Residual, is_exact_fit
 from .starts import start_points
 from .uncertainty import LinearResponse, linear_response, pooled_variance, smoothed_hessian
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
     from .noise import NoiseModel
@@ -270,7 +270,7 @@ class IdentificationResult:
         :attr:`bias`, zero where it was not estimated), cut at the model set's lower bounds
         (ŵ ≥ 0). Read :attr:`interval_note` first."""
         level = _validate.real("level", level, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-        from scipy.special import ndtri  # the normal quantile; imported on use, see lti.filter
+        from scipy.special import ndtri  # the normal quantile; imported on use (hansen_core._jit)
 
         z = float(ndtri(0.5 + level / 2))
         p = self.theta.size
@@ -292,7 +292,7 @@ class IdentificationResult:
 
     def to_frame(self) -> pd.DataFrame:
         """The iteration history: columns ``iteration, <parameters>, cost``."""
-        import pandas as pd  # imported on use: 0.3 s of a first page's import
+        import pandas as pd  # imported on use (hansen_core._jit)
         rows = [{"iteration": r.iteration, **dict(zip(self.param_names, r.theta)), "cost": r.cost}
                 for r in self.history]
         return pd.DataFrame(rows, columns=["iteration", *self.param_names, "cost"])
@@ -353,8 +353,7 @@ def gauss_newton_direction(jac: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray
     gets the minimum-norm step from its eigen-decomposition. ``jac`` and ``eps`` must be
     finite (:attr:`hansen_core.problems.Residual.usable`).
     """
-    from scipy.linalg import lapack  # imported on use: scipy.linalg takes 0.15-0.3 s to import,
-    # most of it numpy.f2py pulled in by scipy's array-API layer; a first page needs none of it
+    from scipy.linalg import lapack  # imported on use (hansen_core._jit)
     H = _gram(jac)  # one matrix product
     g = jac.T @ eps
     chol, d, info = lapack.dposv(H, g, lower=True)
@@ -504,11 +503,11 @@ class GaussNewtonRun:
                  options: Options | None = None, **kwargs: Any) -> None:
         self.problem = problem
         self.options = options if options is not None else Options(**kwargs)
-        st = problem.structure
-        self._free = _free_mask(st.param_names, self.options.fixed)
-        self._lower = st.lower_bounds()
+        model = problem.structure
+        self._free = _free_mask(model.param_names, self.options.fixed)
+        self._lower = model.lower_bounds()
         if state is None:
-            theta = st.theta(theta0, "theta0")
+            theta = model.theta(theta0, "theta0")
             self._res = _initial_residual(problem, theta, self._free)
             cost = criterion(self._res.eps)
             record = IterationRecord(0, tuple(theta.tolist()), cost, 0.0, 0, nfev=1)
@@ -747,8 +746,8 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
     theta = np.array(state.theta)
     cost, history, nfev = state.cost, state.history, state.nfev
     status, termination, remaining = state.status, state.termination, state.remaining
-    st = problem.structure
-    names = st.param_names
+    model = problem.structure
+    names = model.param_names
     fixed = options.fixed
     free_names = tuple(n for n, f in zip(names, free) if f)
     jac = res.jac if free.all() else res.jac[:, free]
@@ -777,9 +776,8 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
         nfev += tries
         if lower_minimum is not None:
             status = "local_minimum"
-    controller = getattr(getattr(problem, "factors", None), "controller", None)
-    warnings = list(diagnostics.gradient_warnings(jac, free_names, st, theta, controller,
-                                                  closed_loop=problem.input_name == "α"))
+    warnings = list(diagnostics.gradient_warnings(jac, free_names, model, theta, problem.controller,
+                                                  closed_loop=problem.closes_loop))
     message = STATUS_MESSAGES[status]
     if status == "converged":
         message += ": " + TERMINATION_MESSAGES[termination]
@@ -789,7 +787,7 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
                     f"{100 * (1 - other_cost / cost):.3g} % below V_N = {cost:.4g} here")
     elif status == "inadequate" and explains_nothing:
         message += (f" (V_N = {cost:.4g} is {100 * cost / problem.criterion_scale():.3g} % of predicting nothing: "
-                    f"the model explains almost none of {'β' if problem.input_name == 'α' else 'y'}; on data "
+                    f"the model explains almost none of {problem.target_name}; on data "
                     "that the references do not drive — a limit cycle, a drift — no model of this family can)")
     elif status == "inadequate":
         bad = dependence.outside() if dependence is not None else []
@@ -799,7 +797,7 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
                     f"the joint {100 * ADEQUACY_LEVEL:g} % band at lag(s) {', '.join(map(str, lags[:6]))}"
                     f"{' …' if len(lags) > 6 else ''}; V_N = {cost:.4g})")
     elif status == "not_identifiable":
-        message += ": " + _identifiability(missing, unbounded, st, theta)
+        message += ": " + _identifiability(missing, unbounded, model, theta)
     elif status == "stalled":
         facts = [f"optimality {opt:.2g}"]
         if math.isfinite(remaining):
@@ -816,7 +814,7 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
     if advice:
         message += "; " + advice
     if missing and status != "not_identifiable":
-        warnings.append("not identifiable at the end: " + _identifiability(missing, unbounded, st, theta))
+        warnings.append("not identifiable at the end: " + _identifiability(missing, unbounded, model, theta))
     elif state.any_singular and not missing:
         message += " (H was singular at some iteration: a minimum-norm step was used)"
     cov = _covariance(jac, res.eps, free, missing)
@@ -826,7 +824,7 @@ def _result(problem: Problem, res: Residual, state: RunState, free: np.ndarray,
         n_iter=len(history) - 1, nfev=nfev, fixed=tuple(fixed),
         std_errors=np.sqrt(np.clip(cov.diagonal(), 0.0, None)), termination=termination,
         optimality=opt, covariance=cov, warnings=tuple(warnings), unidentifiable=tuple(missing),
-        bias=np.full(theta.size, np.nan), lower_bounds=st.lower_bounds(),
+        bias=np.full(theta.size, np.nan), lower_bounds=model.lower_bounds(),
         bias_sd=np.full(theta.size, np.nan))
     if status == "converged" and not exact and options.check:
         return assess_uncertainty(problem, result, res)
@@ -960,9 +958,9 @@ def confirm_minimum(problem: Problem, theta: np.ndarray, cost: float, fixed: Seq
     :data:`CONFIRM_NEAR` close to it (:func:`~hansen_core.starts.start_points`, fixed seeds) in
     ``iterations`` steps with V_N below ``cost`` by more than :data:`CONFIRM_GAIN` of it — the
     first found: ``((θ', V_N') or None, predictor runs)``."""
-    st = problem.structure
-    free = _free_mask(st.param_names, tuple(fixed))
-    lower = st.lower_bounds()
+    model = problem.structure
+    free = _free_mask(model.param_names, tuple(fixed))
+    lower = model.lower_bounds()
     points = np.concatenate([
         start_points(problem, theta, starts + 1, seed=0, fixed=tuple(fixed))[1:],
         start_points(problem, theta, CONFIRM_NEAR + 1, seed=1, fixed=tuple(fixed), radius=CONFIRM_RADIUS)[1:]])

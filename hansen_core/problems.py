@@ -1,8 +1,9 @@
-"""The two identification problems: residual ε(θ) and Jacobian of the Hansen scheme and of
-the direct method, and the one rule that picks a problem for an estimator name.
+"""The identification problems: residual ε(θ) and Jacobian of the Hansen scheme and of
+the direct method, and the :class:`Problem` protocol every estimator's problem follows.
 
-Both present ``residual(θ) -> Residual(eps, jac)`` and ``infeasibility(θ)`` to the
-optimizer (:mod:`hansen_core.optimizer`), which needs nothing else.
+Each presents ``residual(θ) -> Residual(eps, jac)`` and ``infeasibility(θ)`` to the
+optimizer (:mod:`hansen_core.optimizer`), and the signals and re-simulation the checks of a
+result need. Which problem an estimator name builds is :mod:`hansen_core.estimators`.
 """
 
 from __future__ import annotations
@@ -17,28 +18,19 @@ from . import _validate
 from .data import DataSet, as_dataset
 from .errors import HansenError
 from .experiment import closed_loop
-from .factors import CoprimeFactors, coprime_factors
+from .factors import CoprimeFactors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf, poly_radius
 from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
 from .youla import HansenPredictor, alpha_beta, beta_signal
 
-__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "METHODS", "METHOD_LABELS",
-           "make_problem", "split_method", "EXACT_FIT", "is_exact_fit"]
+__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "EXACT_FIT", "is_exact_fit"]
 
 #: V_N at most this fraction of ``criterion_scale()`` (V_N of predicting nothing) is an
 #: exact fit, to working precision: ε is below 1e-8 of the fitted signal (RMS), as far as a
 #: run stopped by the default xtol = 1e-9 gets on noise-free data that the model reproduces.
 #: (SNRs up to 160 dB are above it.)
 EXACT_FIT = 1e-16
-
-#: The estimators: the Hansen scheme with exact sensitivities (5.5)-(5.6), with the paper's
-#: memoryless gradient (6.11), and the direct method (output error on (u, y)).
-METHODS = ("hansen-exact", "hansen-paper", "direct")
-#: One name per estimator for people (legends, tables, reports).
-METHOD_LABELS = {"hansen-exact": "Hansen (exact ψ)", "hansen-paper": "Hansen (paper's ψ, 6.11)",
-                 "direct": "direct method"}
-
 
 @dataclass(frozen=True)
 class Residual:
@@ -69,12 +61,30 @@ class Problem(Protocol):
     named ``input_name``: a model that explains the data leaves ε independent of its past.
     ``resampled(θ, v)`` is the same problem on data re-simulated from the model at θ with
     output noise v (None when the loop diverges, or when the problem cannot re-simulate its
-    loop, ``can_resample`` False).
+    loop, ``can_resample`` False). ``kernel_orders()`` names the compiled specialisation
+    of the sample loop it runs, so that a caller can compile it ahead of a run.
     """
 
     structure: ModelStructure
     data: DataSet
     input_name: str
+    #: The fitted signal, for people ("β", "y").
+    target_name: str
+    #: Whether the predictor runs the model in the loop with the controller (5.4), so that
+    #: the loop's gain while a backlash is stuck matters for ψ (else it runs open loop).
+    closes_loop: bool
+    #: The controller that ran the loop, when the problem knows it (else None).
+    controller: TransferFunction | None
+    #: Its record in :data:`hansen_core.estimators.ESTIMATORS` (set by ``make_problem``;
+    #: :func:`hansen_core.estimators.estimator_of` also finds it for a problem made directly).
+    estimator: Any
+    #: The scheme it belongs to, a name of the registry.
+    scheme: str
+    gradient: str
+
+    def kernel_orders(self) -> tuple[int, ...]:
+        """The orders the compiled sample loop is specialised for (one compilation each)."""
+        ...
 
     @property
     def target(self) -> np.ndarray: ...
@@ -170,7 +180,21 @@ class HansenProblem:
         self._chi0 = chi(zero)
         self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
 
-    input_name = "α"
+    input_name, target_name, closes_loop = "α", "β", True
+    #: The scheme's name in :mod:`hansen_core.estimators` (with ``gradient``, its record).
+    scheme = "hansen"
+    estimator: Any = None
+
+    @property
+    def controller(self) -> TransferFunction:
+        """C of the factors (3.4): C = V_l⁻¹ U_l."""
+        return self.factors.controller
+
+    def kernel_orders(self) -> tuple[int, ...]:
+        """Model orders and the orders of the loop (5.4) and output (5.3) recursions."""
+        f = self.factors
+        return (self.structure.na, self.structure.nb, f.loop_polynomials()[1].size,
+                f.beta_polynomials()[2].size)
 
     @property
     def target(self) -> np.ndarray:
@@ -210,8 +234,9 @@ class HansenProblem:
         gradient = _validate.choice("gradient", gradient, GRADIENTS)
         if gradient == self.gradient:
             return self
-        return make_problem(self.data, "hansen", factors=self.factors, structure=self.structure,
-                            gradient=gradient, data_filter=self.data_filter)
+        clone = HansenProblem(self.data, self.factors, self.structure, gradient, self.data_filter)
+        clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
+        return clone
 
     def _filtered(self, x: np.ndarray) -> np.ndarray:
         return x if self.data_filter is None else self.data_filter.filter(x, axis=0)
@@ -255,7 +280,13 @@ class DirectProblem:
         self.controller = None if controller is None else as_tf(controller, "C").renamed("C")
         self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
 
-    input_name = "u"
+    input_name, target_name, closes_loop = "u", "y", False
+    scheme = "direct"
+    estimator: Any = None
+
+    def kernel_orders(self) -> tuple[int, ...]:
+        """Model orders; the loop is open (no controller, no output recursion)."""
+        return (self.structure.na, self.structure.nb, 1, 0)
 
     @property
     def target(self) -> np.ndarray:
@@ -296,8 +327,10 @@ class DirectProblem:
                                 self.structure, np.asarray(theta, dtype=float))
         if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
             return None
-        return DirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure,
-                             self.gradient, self.data_filter, self.controller)
+        clone = DirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure,
+                              self.gradient, self.data_filter, self.controller)
+        clone.estimator = self.estimator
+        return clone
 
     def with_gradient(self, gradient: str) -> "DirectProblem":
         """The same problem (data, model, filter L) with the gradient ``gradient`` ("exact" or
@@ -305,7 +338,9 @@ class DirectProblem:
         gradient = _validate.choice("gradient", gradient, GRADIENTS)
         if gradient == self.gradient:
             return self
-        return DirectProblem(self.data, self.structure, gradient, self.data_filter, self.controller)
+        clone = DirectProblem(self.data, self.structure, gradient, self.data_filter, self.controller)
+        clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
+        return clone
 
     def residual(self, theta: np.ndarray, jacobian: bool = True) -> Residual:
         out = self._loop(theta, jacobian)
@@ -328,31 +363,3 @@ class DirectProblem:
                     f"{radius:.4g}): the direct output-error predictor runs the model open loop "
                     "and needs a stable model; the Hansen scheme does not")
         return None
-
-
-def split_method(method: str, gradient: str = "exact") -> tuple[str, str]:
-    """``(scheme, gradient)`` of an estimator name: ``"hansen-paper"`` → ``("hansen", "paper")``;
-    a plain ``"hansen"`` or ``"direct"`` takes ``gradient``."""
-    if method in ("hansen", "direct"):
-        return method, _validate.choice("gradient", gradient, GRADIENTS)
-    _validate.choice("method", method, ("hansen", "direct") + METHODS[:2])
-    scheme, _, grad = method.partition("-")
-    return scheme, grad or gradient
-
-
-def make_problem(data: Any, method: str = "hansen-exact", *, factors: CoprimeFactors | None = None,
-                 structure: ModelStructure | None = None, gradient: str = "exact",
-                 data_filter: Any = None) -> "HansenProblem | DirectProblem":
-    """The one dispatch from an estimator to its problem.
-
-    ``method`` is one of :data:`METHODS`, or ``"hansen"`` / ``"direct"`` with ``gradient``
-    ("exact" or "paper"). ``factors`` default to the paper's (6.5)-(6.7); the direct
-    method does not fit with them, but takes their controller to re-simulate its loop
-    when its result is checked (:mod:`hansen_core.uncertainty`).
-    """
-    scheme, grad = split_method(method, gradient)
-    if scheme == "hansen":
-        return HansenProblem(data, factors if factors is not None else coprime_factors(),
-                             structure, grad, data_filter)
-    return DirectProblem(data, structure, grad, data_filter,
-                         None if factors is None else factors.controller)

@@ -29,12 +29,12 @@ from . import _validate
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
 from .factors import PAPER_NOMINAL, CoprimeFactors, coprime_factors
-from .lti import STABILITY_RADIUS, TransferFunction, as_tf
+from .lti import TransferFunction, as_tf
 from .model import ModelStructure, Plant
-from .optimizer import gauss_newton
-from .problems import METHODS, make_problem
+from .estimators import ESTIMATORS, METHODS
+from .identify import fit
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
 __all__ = ["METHODS", "StudySettings", "StudyResult", "run_study", "study_result", "sigma2_for_snr",
@@ -99,9 +99,9 @@ class StudySettings:
         object.__setattr__(self, "runs", _validate.integer("runs", self.runs, lo=1, hi=1_000_000))
         methods = tuple(self.methods) if not isinstance(self.methods, str) else (self.methods,)
         if not methods:
-            raise HansenError("`methods` needs at least one of " + ", ".join(METHODS))
+            raise HansenError("`methods` needs at least one of " + ", ".join(ESTIMATORS))
         for m in methods:
-            _validate.choice("methods", m, METHODS)
+            _validate.choice("methods", m, tuple(ESTIMATORS))
         object.__setattr__(self, "methods", tuple(dict.fromkeys(methods)))
         object.__setattr__(self, "nominal", as_tf(self.nominal, "P0").renamed("P0"))
         theta0 = self.structure.default_theta0() if self.theta0 is None else self.theta0
@@ -166,20 +166,19 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     data = simulate(exp)
     factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
     rows = []
-    refusal = direct_refusal(settings.base.plant)
     for method in settings.methods:
+        refusal = ESTIMATORS[method].refusal(settings.base.plant)
         try:
-            if method == "direct" and refusal:
+            if refusal:
                 raise HansenError(refusal)
-            problem = make_problem(data, method, factors=factors, structure=settings.structure,
-                                   data_filter=settings.data_filter)
-            res = gauss_newton(problem, settings.theta0, iterations=settings.iterations,
-                               step=settings.step, tol=settings.tol, ftol=settings.ftol,
-                               gtol=settings.gtol, fixed=settings.fixed, check=False)
+            res = fit(data, method, factors=factors, structure=settings.structure,
+                      theta0=settings.theta0, data_filter=settings.data_filter,
+                      iterations=settings.iterations, step=settings.step, tol=settings.tol,
+                      ftol=settings.ftol, gtol=settings.gtol, fixed=settings.fixed, check=False).result
             est, cost, n_iter, status, ok = res.theta, res.cost, res.n_iter, res.status, res.success
         except HansenError as exc:  # e.g. θ0 gives an unstable model loop for this method
             est = np.full(settings.structure.n_params, np.nan)
-            cost, n_iter, status, ok = np.nan, 0, f"{'refused' if refusal and method == 'direct' else 'error'}: {exc}", False
+            cost, n_iter, status, ok = np.nan, 0, f"{'refused' if refusal else 'error'}: {exc}", False
         row = {"method": method, "sigma2": sigma2, "snr_db": data.snr_db, "run": run, "seed": seed}
         row.update(zip(settings.structure.param_names, map(float, est)))
         row.update(cost=cost, n_iter=n_iter, status=status, success=ok)
@@ -188,15 +187,9 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
 
 
 def direct_refusal(plant: Plant) -> str | None:
-    """Why the direct method cannot identify ``plant``, or None: its output-error predictor
-    runs the model open loop, so an open-loop unstable plant (the case the Hansen scheme
-    exists for) is outside its model set — the rule of :meth:`DirectProblem.infeasibility`,
-    with the same stability radius. The one place the studies and the pages ask."""
-    radius = plant.structure.open_loop_radius(np.asarray(plant.theta, dtype=float))
-    if radius < STABILITY_RADIUS:
-        return None
-    return (f"the plant is open-loop unstable (pole radius {radius:.4g}): the direct output-error "
-            "predictor runs the model open loop and needs a stable model; the Hansen scheme does not")
+    """Why the direct method cannot identify ``plant``, or None (its record's
+    :meth:`~hansen_core.estimators.Estimator.refusal`; kept for earlier callers)."""
+    return ESTIMATORS["direct"].refusal(plant)
 
 
 def _chunk(settings: StudySettings, tasks: list[tuple[int, int, int]]) -> list[dict[str, Any]]:
@@ -211,7 +204,7 @@ def summarize(runs: pd.DataFrame, truth: dict[str, float]) -> pd.DataFrame:
 
     Runs that ended in an error (no estimate) are left out and counted in ``n_failed``.
     """
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    import pandas as pd  # imported on use (hansen_core._jit)
     rows = []
     for (method, sigma2), g in runs.groupby(["method", "sigma2"], sort=False):
         for param, true in truth.items():
@@ -307,7 +300,7 @@ def study_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> Stu
         Rows ordered by noise level, run and method (as :func:`run_study` returns them),
         summarized per level and method (:func:`summarize`).
     """
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    import pandas as pd  # imported on use (hansen_core._jit)
     if not rows:
         raise HansenError("rows must hold at least one realization's rows, got none")
     runs = pd.DataFrame(list(rows))

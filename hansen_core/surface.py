@@ -25,7 +25,7 @@ from .errors import HansenError
 from .optimizer import criterion, gauss_newton_direction
 from .problems import Problem
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
 __all__ = ["CostSurface", "cost_surface", "step_directions", "MIN_GRID", "MAX_GRID"]
@@ -90,7 +90,7 @@ class CostSurface:
     def to_frame(self) -> pd.DataFrame:
         """One row per grid point: columns ``<x name>, <y name>, cost, feasible`` (cost is
         ``inf`` where ``feasible`` is False)."""
-        import pandas as pd  # imported on use: 0.3 s of a first page's import
+        import pandas as pd  # imported on use (hansen_core._jit)
         xx, yy = np.meshgrid(self.x, self.y)
         return pd.DataFrame({self.names[0]: xx.ravel(), self.names[1]: yy.ravel(),
                              "cost": self.cost.ravel(), "feasible": self.feasible.ravel()})
@@ -181,8 +181,8 @@ def cost_surface(problem: Problem, theta: Any, pair: Sequence[str], *, size: Any
     >>> s.cost.shape, s.minimum()[:2]
     ((5, 5), (0.5, 0.1))
     """
-    st = problem.structure
-    names = st.param_names
+    model = problem.structure
+    names = model.param_names
     pair = _pair(names, pair)
     nx, ny = _sizes(size)
     span = _validate.real("span", span, lo=0.0, lo_open=True)
@@ -191,9 +191,9 @@ def cost_surface(problem: Problem, theta: Any, pair: Sequence[str], *, size: Any
     if unknown:
         raise HansenError(f"`bounds` names {unknown[0]!r}, which is not one of `pair` "
                           f"({pair[0]}, {pair[1]})")
-    base = st.theta(theta, "theta")
+    base = model.theta(theta, "theta")
     ix, iy = names.index(pair[0]), names.index(pair[1])
-    lower = st.lower_bounds()
+    lower = model.lower_bounds()
     x = _axis(pair[0], float(base[ix]), float(lower[ix]), span, bounds, nx)
     y = _axis(pair[1], float(base[iy]), float(lower[iy]), span, bounds, ny)
     cost = np.full((ny, nx), math.inf)
@@ -227,20 +227,20 @@ def step_directions(problem: Problem, theta: Any, fixed: Sequence[str] = ()) -> 
     ``problem`` is a HansenProblem or a DirectProblem, or anything else with their
     ``with_gradient(gradient)``, which gives the same problem with the other gradient.
     """
-    st = problem.structure
-    theta = st.theta(theta, "theta")
+    model = problem.structure
+    theta = model.theta(theta, "theta")
     fixed = (fixed,) if isinstance(fixed, str) else tuple(fixed)
-    unknown = [n for n in fixed if n not in st.param_names]
+    unknown = [n for n in fixed if n not in model.param_names]
     if unknown:
         raise HansenError(f"`fixed` names unknown parameter {unknown[0]!r}; the parameters are "
-                          f"{', '.join(st.param_names)}")
+                          f"{', '.join(model.param_names)}")
     reason = problem.infeasibility(theta)
     if reason:
         raise HansenError(f"`theta` is outside the model set: {reason}")
     if not callable(getattr(problem, "with_gradient", None)):
         raise HansenError(f"`problem` must be a HansenProblem or a DirectProblem (with "
                           f"`with_gradient`) to change its gradient, got {type(problem).__name__}")
-    free = np.array([n not in fixed for n in st.param_names])
+    free = np.array([n not in fixed for n in model.param_names])
     out = {}
     for gradient in ("exact", "paper"):
         res = problem.with_gradient(gradient).residual(theta, jacobian=True)

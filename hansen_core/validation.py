@@ -203,12 +203,12 @@ def validate(problem, result: IdentificationResult | Any, lags: int = 25) -> Val
 
 def _resimulated(problem, theta: np.ndarray) -> np.ndarray:
     """y of the identified model without noise: the loop [P(θ̂), C] driven by r1, r2 for the
-    Hansen scheme (or any problem that knows its controller); P(θ̂) driven by the measured u
-    for the direct method without one. NaN where the loop diverges."""
+    Hansen scheme (a problem whose predictor closes the loop); P(θ̂) driven by the measured u
+    for a problem that runs the model open loop (the direct method). NaN where the loop
+    diverges."""
     data = problem.data
-    controller = getattr(problem, "factors", None)
-    controller = controller.controller if controller is not None else getattr(problem, "controller", None)
-    if problem.input_name == "u" or controller is None:
+    controller = problem.controller
+    if not problem.closes_loop or controller is None:
         predicted = problem.prediction(theta)[0]
         return predicted.copy()
     u, y, out = closed_loop(data.r1, data.r2, np.zeros(data.n), controller, problem.structure, theta)

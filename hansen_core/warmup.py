@@ -6,7 +6,7 @@ import numpy as np
 
 from .experiment import ExperimentSettings, simulate
 from .factors import coprime_factors
-from .problems import make_problem
+from .estimators import METHODS, make_problem
 
 __all__ = ["warm_up"]
 
@@ -14,12 +14,11 @@ __all__ = ["warm_up"]
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) the kernel for the paper's example.
 
-    Runs the experiment, the Hansen predictor with its gradient and the direct method
-    on a few samples, through the same code as a real run, so that exactly the
-    signatures they use are compiled. Other model orders compile on first use.
+    Runs the experiment and every estimator's problem with its gradient on a few samples,
+    through the same code as a real run, so that exactly the signatures they use are compiled. Other model orders compile on first use.
     """
     data = simulate(ExperimentSettings(n=16))
     theta = np.array([0.2, 0.5, 0.1])
-    for method in ("hansen-exact", "direct"):
+    for method in METHODS:  # each estimator's own kernel specialisation
         problem = make_problem(data, method, factors=coprime_factors())
         problem.residual(theta)  # a run without the gradient has the same signature

@@ -1,7 +1,7 @@
-"""The Identification page's cost surface and step mode (hansen_app/surface_view.py,
-hansen_app/live.py): the surface is drawn after a run with its path (and, for several starts,
-the paths of the other starts), and "Next iteration" takes one Gauss–Newton step per click up
-to the truth of the paper's example."""
+"""The Identification page's cost surface and step mode (hansen_app/surface_view.py, its
+figure in hansen_core/figures.py, hansen_app/live.py): the surface is drawn after a run with
+its path (and, for several starts, the paths of the other starts), and "Next iteration" takes
+one Gauss–Newton step per click up to the truth of the paper's example."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from hansen_app import live, surface_view
-from hansen_core import coprime_factors, cost_surface, hat, make_problem, multi_start
+from hansen_app import live
+from hansen_core import coprime_factors, cost_surface, figures, hat, make_problem, multi_start
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
 STEPS = "_ident_result_steps"
@@ -67,7 +67,7 @@ def test_after_a_run_the_surface_shows_the_path_start_estimate_and_truth():
     at = _page()
     _run_and_open_the_surface(at)
     assert not at.exception
-    result = at.session_state["_ident_result"]["result"]
+    result = at.session_state["_ident_result"].result
     assert any(h.value == "Cost surface" for h in at.subheader)
     fig = _surface(at)
     contour = fig["data"][0]
@@ -108,20 +108,20 @@ def test_step_mode_takes_one_iteration_per_click_and_reaches_the_truth():
         at.button(key="step_next").click().run()
         assert not at.exception
         walked = at.session_state[STEPS]
-        assert [r.iteration for r in walked["records"]] == list(range(click + 1))
+        assert [r.iteration for r in walked.records] == list(range(click + 1))
         path = _trace(_surface(at), "step mode")
         assert len(_array(path["x"])) == click + 1
-        if walked["result"] is not None:
+        if walked.result is not None:
             break
         assert any(f"Step {click}:" in i.value and f"step {click + 1}" in i.value for i in at.info)
-    result = walked["result"]
+    result = walked.result
     assert result.success and result.n_iter == click <= 8
     np.testing.assert_allclose(result.theta, TRUTH, atol=1e-8)
     assert any(s.value.startswith("Step mode ended: converged") for s in at.success)
     assert at.button(key="step_next").disabled
     # the same steps as a whole run, iteration by iteration
     at.button(key="run").click().run()
-    run = at.session_state["_ident_result"]["result"]
+    run = at.session_state["_ident_result"].result
     np.testing.assert_allclose([r.theta for r in result.history], [r.theta for r in run.history],
                                atol=1e-12)
     at.button(key="step_reset").click().run()
@@ -131,7 +131,7 @@ def test_step_mode_takes_one_iteration_per_click_and_reaches_the_truth():
 def test_changing_theta0_restarts_step_mode():
     at = _page()
     at.button(key="step_next").click().run()
-    assert len(at.session_state[STEPS]["records"]) == 2
+    assert len(at.session_state[STEPS].records) == 2
     at.number_input(key="w_theta0_w").set_value(0.05).run()
     assert STEPS not in at.session_state
     assert any("step mode starts again" in i.value for i in at.info)
@@ -141,7 +141,7 @@ def test_several_starts_draw_their_end_points():
     at = _page({"starts": "4"})
     _run_and_open_the_surface(at)
     assert not at.exception
-    result = at.session_state["_ident_result"]["result"]
+    result = at.session_state["_ident_result"].result
     ends = _trace(_surface(at), "end points of the starts")
     assert len(_array(ends["x"])) == len(result.minima) >= 1
 
@@ -150,7 +150,7 @@ POOR = {"theta0_a": "-0.5", "theta0_b": "1.0", "theta0_w": "0.3"}  # 8 starts: 6
 
 
 def _other_paths(fig) -> list:
-    return [t for t in fig["data"] if t.get("name") == surface_view.OTHER_PATHS]
+    return [t for t in fig["data"] if t.get("name") == figures.OTHER_PATHS]
 
 
 def test_the_figure_draws_the_other_paths_thin_under_the_run_with_one_legend_entry(paper_data):
@@ -158,18 +158,20 @@ def test_the_figure_draws_the_other_paths_thin_under_the_run_with_one_legend_ent
     result = multi_start(problem, (-0.5, 1.0, 0.3), 8)
     paths = [m.path for m in result.minima]
     grid = cost_surface(problem, result.theta, ("b", "w"), size=5)
-    fig = surface_view.figure(grid, path=[r.theta for r in result.history],
-                              ends=[m.theta for m in result.minima], paths=paths).to_plotly_json()
+    scene = figures.SurfaceScene(start=result.history[0].theta, estimate=result.theta,
+                                 path=np.array([r.theta for r in result.history]),
+                                 ends=tuple(m.theta for m in result.minima), paths=tuple(np.array(p) for p in paths))
+    fig = figures.cost_surface_figure(grid, scene).to_plotly_json()
     drawn = _other_paths(fig)
     assert len(drawn) == len(paths) > 2
     for trace, path in zip(drawn, paths):  # (b̂, ŵ): θ_1 and θ_2 of every iterate
         np.testing.assert_array_equal(_array(trace["x"]), [t[1] for t in path])
         np.testing.assert_array_equal(_array(trace["y"]), [t[2] for t in path])
         assert trace["mode"] == "lines" and trace["line"]["width"] < 2
-        assert trace["legendgroup"] == surface_view.OTHER_PATHS
+        assert trace["legendgroup"] == figures.OTHER_PATHS
     assert [t.get("showlegend", True) for t in drawn] == [True] + [False] * (len(drawn) - 1)
     names = [t.get("name") for t in fig["data"]]
-    under = [k for k, n in enumerate(names) if n == surface_view.OTHER_PATHS]
+    under = [k for k, n in enumerate(names) if n == figures.OTHER_PATHS]
     assert max(under) < names.index("Gauss–Newton path θ[i]")  # drawn first: under the run's path
     assert not any("straight" in (n or "") for n in names)  # no end_starts given: no stand-in lines
 
@@ -178,7 +180,7 @@ def test_several_starts_draw_the_path_of_each_other_end_point_inside_the_range()
     at = _page({**POOR, "starts": "8"})
     _run_and_open_the_surface(at)
     assert not at.exception
-    result = at.session_state["_ident_result"]["result"]
+    result = at.session_state["_ident_result"].result
     others = [m for m in result.minima if m.theta != tuple(result.theta.tolist())]
     assert len(others) == len(result.minima) - 1 >= 2
     fig = _surface(at)
@@ -198,8 +200,7 @@ def test_several_starts_draw_the_path_of_each_other_end_point_inside_the_range()
     m = others[-1]
     strayed = dataclasses.replace(m, path=((m.theta[0], 3.0, 0.9),) + m.path)
     minima = tuple(strayed if k is m else k for k in result.minima)
-    saved["result"] = dataclasses.replace(result, minima=minima)
-    at.session_state["_ident_result"] = saved
+    at.session_state["_ident_result"] = dataclasses.replace(saved, result=dataclasses.replace(result, minima=minima))
     at.run()
     contour = _surface(at)["data"][0]
     assert _array(contour["x"])[-1] >= 3.0 and _array(contour["y"])[-1] >= 0.9

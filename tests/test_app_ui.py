@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from hansen_app import display, figures
+from hansen_app import display, figures, startup
 from hansen_app.settings import Settings, ViewSpec
 from hansen_core import TransferFunction
 
@@ -218,19 +218,19 @@ def test_the_sidebar_has_the_browser_load_charts_and_tables_once_it_is_idle(monk
     """The sidebar's script imports Streamlit's own chart and table chunks, by the URLs its
     frontend uses, so that a first chart (Figure 6.1 on the Overview) or table need not wait
     for their JavaScript; a Streamlit without those files gets no script."""
-    urls = [display._chunk(name) for name in display.PRELOADED_CHUNKS]
+    urls = [startup._chunk(name) for name in startup.PRELOADED_CHUNKS]
     assert [u.rsplit("/", 1)[1].split(".")[0] for u in urls] == ["PlotlyChart", "DataFrame", "DownloadButton",
                                                                   "Progress"]
     assert all(u.startswith("/static/js/") for u in urls)
-    assert all((display._STATIC_JS / u.rsplit("/", 1)[1]).is_file() for u in urls)
+    assert all((startup._STATIC_JS / u.rsplit("/", 1)[1]).is_file() for u in urls)
     at = AppTest.from_file(APP, default_timeout=60).run()
     scripts = [h for h in at.sidebar.get("html") if "<script>" in h.proto.body]
     assert len(scripts) == 1 and scripts[0].proto.unsafe_allow_javascript
     assert all(f'"{u}"' in scripts[0].proto.body for u in urls)
-    monkeypatch.setattr(display, "_STATIC_JS", ROOT / "no such directory")
-    display._chunk.cache_clear()
+    monkeypatch.setattr(startup, "_STATIC_JS", ROOT / "no such directory")
+    startup._chunk.cache_clear()
     try:
         at = AppTest.from_file(APP, default_timeout=60).run()
         assert not any("<script>" in h.proto.body for h in at.sidebar.get("html"))
     finally:
-        display._chunk.cache_clear()
+        startup._chunk.cache_clear()

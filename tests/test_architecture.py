@@ -16,8 +16,9 @@ CORE = Path(__file__).resolve().parent.parent / "hansen_core"
 #: The layers, bottom first; a module may import only modules of lower layers.
 LAYERS = [
     ["errors"], ["_validate", "_jit", "_threads"], ["lti"], ["nonlinear"], ["model"], ["kernels"], ["loop"],
-    ["factors"], ["data"], ["experiment", "noise"], ["youla"], ["problems", "diagnostics"],
-    ["uncertainty", "starts"], ["optimizer"], ["multistart", "validation", "surface", "bootstrap", "summary"], ["identify"],
+    ["factors"], ["data"], ["experiment", "noise"], ["youla"], ["problems", "diagnostics"], ["estimators"],
+    ["uncertainty", "starts"], ["optimizer"], ["multistart", "validation", "surface", "bootstrap", "summary"],
+    ["identify", "figures"],
     ["study", "io", "report"], ["warmup", "cli"], ["__init__"], ["__main__"],
 ]
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
@@ -83,13 +84,48 @@ def test_the_cycle_detector_finds_a_planted_cycle(monkeypatch):
         test_no_import_cycle()
 
 
+#: The presentation module, the one figure source of the dashboard and the report, draws with
+#: plotly; the numerical layers import no UI, and nothing imports streamlit or the app.
+UI_ALLOWED = {"figures": {"plotly"}}
+
+
 @pytest.mark.parametrize("module", sorted(GRAPH))
 def test_no_user_interface_import(module):
     tree = ast.parse((CORE / f"{module}.py").read_text(encoding="utf-8"))
     names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     names |= {n.module.split(".")[0] for n in ast.walk(tree)
               if isinstance(n, ast.ImportFrom) and n.module and n.level == 0}
-    assert not names & {"streamlit", "plotly", "matplotlib", "hansen_app"}, names
+    ui = {"streamlit", "plotly", "matplotlib", "hansen_app"} - UI_ALLOWED.get(module, set())
+    assert not names & ui, names
+
+
+def _top_level_imports(module: str) -> set[str]:
+    """The hansen_core modules ``module`` imports when it is loaded (not inside a function)."""
+    tree = ast.parse((CORE / f"{module}.py").read_text(encoding="utf-8"))
+    found = set()
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            found.update([node.module.split(".")[0]] if node.module else [a.name for a in node.names])
+    return found & set(GRAPH)
+
+
+def test_only_functions_import_the_figure_module():
+    """``import hansen_core`` and the command line's start load no plotly: no module imports
+    hansen_core.figures at its top, only inside the functions that draw (the report's)."""
+    assert not [m for m in GRAPH if "figures" in _top_level_imports(m)]
+    assert "figures" in GRAPH["report"]  # the report draws with it, from inside its functions
+
+
+def test_importing_the_library_and_the_cli_loads_no_plotly():
+    import subprocess
+    import sys
+
+    code = ("import sys, hansen_core, hansen_core.cli, hansen_core.report\n"
+            "print(sorted(m for m in ('plotly', 'streamlit') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=str(CORE.parent))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout
 
 
 def test_tools_import_nothing_from_tests():

@@ -80,7 +80,7 @@ def test_the_pages_download_buttons_keep_no_experiment_alive(monkeypatch):
     at.switch_page("views/experiment.py").run()
     at.switch_page("views/identification.py").run()
     at.button(key="run").click().run()
-    assert not at.exception and at.session_state["_ident_result"]["result"].success
+    assert not at.exception and at.session_state["_ident_result"].result.success
     assert len(kept) >= 3  # the Experiment page's data CSV, the run's data CSV and report
     s = Settings()
     prepared = compute.prepare(s.experiment, s.factors)

@@ -241,7 +241,7 @@ def test_with_gradient_is_the_same_problem_with_the_other_gradient(paper_data, m
     # The same data, factors, model and filter L; the result equals the problem that
     # make_problem builds with that gradient, and asking for its own gradient is itself.
     from hansen_core.model import ModelStructure
-    from hansen_core.problems import make_problem
+    from hansen_core.estimators import make_problem
     options = dict(factors=coprime_factors(), structure=ModelStructure(), data_filter=TF((1.0,), (1.0, -0.5)))
     exact = make_problem(paper_data, method, gradient="exact", **options)
     assert exact.with_gradient("exact") is exact

@@ -35,7 +35,7 @@ import pytest
 from streamlit.testing.v1 import AppTest
 
 from hansen_app import figures, live
-from hansen_app.checks import direct_refusal, loop_poles, study_settings_note, without_direct
+from hansen_app.checks import loop_poles, refusals, study_settings_note, without_refused
 from hansen_app.lessons import LESSONS, lesson
 from hansen_app.settings import IdentSpec, Settings, StudySpec, ViewSpec
 from hansen_core import (
@@ -129,10 +129,10 @@ def test_the_servo_lessons_claim_the_hansen_scheme_recovers_the_plant():
 
 def test_the_servo_lessons_claim_the_direct_method_is_refused():
     data = simulate(SERVO.settings.experiment.settings())
-    why = direct_refusal(data.settings.plant)
-    assert why is not None and DIRECT_NEEDS_STABLE in why
+    why = refusals(data.settings.plant, ("hansen-exact", "hansen-paper", "direct"))
+    assert list(why) == ["direct"] and DIRECT_NEEDS_STABLE in why["direct"]
     paper = simulate(Settings().experiment.settings())
-    assert direct_refusal(paper.settings.plant) is None
+    assert refusals(paper.settings.plant, ("hansen-exact", "direct")) == {}
 
 
 def test_the_figure_6_1_lesson_is_the_papers_example():
@@ -174,11 +174,11 @@ def test_the_pole_map_draws_the_circle_and_both_sets_of_poles():
     assert fig.layout.xaxis.range[1] >= 1.2
 
 
-def test_without_direct_drops_only_the_refused_method():
+def test_without_refused_drops_only_the_refused_method():
     study = StudySettings(runs=2, methods=("hansen-exact", "direct"))
-    assert without_direct(study, None) is study
-    assert without_direct(study, "refused").methods == ("hansen-exact",)
-    assert without_direct(replace(study, methods=("direct",)), "refused") is None
+    assert without_refused(study, {}) is study
+    assert without_refused(study, {"direct": "refused"}).methods == ("hansen-exact",)
+    assert without_refused(replace(study, methods=("direct",)), {"direct": "refused"}) is None
 
 
 def test_the_study_takes_every_identification_setting_but_the_starts():
@@ -221,7 +221,7 @@ def _run_identification(at: AppTest):
     at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
     assert not at.exception and not at.error
-    return at.session_state["_ident_result"]["result"]
+    return at.session_state["_ident_result"].result
 
 
 def _status_line(at: AppTest) -> str:
@@ -311,7 +311,7 @@ def test_the_compare_page_runs_the_hansen_scheme_alone_and_says_why(servo_app):
     at.number_input(key="w_cmp_runs").set_value(2).run()
     at.button(key="cmp_run").click().run()
     assert not at.exception and not at.error
-    assert any(DIRECT_NEEDS_STABLE in i.value and "Only the Hansen scheme" in i.value for i in at.info)
+    assert any(DIRECT_NEEDS_STABLE in i.value and "Only Hansen (exact ψ) is run" in i.value for i in at.info)
     white, coloured = at.dataframe[0].value, at.dataframe[1].value
     assert list(white.columns) == list(coloured.columns) == ["Hansen (exact ψ)"]
     assert np.all(np.abs(white["Hansen (exact ψ)"]) < 0.01)

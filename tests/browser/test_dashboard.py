@@ -83,7 +83,7 @@ def test_identification_runs_the_paper_example_and_exports_history(page, streaml
 def test_overview_reproduces_the_paper_example(page, streamlit_server, tmp_path):
     open_app(page, streamlit_server)
     # once the page is drawn and the browser idle, plotly.js and the table's code are loaded
-    # (display.preload_components), though no chart is on the page yet: the click waits only for the figure
+    # (startup.preload_components), though no chart is on the page yet: the click waits only for the figure
     page.wait_for_function("""() => ['PlotlyChart', 'DataFrame'].every(chunk =>
         performance.getEntriesByType('resource').some(e => e.name.includes(`/static/js/${chunk}.`)))""",
                            timeout=20_000)
