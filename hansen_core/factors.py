@@ -7,13 +7,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from . import _validate
 from .errors import HansenError
 from .lti import TransferFunction, as_tf, characteristic_polynomial, require_stabilizing
-from .nonlinear import STATIC_NONLINEARITIES, static_nonlinearity
+from .nonlinear import NONLINEARITY, STATIC_NONLINEARITIES, static_nonlinearity
 
 __all__ = ["CoprimeFactors", "coprime_factors", "explicit_factors", "characteristic_polynomial",
            "bezout_residual", "PAPER_CONTROLLER", "PAPER_NOMINAL", "BEZOUT_TOLERANCE"]
@@ -49,7 +50,7 @@ class CoprimeFactors:
     U_l: TransferFunction
     V_l: TransferFunction
     bezout_residual: float
-    nominal_nonlinearity: tuple[str, float] | None = None
+    nominal_nonlinearity: tuple[str, Any] | None = None
 
     @property
     def satisfies_bezout(self) -> bool:
@@ -62,12 +63,13 @@ class CoprimeFactors:
             return self.N_l.filter(u)
         return self.N_l.filter(static_nonlinearity(*self.nominal_nonlinearity, u)[0])
 
-    def with_nominal_nonlinearity(self, kind: str, parameter: float) -> "CoprimeFactors":
-        """The same factors for ``P0 = (n/d) ∘ φ0`` with φ0 a dead-zone or saturation."""
+    def with_nominal_nonlinearity(self, kind: str, parameter: Any) -> "CoprimeFactors":
+        """The same factors for ``P0 = (n/d) ∘ φ0`` with φ0 a static nonlinearity of
+        :data:`~hansen_core.nonlinear.STATIC_NONLINEARITIES` (a dead-zone, a saturation) and
+        its parameter (a number; a sequence for a kind with several)."""
         _validate.choice("nominal nonlinearity", kind, STATIC_NONLINEARITIES)
-        par = _validate.real("nominal nonlinearity parameter", parameter, lo=0.0,
-                             lo_open=kind == "saturation")
-        return replace(self, nominal_nonlinearity=(kind, par))
+        par = NONLINEARITY[kind].check(parameter, "nominal nonlinearity parameter ")
+        return replace(self, nominal_nonlinearity=(kind, float(par[0]) if par.size == 1 else tuple(par)))
 
     @property
     def controller(self) -> TransferFunction:
@@ -141,7 +143,7 @@ def _split_roots(roots: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray
 
 
 def coprime_factors(controller=PAPER_CONTROLLER, nominal=PAPER_NOMINAL) -> CoprimeFactors:
-    """Left coprime factors from ``C = nc/dc`` and ``P0 = n/d`` (DESIGN.md's rule).
+    """Left coprime factors from ``C = nc/dc`` and ``P0 = n/d``, by the rule below.
 
     The roots of ``χ = n·nc + d·dc`` are split into a monic ``f`` of degree
     ``deg d`` (the slowest roots, conjugate pairs together) and ``g = χ/f``;
@@ -175,6 +177,12 @@ def coprime_factors(controller=PAPER_CONTROLLER, nominal=PAPER_NOMINAL) -> Copri
         V_l=TransferFunction(tuple(np.polymul(C.den, shift)), tuple(g), "V_l"),
         bezout_residual=0.0,
     )
+    try:  # C and P0 rebuilt from the factors, as every user of them does
+        with np.errstate(over="ignore", invalid="ignore"):
+            factors.controller, factors.nominal  # noqa: B018 - computed for the check
+    except HansenError:
+        raise HansenError(f"C = {C} and P0 = {P0}: their coefficients are too large for the "
+                          "factorisation (products of them overflow); rescale them") from None
     return _with_residual(factors)
 
 

@@ -163,9 +163,7 @@ class TransferFunction:
         num, den = self.aligned()
         if len(den) == 1:
             return np.asarray(x, dtype=float) * (num[0] / den[0])
-        # imported here: scipy.signal takes most of the library's import time (about 0.7 s
-        # of 1.3 s), which a dashboard's first page, that filters nothing, need not wait for
-        from scipy.signal import lfilter
+        from scipy.signal import lfilter  # imported on use (hansen_core._jit)
 
         return lfilter(num, den, x, axis=axis)
 
@@ -245,9 +243,19 @@ ONE = TransferFunction((1.0,), (1.0,), "1")
 
 
 def characteristic_polynomial(controller: TransferFunction, plant: TransferFunction) -> np.ndarray:
-    """``χ = n·nc + d·dc``, the closed-loop characteristic polynomial of C = nc/dc and P = n/d."""
-    return poly_trim(np.polyadd(np.polymul(plant.num, controller.num),
-                                np.polymul(plant.den, controller.den)))
+    """``χ = n·nc + d·dc``, the closed-loop characteristic polynomial of C = nc/dc and P = n/d.
+
+    Raises :class:`HansenError` when it is not finite (coefficients so large that their
+    products overflow, e.g. 1e308): the same message wherever a loop is formed.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        chi = poly_trim(np.polyadd(np.polymul(plant.num, controller.num),
+                                   np.polymul(plant.den, controller.den)))
+    if not np.all(np.isfinite(chi)):
+        raise HansenError(f"the characteristic polynomial of {controller.name} and {plant.name} "
+                          "is not finite: their coefficients are too large (their products "
+                          "overflow); rescale them")
+    return chi
 
 
 def require_stabilizing(controller: TransferFunction, plant: TransferFunction,
@@ -258,9 +266,6 @@ def require_stabilizing(controller: TransferFunction, plant: TransferFunction,
     z = ∞) or χ is not finite, and :class:`StabilityError` naming the worst closed-loop pole.
     """
     chi = characteristic_polynomial(controller, plant)
-    if not np.all(np.isfinite(chi)):
-        raise HansenError(f"the characteristic polynomial of C and {plant_name} is not finite: "
-                          "their coefficients are too large; rescale them")
     expected = plant.order + controller.order
     if chi.size - 1 != expected:
         raise HansenError(

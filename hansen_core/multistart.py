@@ -26,7 +26,7 @@ from .optimizer import STATUS_MESSAGES, IdentificationResult, assess_uncertainty
 from .problems import Problem, is_exact_fit
 from .starts import MAX_STARTS, start_points
 
-__all__ = ["Minimum", "multi_start", "start_points", "MAX_STARTS", "PATH_POINTS"]
+__all__ = ["Minimum", "multi_start", "stopped_starts", "start_points", "MAX_STARTS", "PATH_POINTS"]
 
 #: Two minima are the same when their θ agree to this, relative to max(|θ_j|, 0.1)…
 SAME_THETA = 1e-4
@@ -93,7 +93,7 @@ def _distinct(results: list[IdentificationResult], points: np.ndarray) -> tuple[
 
 
 def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jobs: int = 1,
-                progress: Callable[[int, int], None] | None = None,
+                progress: Callable[[int, int], None] | None = None, finished: list | None = None,
                 **options: Any) -> IdentificationResult:
     """Run Gauss–Newton from ``starts`` points (:func:`start_points`); keep the lowest V_N.
 
@@ -109,6 +109,10 @@ def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jo
         whose loop reuses work arrays.
     progress : called as ``progress(done, total)`` after each start (from the calling
         thread only, so only with ``jobs=1``).
+    finished : list, optional
+        Each start, when it ends, appends ``(start point, result or the reason it could not
+        be run)`` here, so that a caller whose run is cut short (a Stop on a page) keeps the
+        starts that finished: :func:`stopped_starts` makes their result.
 
     Returns
     -------
@@ -126,34 +130,19 @@ def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jo
 
     def run(own, k: int) -> IdentificationResult | str:
         try:
-            return gauss_newton(own, points[k], **{**options, "check": False, "confirm": False})
+            out = gauss_newton(own, points[k], **{**options, "check": False, "confirm": False})
         except (HansenError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return str(exc)  # e.g. the loop diverges at this start: not a minimum
+            out = str(exc)  # e.g. the loop diverges at this start: not a minimum
+        if finished is not None:
+            finished.append((tuple(points[k].tolist()), out))  # list.append is atomic
+        return out
 
     pairs = map_on_copies(problem, len(points), run, jobs, progress=progress)
-    failed = [r for _, r in pairs if isinstance(r, str)]
-    pairs = [(k, r) for k, r in pairs if not isinstance(r, str)]
-    if not pairs:
+    outcomes = [r for _, r in pairs]
+    if not any(not isinstance(r, str) for r in outcomes):
+        failed = [r for r in outcomes if isinstance(r, str)]
         raise HansenError(f"no start could be run ({len(failed)} tried): " + (failed[0] if failed else ""))
-    results = [r for _, r in pairs]
-    used = points[[k for k, _ in pairs]]
-    minima = _distinct(results, used)
-    pool_ = [r for r in results if r.success] or results
-    best = min(pool_, key=lambda r: r.cost)
-    n_conv = sum(r.success for r in results)
-    costs = [m.cost for m in minima]
-    note = (f" [best of {len(points)} starts: {len(minima)} distinct end point(s)"
-            + (f" with V_N from {min(costs):.6g} to {max(costs):.6g}" if len(minima) > 1 else "")
-            + f", {n_conv} start(s) converged"
-            + (f", {len(failed)} could not be run" if failed else "")
-            + f"; the lowest V_N = {minima[0].cost:.6g} was reached by {minima[0].count}]")
-    if minima[0].cost < best.cost * (1 - 1e-9):  # a lower point that did not converge
-        note += (f"; a start that did not converge ended lower (V_N = {minima[0].cost:.6g}): "
-                 "more iterations may help")
-    if not best.success:
-        note += ("; no start reached an adequate minimum: the global minimum may not have been found, "
-                 "or the model structure is wrong — try more starts, a wider box around θ0, or another model")
-    best = replace(best, message=best.message + note, minima=minima)
+    best, note = _best_of(points, outcomes, f"best of {len(points)} starts")
     exact = is_exact_fit(problem, best.cost)  # a global minimum: nothing to confirm or correct
     if options.get("confirm", True) and best.success and not exact:
         lower, _ = confirm_minimum(problem, best.theta, best.cost, fixed)
@@ -169,3 +158,50 @@ def multi_start(problem: Problem, theta0: Any, starts: int, *, seed: int = 0, jo
         best = replace(best, interval_note="the scheme's bias at this noise level was not checked "
                                            "(check=False); the interval is the small-noise theory's")
     return best
+
+
+def _best_of(points: np.ndarray, outcomes: list, what: str) -> tuple[IdentificationResult, str]:
+    """The best run of the starts (the lowest V_N among the successes, else among all) with
+    the starts' summary appended to its message, and that summary."""
+    failed = [r for r in outcomes if isinstance(r, str)]
+    keep = [k for k, r in enumerate(outcomes) if not isinstance(r, str)]
+    results = [outcomes[k] for k in keep]
+    minima = _distinct(results, np.asarray(points)[keep])
+    pool_ = [r for r in results if r.success] or results
+    best = min(pool_, key=lambda r: r.cost)
+    n_conv = sum(r.success for r in results)
+    costs = [m.cost for m in minima]
+    note = (f" [{what}: {len(minima)} distinct end point(s)"
+            + (f" with V_N from {min(costs):.6g} to {max(costs):.6g}" if len(minima) > 1 else "")
+            + f", {n_conv} start(s) converged"
+            + (f", {len(failed)} could not be run" if failed else "")
+            + f"; the lowest V_N = {minima[0].cost:.6g} was reached by {minima[0].count}]")
+    if minima[0].cost < best.cost * (1 - 1e-9):  # a lower point that did not converge
+        note += (f"; a start that did not converge ended lower (V_N = {minima[0].cost:.6g}): "
+                 "more iterations may help")
+    if not best.success:
+        note += ("; no start reached an adequate minimum: the global minimum may not have been found, "
+                 "or the model structure is wrong — try more starts, a wider box around θ0, or another model")
+    return replace(best, message=best.message + note, minima=minima), note
+
+
+def stopped_starts(finished: list, starts: int, why: str = "stopped by the user") -> IdentificationResult | None:
+    """The result of a multi-start cut short: the best of the starts that had finished
+    (``finished`` as :func:`multi_start` fills it), status "stopped", and a message that says
+    how many of the ``starts`` finished; None when none of them could be run.
+
+    Its end point was not confirmed and its interval's bias not checked (there was no time):
+    the message says so, and it is no success whatever the best start's status was.
+    """
+    finished = list(finished)  # a snapshot: threads may still append
+    if not any(not isinstance(r, str) for _, r in finished):
+        return None
+    points = np.array([p for p, _ in finished], dtype=float)
+    best, _ = _best_of(points, [r for _, r in finished],
+                       f"best of the {len(finished)} of {starts} starts that finished")
+    return replace(best, status="stopped", success=False,
+                   message=(f"stopped: {why} after {len(finished)} of {starts} starts had finished; "
+                            f"the best of them ended {best.status} — {best.message}; press Run to "
+                            "run every start"),
+                   interval_note="a stopped multi-start: its best end point was not checked, "
+                                 "and its interval is not to be trusted")

@@ -90,3 +90,19 @@ def test_paths_go_into_the_json_object_and_survive_a_round_trip(result):
         assert all(list(point) == names for point in got["path"])
         assert [tuple(point[n] for n in names) for point in got["path"]] == list(m.path)
         assert got["path"][-1] == got["theta"]
+
+
+def test_the_starts_that_finished_are_handed_out_and_make_a_stopped_result():
+    """A caller that is cut short keeps what finished (issue 27): every start appends itself."""
+    from hansen_core import ExperimentSettings, make_problem, multi_start, simulate
+    from hansen_core.multistart import stopped_starts
+    problem = make_problem(simulate(ExperimentSettings(n=400, sigma2=1e-6, seed=2)), "hansen-exact")
+    finished: list = []
+    whole = multi_start(problem, (0.1, 0.4, 0.0), 6, finished=finished, check=False, confirm=False)
+    assert len(finished) == 6 and all(len(point) == 3 for point, _ in finished)
+    cut = stopped_starts(finished[:3], 6)
+    assert cut.status == "stopped" and not cut.success and not cut.intervals_trusted
+    assert "after 3 of 6 starts had finished" in cut.message
+    assert "best of the 3 of 6 starts that finished" in cut.message
+    assert cut.cost >= whole.cost
+    assert stopped_starts([((0.1, 0.4, 0.0), "diverged")], 6) is None
