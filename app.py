@@ -5,9 +5,10 @@ Run with ``streamlit run app.py --server.address 127.0.0.1``.
 
 import streamlit as st
 
-from hansen_app import memory, state
-from hansen_app.compute import LARGE_N, start_warm_up, warming_up
-from hansen_app.display import page_style, preload_components, projector_on, projector_toggle
+from hansen_app import memory, safe, state
+from hansen_app.compute import LARGE_N
+from hansen_app.display import page_style, projector_on, projector_toggle
+from hansen_app.startup import preload_components, start_warm_up, warming_up
 from hansen_app.sidebar import summary
 
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
@@ -38,7 +39,7 @@ with st.sidebar:
     projector_toggle()
     summary()
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
-        st.warning(problem)
+        st.warning(safe.message(problem))  # it quotes the URL's value (hansen_app.safe)
     if warming_up():  # started below, after the first page is drawn
         st.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
                    "this page is drawn (a first start after an install compiles it: several "
@@ -50,7 +51,7 @@ try:
     page.run()
 finally:
     # After the page (also one that st.stop()s), not before, and a second later still
-    # (compute.WARM_UP_DELAY_S): loading the kernel holds the GIL for about 0.7 s from numba's
+    # (startup.WARM_UP_DELAY_S): loading the kernel holds the GIL for about 0.7 s from numba's
     # disk cache (seconds when it compiles), and a cold server's first page, which needs no
     # kernel to be drawn, was drawn that much later. A page that runs the loop first loads it
     # itself.

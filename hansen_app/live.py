@@ -15,12 +15,15 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_core import (GaussNewtonRun, HansenError, IdentificationResult, bootstrap, gauss_newton,
-                         hat, multi_start, result_from_history, write_history_csv)
+from hansen_core import (GaussNewtonRun, HansenError, IdentificationResult, bootstrap, fit, hat,
+                         result_from_history, write_history_csv)
+from hansen_core.io import safe_cells
+from hansen_core.multistart import stopped_starts
 from hansen_core.summary import parameter_table, shows_bias
 
-from . import compute, display, figures, kept, state, validation_view
-from .settings import NONLINEARITY_LABEL, IdentSpec, Settings, spec_key
+from . import compute, display, figures, kept, safe, state, validation_view
+from .runs import StoredRun
+from .settings import NONLINEARITY_LABEL, ORDER_LABEL, ORDERS, IdentSpec, Settings, spec_key
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
 FTOLS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
@@ -30,12 +33,15 @@ STATUS_BOX = {"converged": st.success, "stopped": st.info}
 STEPS, STEP_NEXT, STEP_RESET = "_steps", "step_next", "step_reset"
 
 
-def _bounds(name: str, order: int) -> tuple[float, float]:
-    if name.startswith("a"):  # wide: an open-loop unstable model is in the Hansen model set
-        return (-5.0, 5.0)
-    if name.startswith("b"):
-        return (-10.0, 10.0)
-    return (0.0, 5.0) if name == "w" else (1e-3, 10.0)
+def _bounds(name: str, structure) -> tuple[float, float]:
+    """The θ[0] field's range: wide for the linear part (an open-loop unstable model is in
+    the Hansen model set), from the nonlinearity's record for its parameters."""
+    kind = structure.kind
+    if name in kind.parameters:
+        i = kind.parameters.index(name)
+        lo = kind.lower[i]
+        return (lo + 1e-3 if kind.lower_open[i] else lo, 10.0)
+    return (-5.0, 5.0) if name.startswith("a") else (-10.0, 10.0)
 
 
 #: Samples × starts × iterations from which a run without a pause is shown live. At about
@@ -54,11 +60,8 @@ def running(samples: int) -> bool:
     pause or long enough for the live chart to be drawn (``samples`` × starts × iterations
     ≥ :data:`LIVE_WORK`, the iterations at most :data:`TYPICAL_ITERATIONS`). A button's
     value is set before the script runs, so the page lays itself out for the live run
-    (inputs folded, the chart right under the run's buttons) before the button is drawn.
-    A shorter run is over before anything live is drawn: folding the options for it only
-    moved the whole page, and back on the next click, and drawing that move was most of
-    what a Run of the paper's example waited for in the browser (benchmarks/README.md,
-    Run → final chart and table)."""
+    (inputs folded, the chart right under the run's buttons) before the button is drawn;
+    a shorter run ends before anything live is drawn, and its page is not folded."""
     if not st.session_state.get("run"):
         return False
     ident = state.group("ident")
@@ -86,9 +89,10 @@ def _options() -> None:
     c0, c1, c2, c3 = st.columns([1, 1, 1, 1.1], gap="small")
     with c0:
         st.markdown("**Model P(θ)** (6.10)")
-        state.choice(st, "linear part", "ident", "model_order", (1, 2), horizontal=True,
-                     format_func={1: "1st order", 2: "2nd order"}.get,
-                     help="1st order: b/(z+a) as in the paper; 2nd order: (b1 z + b2)/(z² + a1 z + a2)")
+        state.choice(st, "linear part", "ident", "model_order", ORDERS, horizontal=True,
+                     format_func=ORDER_LABEL.get,
+                     help="1st order: b/(z+a) as in the paper; 2nd order: (b1 z + b2)/(z² + a1 z + a2); "
+                          "3rd order likewise")
         state.choice(st, "nonlinearity", "ident", "model_nl", tuple(NONLINEARITY_LABEL),
                      format_func=NONLINEARITY_LABEL.get)
     ident: IdentSpec = state.group("ident")
@@ -97,9 +101,10 @@ def _options() -> None:
     with c1:
         st.markdown("**Initial θ[0]** (6.12)")
         for name in names:
-            lo, hi = _bounds(name, structure.na)
+            lo, hi = _bounds(name, structure)
             state.number(st, f"{hat(name)}[0]", "ident", IdentSpec.theta0_field(name), min_value=lo,
-                         max_value=hi, step=0.01 if name in ("w", "c") else 0.05, format="%.4f")
+                         max_value=hi, step=0.01 if name in structure.kind.parameters else 0.05,
+                         format="%.4f")
     with c2:
         st.markdown("**Gauss–Newton** (5.9)")
         state.number(st, "step γ", "ident", "step", step=0.05, format="%.2f")
@@ -138,8 +143,8 @@ def _run_row(step_store: str | None) -> tuple[float, bool]:
         run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:")
         if step_store is not None:
             walked = st.session_state.get(step_store + STEPS)
-            done = bool(walked and walked["result"] is not None
-                        and walked["ident_key"] == spec_key(state.group("ident")))
+            done = bool(walked and walked.result is not None
+                        and walked.ident_key == spec_key(state.group("ident")))
             st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:",
                       disabled=done, help="one Gauss–Newton step (5.9) from the current point "
                                           "(θ[0] at first), drawn on the cost surface")
@@ -165,12 +170,21 @@ def recover(store: str) -> None:
     is "stopped by the user")."""
     live_key = store + "_live"
     if live_key in st.session_state:
-        live = st.session_state.pop(live_key)
-        if live["records"]:
-            by_user = bool(st.session_state.get("stop"))
-            st.session_state[store] = {**live, "result": result_from_history(
-                live["names"], live["records"], status="stopped", fixed=live["fixed"],
-                message=None if by_user else INTERRUPTED)}
+        live: StoredRun = st.session_state.pop(live_key)
+        by_user = bool(st.session_state.get("stop"))
+        if live.records:
+            st.session_state[store] = live.ended(result_from_history(
+                live.names, live.records, status="stopped", fixed=live.fixed,
+                message=None if by_user else INTERRUPTED))
+        elif live.finished:  # a multi-start: the starts that had finished
+            result = stopped_starts(live.finished, live.starts,
+                                    "stopped by the user" if by_user else "interrupted")
+            if result is not None:
+                st.session_state[store] = live.ended(result, result.history)
+        elif live.starts > 1:
+            st.info(f"The run was {'stopped' if by_user else 'interrupted'} before any of its "
+                    f"{live.starts} starts had finished: there is nothing to keep.",
+                    icon=":material/stop_circle:")
 
 
 #: With no pause, the live chart is redrawn at most this often (seconds): a run of the
@@ -205,8 +219,10 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
     try:
         options = ident.options()
         names = problem.structure.param_names
-        live = {"records": [], "names": names, "fixed": options["fixed"], "truth": dict(truth),
-                "ident_key": spec_key(ident), **meta}
+        records: list = []
+        finished: list = []
+        live = StoredRun(names, options["fixed"], dict(truth), spec_key(ident), dict(meta), records,
+                         starts=ident.starts, finished=finished)
         st.session_state[live_key] = live
         progress = st.progress(0.0, text="starting …")
         chart = st.empty()
@@ -214,13 +230,13 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         drawn = [time.perf_counter()]
 
         def show(record) -> bool:
-            live["records"].append(record)
+            records.append(record)
             progress.progress(min(1.0, record.iteration / options["iterations"]),
                               text=f"iteration {record.iteration}: V_N = {record.cost:.3e}  "
                                    f"(stops on convergence, at most {options['iterations']})")
             now = time.perf_counter()
             if pause or now - drawn[0] >= REDRAW_S:
-                frame = _frame(live["records"], names)
+                frame = _frame(records, names)
                 display.chart(figures.convergence(frame, names, truth,
                                                   iterations=max(10, record.iteration + 1)),
                               chart, key=f"live_{run_id}_{record.iteration}")
@@ -230,15 +246,15 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
             return False
 
         compute.ensure_compiled(problem, ident.theta0())
-        if ident.starts > 1:
-            def each(done: int, total: int) -> None:
-                progress.progress(done / total, text=f"start {done} of {total} finished")
-            result = multi_start(problem, ident.theta0(), ident.starts, progress=each, **options)
-            live["records"] = list(result.history)
-        else:
-            result = gauss_newton(problem, ident.theta0(), callback=show, **options)
+
+        def each(done: int, total: int) -> None:
+            progress.progress(done / total, text=f"start {done} of {total} finished")
+
+        result = fit(None, problem=problem, theta0=ident.theta0(), starts=ident.starts,
+                     callback=show if ident.starts == 1 else None, progress=each, finished=finished,
+                     **options).result
         st.session_state.pop(live_key, None)
-        st.session_state[store] = {**live, "result": result}
+        st.session_state[store] = live.ended(result, records if ident.starts == 1 else result.history)
         st.session_state[tab_key(store)] = SECTIONS[0]  # a new result opens on its estimate
         if keep:
             state.set_result_token(kept.put(st.session_state[store]))
@@ -246,7 +262,7 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         chart.empty()
     except HansenError as exc:
         st.session_state.pop(live_key, None)
-        st.error(f"{exc}", icon=":material/error:")
+        st.error(safe.message(exc), icon=":material/error:")
 
 
 def _frame(records, names: tuple[str, ...]) -> pd.DataFrame:
@@ -268,8 +284,7 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
     """
     key = store + STEPS
     walked = st.session_state.get(key)
-    if walked is not None and (walked["ident_key"] != spec_key(ident)
-                               or any(walked.get(k) != v for k, v in meta.items())):
+    if walked is not None and not walked.matches(meta, spec_key(ident)):
         st.info("The settings changed: step mode starts again from θ[0].", icon=":material/history:")
         st.session_state.pop(key)
         walked = None
@@ -277,10 +292,10 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
         try:
             walked = _step(walked, problem, ident, truth, meta)
         except HansenError as exc:
-            st.error(f"{exc}", icon=":material/error:")
+            st.error(safe.message(exc), icon=":material/error:")
         else:
             st.session_state[key] = walked
-            if walked["result"] is not None:
+            if walked.result is not None:
                 st.rerun()  # this step ended step mode: redraw the controls with Next disabled
     if walked is not None:
         _step_status(walked, ident.iterations)
@@ -299,8 +314,8 @@ def _step_note(record, before: float) -> str:
     return f"Step {record.iteration}: {halved}, {change}{singular}."
 
 
-def _step(walked: dict[str, Any] | None, problem, ident: IdentSpec, truth: Mapping[str, float],
-          meta: Mapping[str, Any]) -> dict[str, Any]:
+def _step(walked: StoredRun | None, problem, ident: IdentSpec, truth: Mapping[str, float],
+          meta: Mapping[str, Any]) -> StoredRun:
     """One click of "Next iteration": the next iterate of the very run a whole Run takes.
 
     The run's whole state (:class:`hansen_core.RunState`: θ, V_N, the iterates and the
@@ -310,14 +325,13 @@ def _step(walked: dict[str, Any] | None, problem, ident: IdentSpec, truth: Mappi
     if walked is None:
         compute.ensure_compiled(problem, ident.theta0())
         run = GaussNewtonRun(problem, ident.theta0(), **options)
-        walked = {"records": [], "names": problem.structure.param_names, "fixed": options["fixed"],
-                  "truth": dict(truth), "ident_key": spec_key(ident), **meta, "nfev": 0, "note": "",
-                  "result": None, "state": None}
-    elif walked["result"] is not None:
+        walked = StoredRun(problem.structure.param_names, options["fixed"], dict(truth),
+                           spec_key(ident), dict(meta))
+    elif walked.result is not None:
         return walked
     else:
-        run = GaussNewtonRun(problem, state=walked["state"], **options)
-    records = list(walked["records"])
+        run = GaussNewtonRun(problem, state=walked.state, **options)
+    records = list(walked.records)
     notes = []
     for record in run:
         before = records[-1].cost if records else None
@@ -330,42 +344,37 @@ def _step(walked: dict[str, Any] | None, problem, ident: IdentSpec, truth: Mappi
     if not notes:
         notes.append("No step: the point already meets a stopping test.")
     nfev = final.nfev if final is not None else run.state.nfev
-    return {**walked, "records": records, "nfev": nfev, "note": " ".join(notes), "result": final,
-            "state": run.state}
+    return walked.with_records(records, nfev=nfev, note=" ".join(notes), result=final, state=run.state)
 
 
-def _step_status(walked: dict[str, Any], limit: int) -> None:
+def _step_status(walked: StoredRun, limit: int) -> None:
     st.markdown("**Step mode**")
-    records, result = walked["records"], walked["result"]
+    records, result = walked.records, walked.result
     if result is None:
-        st.info(f"{walked['note']} Press **Next iteration** for step {len(records)} "
+        st.info(f"{walked.note} Press **Next iteration** for step {len(records)} "
                 f"(at most {limit}).", icon=":material/skip_next:")
     else:
         STATUS_BOX.get(result.status, st.warning)(
             f"Step mode ended: {result.message} — after {result.n_iter} step(s) and {result.nfev} "
             f"predictor runs; V_N = {result.cost:.3e}.",
             icon=":material/check_circle:" if result.success else ":material/warning:")
-        st.caption(walked["note"])
+        st.caption(walked.note)
 
 
-def steps_chart(walked: Mapping[str, Any]) -> None:
+def steps_chart(walked: StoredRun) -> None:
     """The convergence chart (Figure 6.1) of the steps so far."""
-    names = walked["names"]
-    display.chart(figures.convergence(_frame(walked["records"], names), names, walked["truth"],
-                                        iterations=max(10, len(walked["records"]))), key="fig_steps")
+    names = walked.names
+    display.chart(figures.convergence(_frame(walked.records, names), names, walked.truth,
+                                        iterations=max(10, len(walked.records))), key="fig_steps")
 
 
 def matching_result(store: str, settings: Settings, current: Mapping[str, Any]) -> IdentificationResult | None:
     """The stored run if it was made with these settings and data (``current`` as in
     :func:`show_result`), else None."""
-    saved = st.session_state.get(store)
-    if saved is None or not _matches(saved, settings, current):
+    saved: StoredRun | None = st.session_state.get(store)
+    if saved is None or not saved.matches(current, spec_key(settings.ident)):
         return None
-    return saved["result"]
-
-
-def _matches(saved: Mapping[str, Any], settings: Settings, current: Mapping[str, Any]) -> bool:
-    return all(saved.get(k) == v for k, v in current.items()) and saved["ident_key"] == spec_key(settings.ident)
+    return saved.result
 
 
 #: The sections of a result, one tab each. Only the open tab is drawn: the others cost
@@ -394,9 +403,9 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     saved = st.session_state.get(store)
     if saved is None:
         return None
-    result: IdentificationResult = saved["result"]
-    same_data = all(saved.get(k) == v for k, v in current.items())
-    if not _matches(saved, settings, current):
+    result: IdentificationResult = saved.result
+    same_data = saved.matches(current)
+    if not saved.matches(current, spec_key(settings.ident)):
         st.info("The settings changed since this run; the results below are from the earlier "
                 "settings. Press **Run** to update them.", icon=":material/history:")
     STATUS_BOX.get(result.status, st.warning)(
@@ -414,7 +423,7 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
             continue
         with tab:
             if label == "Convergence and estimate":
-                _estimate_section(store, result, saved["truth"], problem if fits else None)
+                _estimate_section(store, result, saved.truth, problem if fits else None)
             elif label == "Cost surface":
                 after_estimate()
             elif not fits:
@@ -431,10 +440,10 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     d1.download_button("Iteration history CSV", lambda: write_history_csv(result), file_name="hansen_history.csv",
                        mime="text/csv", on_click="ignore", key=f"dl_history_{store}",
                        icon=":material/download:")
-    d3.download_button("Settings and result JSON", lambda: json.dumps(
+    d3.download_button("Settings and result JSON", lambda: json.dumps(safe_cells(  # no formula cells
         {"settings": {**settings.experiment.to_dict(), **settings.factors.to_dict(),
                       **settings.ident.to_dict(), "pause": settings.view.pause},
-         "result": result.to_json_dict()}, indent=2, allow_nan=False, default=float),
+         "result": result.to_json_dict()}), indent=2, allow_nan=False, default=float),
         file_name="hansen_run.json", mime="application/json", on_click="ignore", key=f"dl_run_{store}",
         icon=":material/download:")
     if extra_downloads is not None:
@@ -500,7 +509,7 @@ def _bootstrap(store: str, result: IdentificationResult, problem) -> None:
                 try:
                     boot = bootstrap(problem, result, BOOTSTRAP_RESAMPLES, jobs=2)
                 except HansenError as exc:
-                    st.error(f"No bootstrap: {exc}", icon=":material/error:")
+                    st.error(f"No bootstrap: {safe.message(exc)}", icon=":material/error:")
                     return
             st.session_state[key] = (result, boot)
             saved = st.session_state[key]

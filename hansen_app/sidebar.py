@@ -4,6 +4,7 @@ import streamlit as st
 
 from hansen_core import HansenError
 
+from . import safe
 from .state import settings
 
 
@@ -20,6 +21,6 @@ def summary() -> None:
                  f"**N** = {experiment.n}, seed {experiment.seed}",
                  f"**θ0** = [{theta0}], {s.ident.gradient} gradient"]
     except HansenError as exc:
-        lines = [f"⚠️ current settings are invalid: {exc}"]
+        lines = [f"⚠️ current settings are invalid: {safe.message(exc)}"]
     st.caption("  \n".join(lines))
     st.caption("The page's URL holds these settings: copy it to share this experiment.")

@@ -1,4 +1,5 @@
-"""Files people upload: the size limit, and their names shown safely in Markdown.
+"""Files people upload: the size limit, and their names shown safely in Markdown
+(:func:`hansen_app.safe.code_span`).
 
 The library reads files of any size (:func:`hansen_core.read_data_csv`); the dashboard,
 which takes files from anyone on a shared server, limits them here. One number,
@@ -11,7 +12,7 @@ bytes it receives, and is the ``server.maxUploadSize`` of ``.streamlit/config.to
 
 from __future__ import annotations
 
-import re
+from .safe import code_span
 
 __all__ = ["UPLOAD_LIMIT_MB", "UPLOAD_LIMIT_BYTES", "size_problem", "code_span"]
 
@@ -27,16 +28,3 @@ def size_problem(name: str, size: int) -> str | None:
     return (f"{code_span(name)} is {size:,} bytes; the limit is {UPLOAD_LIMIT_MB} MB "
             f"({UPLOAD_LIMIT_BYTES:,} bytes).")
 
-
-def code_span(text: str) -> str:
-    """``text`` as a Markdown code span, shown verbatim whatever it holds.
-
-    Inside a code span Markdown, links, emphasis and ``$…$`` math are not interpreted. The
-    fence is one backtick longer than the longest run of backticks in ``text``, and a
-    space pads a text that starts or ends with a backtick (CommonMark, 6.1). Line breaks
-    become spaces (a blank line would end the paragraph).
-    """
-    text = re.sub(r"[\r\n]+", " ", str(text))
-    fence = "`" * (max((len(run) for run in re.findall(r"`+", text)), default=0) + 1)
-    pad = " " if text.startswith("`") or text.endswith("`") or not text.strip() else ""
-    return f"{fence}{pad}{text}{pad}{fence}"

@@ -8,7 +8,8 @@ import streamlit as st
 
 from hansen_core import HansenError
 
-from .checks import direct_refusal
+from . import safe
+from .checks import refusals
 from .compute import Prepared, prepare
 from .settings import Settings
 
@@ -28,7 +29,7 @@ def keep_last_good(name: str, value: Any, error: Exception | None) -> tuple[Any,
     if error is None:
         st.session_state[key] = value
         return value, False
-    st.error(f"{error}", icon=":material/error:")
+    st.error(safe.message(error), icon=":material/error:")
     old = st.session_state.get(key)
     if old is not None:
         st.info("Showing the last valid settings' results until the input above is fixed.")
@@ -55,11 +56,12 @@ def prepared_or_last_good(settings: Settings) -> tuple[Prepared | None, HansenEr
     return prepared, error, stale
 
 
-def direct_refusal_of(settings: Settings) -> str | None:
-    """Why the direct method cannot identify the current experiment's plant (None if it can,
-    or if the settings are invalid: the study itself then reports them)."""
+def refusals_of(settings: Settings, methods) -> dict[str, str]:
+    """The estimators of ``methods`` that cannot identify the current experiment's plant,
+    with why (:func:`hansen_app.checks.refusals`; none if the settings are invalid: the
+    study itself then reports them)."""
     try:
         prepared = prepare(settings.experiment, settings.factors)
     except HansenError:
-        return None
-    return direct_refusal(prepared.data.settings.plant)
+        return {}
+    return refusals(prepared.data.settings.plant, methods)

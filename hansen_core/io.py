@@ -9,8 +9,13 @@ Data export
     ``t, r1, r2, u, y, alpha, beta`` (α (6.8), β (6.9)).
 Iteration history
     ``iteration, <parameters>, cost`` — for the paper's model ``iteration, a, b, w, cost``.
+Text cells of an export (a study's ``status``, the settings of a JSON)
+    never start a formula: :func:`safe_cells` puts a ``'`` before a text that a spreadsheet
+    would run (``=``, ``+``, ``-``, ``@``, a tab or a carriage return first) unless it is a
+    number.
 
-Everything read is checked: missing columns, non-numeric cells, empty cells,
+Everything read is checked: missing columns, more than :data:`MAX_COLUMNS` columns (checked
+on the header line before anything else is parsed), non-numeric cells, empty cells,
 NaN/inf, too few rows and undecodable bytes are refused with a
 :class:`~hansen_core.errors.DataError` that names the row and column. A clean table is
 parsed in one pass (a million rows in about a second); only a table with a problem is
@@ -22,8 +27,10 @@ from __future__ import annotations
 import csv
 import io as _io
 import os
+import re
+import sys
 import warnings
-from typing import TYPE_CHECKING, Any, IO
+from typing import TYPE_CHECKING, Any, IO, Mapping
 
 import numpy as np
 
@@ -32,13 +39,18 @@ from ._validate import MAX_MAGNITUDE
 from .data import MIN_SAMPLES, DataSet
 from .optimizer import IdentificationResult
 
-if TYPE_CHECKING:  # pandas is imported where it is used: it takes 0.3 s to import
+if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
 
 __all__ = ["read_data_csv", "write_data_csv", "data_frame", "history_frame", "write_history_csv",
-           "DATA_COLUMNS"]
+           "safe_cell", "safe_cells", "DATA_COLUMNS", "FORMULA_STARTS"]
 
 DATA_COLUMNS = ("r1", "r2", "u", "y")
+#: The most columns a data file may have: r1, r2, u, y, t and a few others are a data file;
+#: thousands of columns are not, and pandas' renaming of duplicate names is quadratic in
+#: their number (20,000 duplicate names in an 80 kB file held a core for 82 s). The header
+#: is checked before pandas reads anything.
+MAX_COLUMNS = 64
 
 
 def _read_bytes(source: Any) -> tuple[bytes, str]:
@@ -91,6 +103,7 @@ def read_data_csv(source: str | os.PathLike | IO | bytes, *, reference: str = "r
     if not text.strip():
         raise DataError(f"{name}: the file is empty")
     needed = DATA_COLUMNS if reference == "r1r2" else ("r", "u", "y")
+    _check_header(text, name)
     cols = _clean_columns(text, needed)
     if cols is None:
         cols = _checked_columns(text, name, needed)
@@ -106,12 +119,25 @@ def _header(text: str) -> list[str]:
     return [h.strip() for h in next(csv.reader(_io.StringIO(text.lstrip("\r\n"), newline="")), [])]
 
 
+def _check_header(text: str, name: str) -> None:
+    """Refuse a header of more than :data:`MAX_COLUMNS` columns, reading its first line only
+    (linear in its length), before pandas parses the table."""
+    first = text.lstrip("\r\n").split("\n", 1)[0]
+    try:
+        count = len(next(csv.reader([first]), []))
+    except csv.Error as exc:
+        raise DataError(f"{name}: the header row cannot be read ({exc})") from None
+    if count > MAX_COLUMNS:
+        raise DataError(f"{name}: the header has {count} columns; a data file has the columns "
+                        f"{', '.join(DATA_COLUMNS)} (and t or a few others), at most {MAX_COLUMNS}")
+
+
 def _clean_columns(text: str, needed: tuple[str, ...]) -> dict[str, np.ndarray] | None:
     """The ``needed`` columns of a clean table, parsed as floats by pandas' C parser in one
     pass (a million rows in well under a second), or None if anything is unusual: then
     :func:`_checked_columns` reads the table again, cell by cell, and names the problem.
     """
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    import pandas as pd  # imported on use (hansen_core._jit)
     try:
         names = _header(text)
         if any(names.count(c) != 1 for c in needed):
@@ -135,7 +161,7 @@ def _clean_columns(text: str, needed: tuple[str, ...]) -> dict[str, np.ndarray] 
 def _checked_columns(text: str, name: str, needed: tuple[str, ...]) -> dict[str, np.ndarray]:
     """The ``needed`` columns read as text and checked cell by cell; the first problem is
     raised as a :class:`DataError` naming the file line, the data row and the column."""
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    import pandas as pd  # imported on use (hansen_core._jit)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)
@@ -173,7 +199,7 @@ def _checked_columns(text: str, name: str, needed: tuple[str, ...]) -> dict[str,
 
 
 def _numeric_column(col: pd.Series, label: str, name: str, lines: list[int]) -> np.ndarray:
-    import pandas as pd  # imported on use: 0.3 s of a first page's import
+    import pandas as pd  # imported on use (hansen_core._jit)
     values = pd.to_numeric(col.str.strip(), errors="coerce").to_numpy(dtype=float)
     with np.errstate(invalid="ignore"):
         bad = np.flatnonzero(~(np.abs(values) <= MAX_MAGNITUDE))
@@ -209,3 +235,46 @@ def history_frame(result: IdentificationResult) -> pd.DataFrame:
 def write_history_csv(result: IdentificationResult, path_or_buf: Any = None) -> str | None:
     """Write the iteration history CSV (returns the text when ``path_or_buf`` is None)."""
     return history_frame(result).to_csv(path_or_buf, index=False, float_format="%.17g")
+
+
+# ---------------------------------------------------------------- text cells of exports
+
+#: A cell that starts with one of these is a formula to a spreadsheet (CSV injection: a
+#: settings text "=HYPERLINK(…)" or "@SUM(…)" would run when the export is opened; OWASP).
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
+
+
+def safe_cell(value: Any) -> Any:
+    """``value``, but a text a spreadsheet would run as a formula gets a ``'`` in front.
+
+    A text that starts with one of :data:`FORMULA_STARTS` and is not a number (``-0.5``
+    stays, ``-1, 0.5`` and ``=1+1`` do not) becomes ``'`` + text, which a spreadsheet shows
+    as the text. Anything but a ``str`` is returned as it is.
+
+    Examples
+    --------
+    >>> safe_cell("=1+1"), safe_cell("-0.5"), safe_cell("-1, 0.5"), safe_cell(-1.0)
+    ("'=1+1", '-0.5', "'-1, 0.5", -1.0)
+    """
+    if isinstance(value, str) and value.startswith(FORMULA_STARTS) and not _NUMBER.match(value):
+        return "'" + value
+    return value
+
+
+def safe_cells(obj: Any) -> Any:
+    """``obj`` with every text cell through :func:`safe_cell`: a DataFrame's text columns and
+    column names, a mapping's keys and values, a list's or tuple's items (as a list), at any
+    depth; numbers, None and booleans stay. For a CSV or JSON someone opens in a spreadsheet."""
+    pd = sys.modules.get("pandas")  # without pandas imported there is no DataFrame (hansen_core._jit)
+    if pd is not None and isinstance(obj, pd.DataFrame):
+        out = obj.rename(columns=safe_cell)
+        for col in out.columns:
+            if not pd.api.types.is_numeric_dtype(out[col]) and not pd.api.types.is_bool_dtype(out[col]):
+                out[col] = out[col].map(safe_cells)
+        return out
+    if isinstance(obj, Mapping):
+        return {safe_cell(k): safe_cells(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [safe_cells(v) for v in obj]
+    return safe_cell(obj)

@@ -11,6 +11,7 @@ import pytest
 from streamlit.testing.v1 import AppTest
 
 from hansen_app import compute, downloads
+from hansen_app.runs import StoredRun
 from hansen_app.checks import experiment_checks
 from hansen_app.compute import prepare
 from hansen_app.settings import (CompareSpec, ExperimentSpec, FactorSpec, IdentSpec, Settings, StudySpec,
@@ -57,7 +58,7 @@ def _run_identification(at: AppTest) -> AppTest:
 
 def test_identification_with_defaults_converges_to_the_truth(app):
     at = _run_identification(app)
-    result = at.session_state["_ident_result"]["result"]
+    result = at.session_state["_ident_result"].result
     assert result.status == "converged"
     np.testing.assert_allclose(result.theta, TRUTH, atol=1e-8)
     table = at.dataframe[0].value
@@ -157,12 +158,11 @@ def test_an_interrupted_run_keeps_its_iterations(app):
     app.switch_page("views/identification.py").run()
     records = [IterationRecord(0, (0.1, 0.4, 0.0), 1e-4, 0.0, 0),
                IterationRecord(1, (0.15, 0.45, 0.05), 1e-5, 1.0, 0)]
-    app.session_state["_ident_result_live"] = {
-        "records": records, "names": ("a", "b", "w"), "exp_key": "x", "ident_key": "y",
-        "fixed": (), "truth": dict(a=0.2, b=0.5, w=0.1)}
+    app.session_state["_ident_result_live"] = StoredRun(
+        ("a", "b", "w"), (), dict(a=0.2, b=0.5, w=0.1), "y", {"exp_key": "x"}, records)
     app.run()
     assert not app.exception
-    result = app.session_state["_ident_result"]["result"]
+    result = app.session_state["_ident_result"].result
     assert result.status == "stopped" and result.n_iter == 1
     assert any("interrupted before it ended" in w.value and "— after 1 iteration" in w.value
                for w in app.info)
@@ -204,14 +204,14 @@ def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
     at.switch_page("views/experiment.py").run()
     at.number_input(key="w_sigma2").set_value(5e-6).run()
     at = _run_identification(at)
-    in_place = at.session_state["_ident_result"]["result"].theta
+    in_place = at.session_state["_ident_result"].result.theta
     at.switch_page("views/your_data.py").run()
     at.file_uploader(key="upload_file").upload("exported.csv", _export_paper_data(), "text/csv").run()
     assert not at.exception and not _errors(at)
     at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
     assert not at.exception
-    uploaded = at.session_state["_upload_result"]["result"]
+    uploaded = at.session_state["_upload_result"].result
     np.testing.assert_allclose(uploaded.theta, in_place, rtol=0, atol=1e-12)
     assert uploaded.success
 
@@ -224,7 +224,9 @@ def test_round_trip_export_upload_identify_gives_the_same_estimate(app):
     (b"r1,r2,u,y\n" + b"1,2,3,4\n" * 5 + b"1,2,3,nan\n" + b"1,2,3,4\n" * 10, "column y: 'nan'"),
     (b"r1,r2,u,y\n" + b"1,2,3,4\n" * 3, "at least 10 are needed"),
     (b"\xff\xfe\x00\x01garbage", "not UTF-8"),
-], ids=["empty", "missing-column", "semicolons", "non-numeric", "nan", "too-few-rows", "binary"])
+    (b"r1,r2,u,y" + b",x" * 20_000 + b"\n1,2,3,4\n", "the header has 20004 columns"),  # issue 27: 82 s before
+], ids=["empty", "missing-column", "semicolons", "non-numeric", "nan", "too-few-rows", "binary",
+        "20000-duplicate-names"])
 def test_malformed_uploads_are_refused_with_their_reason(app, content, message):
     app.switch_page("views/your_data.py").run()
     app.file_uploader(key="upload_file").upload("bad.csv", content, "text/csv").run()
@@ -245,7 +247,7 @@ def test_upload_with_a_single_reference_column(app):
     app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
-    np.testing.assert_allclose(app.session_state["_upload_result"]["result"].theta, TRUTH, atol=1e-8)
+    np.testing.assert_allclose(app.session_state["_upload_result"].result.theta, TRUTH, atol=1e-8)
 
 
 def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
@@ -254,7 +256,7 @@ def test_a_wrong_model_structure_is_allowed_and_leaves_a_residual(app):
     app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
-    result = app.session_state["_ident_result"]["result"]
+    result = app.session_state["_ident_result"].result
     assert result.param_names == ("a", "b") and result.cost > 1e-6
 
 
@@ -269,7 +271,7 @@ def test_second_order_plant_and_model(app):
     app.slider(key="w_pause").set_value(0.0).run()
     app.button(key="run").click().run()
     assert not app.exception
-    result = app.session_state["_ident_result"]["result"]
+    result = app.session_state["_ident_result"].result
     assert result.param_names == ("a1", "a2", "b1", "b2", "w")
     np.testing.assert_allclose(result.theta, [0.2, 0.1, 0.5, 0.2, 0.1], atol=1e-6)
 
@@ -323,14 +325,14 @@ def test_a_bad_data_filter_is_reported_on_the_page(app):
 
 #: One instance per settings class with every shared field away from its default.
 NON_DEFAULT = {
-    "experiment": ExperimentSpec(plant_order=2, plant_nl="deadzone", a=0.3, a2=0.1, b=0.7, b2=0.2, w=0.05,
-                                 sigma2=5e-6, h_num="1, 0", h_den="1, -0.9", r_std=0.2, r_pole=0.5, n=500,
+    "experiment": ExperimentSpec(plant_order=2, plant_nl="deadzone",
+                                 plant_theta={"a": 0.3, "a2": 0.1, "b": 0.7, "b2": 0.2, "w": 0.05}, sigma2=5e-6, h_num="1, 0", h_den="1, -0.9", r_std=0.2, r_pole=0.5, n=500,
                                  seed=7, c_num="0.8", c_den="1, -0.2"),
     "factors": FactorSpec(mode="explicit", p0_num="0.5", p0_den="1, 0.2", nl_num="0.5", nl_den="1, 0.6",
                           dl_num="1, 0.2", dl_den="1, 0.6", ul_num="0.8", ul_den="1, 0", vl_num="1, -0.2",
                           vl_den="1, 0", p0_nl="saturation", p0_nl_par=0.3),
-    "ident": IdentSpec(model_order=2, model_nl="saturation", theta0_a=0.15, theta0_a2=0.05, theta0_b=0.3,
-                       theta0_b2=0.1, theta0_w=1.5, step=0.5, iterations=20, tol=1e-6, ftol=1e-10, gtol=1e-6, starts=4,
+    "ident": IdentSpec(model_order=2, model_nl="saturation",
+                       theta0_by_name={"a": 0.15, "a2": 0.05, "b": 0.3, "b2": 0.1, "w": 1.5}, step=0.5, iterations=20, tol=1e-6, ftol=1e-10, gtol=1e-6, starts=4,
                        gradient="paper",
                        fix=("a1", "c"), l_num="0.5", l_den="1, -0.5"),
     "study": StudySpec(kind="snr", sigma2_levels="1e-6", snr_levels="40, 20", runs=5,
@@ -349,7 +351,10 @@ def test_settings_round_trip_through_the_url(spec):
     cls = type(spec)
     assert cls().to_query() == {}, "defaults leave the URL empty"
     query = spec.to_query()
-    assert set(query) == {f.metadata["url"] for f in fields(cls)}, "every changed field is in the URL"
+    urls = {f.metadata["url"] for f in fields(cls) if not f.metadata.get("vector")}
+    urls |= {f.metadata["url"] + key for f in fields(cls) if f.metadata.get("vector")  # θ: per element
+             for key, _ in getattr(spec, f.name)}
+    assert set(query) == urls, "every changed field is in the URL"
     assert all(isinstance(v, str) for v in query.values())
     problems: list[str] = []
     assert cls.from_query(query, problems) == spec
@@ -449,7 +454,7 @@ def test_theta0_defaults_to_the_model_structures():
     for order, kind in ((2, "backlash"), (1, "saturation"), (2, "none")):
         ident = IdentSpec(model_order=order, model_nl=kind)
         assert ident.theta0() == ident.structure().default_theta0()
-    assert IdentSpec(model_nl="saturation", theta0_w=2.0).theta0() == (0.1, 0.4, 2.0)
+    assert IdentSpec(model_nl="saturation", theta0_by_name={"w": 2.0}).theta0() == (0.1, 0.4, 2.0)
 
 
 # ---------------------------------------------------------------- page logic outside the pages
@@ -588,6 +593,6 @@ def test_the_data_csv_is_not_built_on_a_rerun(app, monkeypatch):
     at.file_uploader(key="upload_file").upload("d.csv", _export_paper_data(), "text/csv").run()
     at.slider(key="w_pause").set_value(0.0).run()
     at.button(key="run").click().run()
-    assert not at.exception and at.session_state["_upload_result"]["result"].success
+    assert not at.exception and at.session_state["_upload_result"].result.success
     at.slider(key="w_pause").set_value(0.1).run()  # a rerun with the result and its downloads
     assert at.get("download_button") and calls == []

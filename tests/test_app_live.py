@@ -6,10 +6,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
 from hansen_app import kept, live
+from hansen_app.runs import StoredRun
 from hansen_core import IterationRecord
 
 APP = str(Path(__file__).resolve().parent.parent / "app.py")
@@ -38,7 +40,7 @@ def test_a_run_over_before_anything_live_is_drawn_does_not_fold_the_options():
     at = _ident({})
     at.slider(key="w_pause").set_value(0.0).run()  # a session's setting, not a link's
     at.button(key="run").click().run()
-    assert not at.exception and at.session_state[STORE]["result"].success
+    assert not at.exception and at.session_state[STORE].result.success
     assert not any("folded" in label for label in _labels(at))
     assert at.caption and "Fit θ of the model" in at.caption[0].value  # the page kept its caption
 
@@ -60,7 +62,7 @@ def test_the_options_fold_while_the_run_is_live_and_unfold_after():
     assert any("folded: open to change them" in label for label in _labels(at))
     # the options inside the folded expander still hold the session's values
     assert at.number_input(key="w_theta0_a").value == pytest.approx(0.1)  # the paper's θ[0] (6.12)
-    assert at.session_state[STORE]["result"].success
+    assert at.session_state[STORE].result.success
     at.run()  # the next rerun (any click) draws the options unfolded again
     assert not any("folded" in label for label in _labels(at))
 
@@ -68,15 +70,13 @@ def test_the_options_fold_while_the_run_is_live_and_unfold_after():
 def _interrupted(at: AppTest, *, stop: bool) -> str:
     """Leave a half-done live run in the session, as an interrupted script does, and rerun."""
     rec = IterationRecord(iteration=0, theta=(-0.5, 1.0, 0.2), cost=0.1, step=0.0, halvings=0, nfev=1)
-    at.session_state[STORE + "_live"] = {
-        "records": [rec], "names": ("a", "b", "w"), "fixed": (), "truth": {},
-        "ident_key": "{}", "exp_key": "x"}
+    at.session_state[STORE + "_live"] = StoredRun(("a", "b", "w"), (), {}, "{}", {"exp_key": "x"}, [rec])
     if stop:
         at.button(key="stop").click().run()
     else:
         at.run()
     assert not at.exception
-    return at.session_state[STORE]["result"].message
+    return at.session_state[STORE].result.message
 
 
 def test_stop_says_stopped_by_the_user():
@@ -89,16 +89,42 @@ def test_a_run_cut_short_otherwise_does_not_say_the_user_stopped_it():
     assert "user" not in message and "left" in message
 
 
+def test_stop_during_a_multi_start_keeps_the_starts_that_finished():
+    """Issue 27: Stop on a multi-start kept nothing, even after a minute of work."""
+    from hansen_core import ExperimentSettings, gauss_newton, make_problem, simulate
+    problem = make_problem(simulate(ExperimentSettings(n=300)), "hansen-exact")
+    done = [((0.1, 0.4, 0.0), gauss_newton(problem, (0.1, 0.4, 0.0), check=False, confirm=False)),
+            ((0.3, 0.9, 0.2), "the model loop diverges at sample 3")]
+    at = _ident()
+    at.session_state[STORE + "_live"] = StoredRun(("a", "b", "w"), (), {}, "{}", {"exp_key": "x"},
+                                                  starts=16, finished=done)
+    at.button(key="stop").click().run()
+    assert not at.exception
+    result = at.session_state[STORE].result
+    assert result.status == "stopped" and not result.success
+    assert result.message.startswith("stopped: stopped by the user after 2 of 16 starts had finished")
+    assert "1 could not be run" in result.message and not result.intervals_trusted
+    np.testing.assert_allclose(result.theta, done[0][1].theta)
+
+
+def test_stop_before_any_start_finished_says_so():
+    at = _ident()
+    at.session_state[STORE + "_live"] = StoredRun(("a", "b", "w"), (), {}, "{}", {"exp_key": "x"}, starts=8)
+    at.button(key="stop").click().run()
+    assert not at.exception and STORE not in at.session_state
+    assert any("before any of its 8 starts had finished" in i.value for i in at.info)
+
+
 def test_a_reload_shows_the_finished_run_again():
     at = _ident({"pause": "0"})
     at.button(key="run").click().run()
     token = at.query_params[kept.URL_PARAM]
-    theta = at.session_state[STORE]["result"].theta
+    theta = at.session_state[STORE].result.theta
     assert token and kept.get(token) is not None
 
     again = _ident(dict(at.query_params))  # a reload: a new session on the same URL
     assert not again.exception
-    assert again.session_state[STORE]["result"].theta.tolist() == theta.tolist()
+    assert again.session_state[STORE].result.theta.tolist() == theta.tolist()
     assert any("converged" in s.value for s in again.success)
     assert not any("settings changed" in i.value for i in again.info)
 
@@ -117,13 +143,18 @@ def test_a_token_the_server_no_longer_holds_is_said_and_dropped():
     assert kept.URL_PARAM not in at.query_params
 
 
+def _run(blob: bytes) -> StoredRun:
+    """A stored run of about ``len(blob)`` pickled bytes."""
+    return StoredRun(("a",), (), {}, "{}", {"blob": blob})
+
+
 def test_the_store_is_bounded_in_bytes(monkeypatch):
     monkeypatch.setattr(kept, "MAX_BYTES", 10_000)
     kept.clear()
-    tokens = [kept.put({"blob": b"x" * 3000}) for _ in range(10)]
+    tokens = [kept.put(_run(b"x" * 3000)) for _ in range(10)]
     assert kept.held_bytes() <= 10_000
     assert kept.get(tokens[0]) is None and kept.get(tokens[-1]) is not None
-    assert kept.put({"blob": b"x" * 20_000}) is None  # larger than the store: not kept
+    assert kept.put(_run(b"x" * 20_000)) is None  # larger than the store: not kept
 
 
 def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
@@ -131,21 +162,21 @@ def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
     meanwhile and the sidebar says why a run may wait."""
     import threading
 
-    from hansen_app import compute
+    from hansen_app import startup
 
     release = threading.Event()
-    monkeypatch.setattr(compute, "core_warm_up", lambda: release.wait(30))
-    monkeypatch.setattr(compute, "_warm", {})
+    monkeypatch.setattr(startup, "core_warm_up", lambda: release.wait(30))
+    monkeypatch.setattr(startup, "_warm", {})
     try:
         at = AppTest.from_file(APP, default_timeout=20).run()  # times out if the page waited
         assert not at.exception
-        assert compute.warming_up()
+        assert startup.warming_up()
         assert any("in the background" in c.value for c in at.sidebar.caption)
     finally:
         release.set()
-    compute._warm["thread"].join(5)
+    startup._warm["thread"].join(5)
     at.run()
-    assert not compute.warming_up()
+    assert not startup.warming_up()
     assert not any("in the background" in c.value for c in at.sidebar.caption)
 
 
@@ -153,16 +184,16 @@ def test_the_warm_up_waits_for_the_first_page_to_be_sent_and_drawn(monkeypatch):
     """The app starts the warm-up at the end of its first script run, and the warm-up thread
     first waits WARM_UP_DELAY_S: the page is still being sent and drawn then, and the
     warm-up's GIL-holding import slowed that (benchmarks/README.md, cold start)."""
-    from hansen_app import compute
+    from hansen_app import startup
 
     calls = []
-    monkeypatch.setattr(compute, "core_warm_up", lambda: calls.append("warm"))
-    monkeypatch.setattr(compute, "_sleep", lambda s: calls.append(("sleep", s)))
-    monkeypatch.setattr(compute, "_warm", {})
+    monkeypatch.setattr(startup, "core_warm_up", lambda: calls.append("warm"))
+    monkeypatch.setattr(startup, "_sleep", lambda s: calls.append(("sleep", s)))
+    monkeypatch.setattr(startup, "_warm", {})
     at = AppTest.from_file(APP, default_timeout=20).run()
     assert not at.exception
-    compute._warm["thread"].join(5)
-    assert calls == [("sleep", compute.WARM_UP_DELAY_S), "warm"]
+    startup._warm["thread"].join(5)
+    assert calls == [("sleep", startup.WARM_UP_DELAY_S), "warm"]
     at.run()
-    compute.start_warm_up(delay=0.0)  # once per server: later runs and calls start nothing
-    assert calls == [("sleep", compute.WARM_UP_DELAY_S), "warm"] and not compute.warming_up()
+    startup.start_warm_up(delay=0.0)  # once per server: later runs and calls start nothing
+    assert calls == [("sleep", startup.WARM_UP_DELAY_S), "warm"] and not startup.warming_up()

@@ -85,7 +85,7 @@ def test_fixed_parameters_say_held_fixed():
 
 def test_several_starts_find_the_truth_from_the_poor_start_and_list_the_minima():
     at = _run({"theta0_a": "-0.5", "theta0_b": "1.0", "theta0_w": "0.3", "starts": "8"})
-    result = at.session_state["_ident_result"]["result"]
+    result = at.session_state["_ident_result"].result
     assert result.success and abs(result.theta[0] - 0.2) < 1e-8
     assert any("best of 8 starts" in s.value for s in at.success)
     minima = at.dataframe[1].value

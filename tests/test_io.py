@@ -11,7 +11,8 @@ import pytest
 from hansen_core.errors import DataError
 from hansen_core.experiment import ExperimentSettings, simulate
 from hansen_core.identify import identify
-from hansen_core.io import read_data_csv, write_data_csv, write_history_csv
+from hansen_core.io import (data_frame, history_frame, read_data_csv, safe_cell, safe_cells, write_data_csv,
+                            write_history_csv)
 
 
 def _csv(rng, n=12, header="r1,r2,u,y", sep=","):
@@ -237,3 +238,55 @@ def test_a_file_of_more_than_50_mb_is_read_from_disk(tmp_path, rng):
 def test_a_file_name_with_a_nul_byte_is_refused_as_such():
     with pytest.raises(DataError, match=r"cannot read data file 'bad\\x00name.csv': not a valid file name"):
         read_data_csv("bad\x00name.csv")
+
+
+@pytest.mark.parametrize("extra", [b",x" * 20_000, b"".join(b",c%d" % i for i in range(300_000))],
+                         ids=["20000-duplicates", "300000-unique"])
+def test_a_header_of_thousands_of_columns_is_refused_before_it_is_parsed(extra):
+    """pandas renames duplicate names in quadratic time: 20,000 of them held a core for 82 s
+    and 300,000 unique ones for 255 s (issue 27). The header is counted first."""
+    import time
+    body = b"r1,r2,u,y" + extra + b"\n" + b"1,2,3,4\n" * 20
+    start = time.perf_counter()
+    with pytest.raises(DataError, match=r"the header has \d+ columns; .* at most 64"):
+        read_data_csv(body)
+    assert time.perf_counter() - start < 1.0  # a thousandth of that on this machine
+
+
+def test_a_file_with_a_few_extra_columns_is_still_read():
+    rows = "\n".join(f"{i},0.1,0.2,0.3,0.4" + ",9" * 59 for i in range(20))
+    header = "t,r1,r2,u,y" + "".join(f",x{i}" for i in range(59))  # 64 columns: the limit
+    data = read_data_csv((header + "\n" + rows + "\n").encode())
+    assert data.n == 20
+
+
+# ---------------------------------------------------------------- text cells (issue 26)
+
+@pytest.mark.parametrize("text, cell", [
+    ("=HYPERLINK(\"http://host\")", "'=HYPERLINK(\"http://host\")"), ("@SUM(A1)", "'@SUM(A1)"),
+    ("+1, 0", "'+1, 0"), ("-1, 0.5", "'-1, 0.5"), ("\t=1", "'\t=1"), ("\r=1", "'\r=1"),
+    ("-0.5", "-0.5"), ("+1e-3", "+1e-3"), ("converged", "converged"), ("error: =x", "error: =x"), ("", ""),
+], ids=["equals", "at", "plus-list", "minus-list", "tab", "return", "negative", "plus-number", "word",
+        "later", "empty"])
+def test_a_text_cell_never_starts_a_formula(text, cell):
+    assert safe_cell(text) == cell
+
+
+def test_safe_cells_reaches_every_text_of_a_table_and_a_json():
+    frame = pd.DataFrame({"method": ["hansen-exact", "=cmd"], "status": ["converged", "@x"],
+                          "cost": [-1.0, 2.0], "success": [True, False], "=col": [1, 2]})
+    out = safe_cells(frame)
+    assert out["method"].tolist() == ["hansen-exact", "'=cmd"]
+    assert out["status"].tolist() == ["converged", "'@x"]
+    assert out["cost"].tolist() == [-1.0, 2.0] and out["success"].tolist() == [True, False]
+    assert list(out.columns) == ["method", "status", "cost", "success", "'=col"]
+    assert frame["method"].tolist() == ["hansen-exact", "=cmd"]  # the input is not changed
+    assert safe_cells({"c_num": "-1, 0", "theta0": (0.1, -0.4), "notes": {"-w": ["=x", None, 2]}}) == {
+        "c_num": "'-1, 0", "theta0": [0.1, -0.4], "notes": {"'-w": ["'=x", None, 2]}}
+
+
+def test_the_data_and_history_csvs_have_no_text_cells(noisy_data):
+    """Nothing to neutralise there: every column is a number (the header is ours)."""
+    result = identify(noisy_data, iterations=3)
+    for frame in (data_frame(noisy_data), history_frame(result)):
+        assert all(pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns), frame.dtypes

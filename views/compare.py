@@ -2,13 +2,13 @@
 
 import streamlit as st
 
-from hansen_app import figures, state
-from hansen_app.checks import study_settings_note, without_direct
+from hansen_app import figures, safe, state
+from hansen_app.checks import refusal_note, study_settings_note, without_refused
 from hansen_app.studies import bias_table, largest_bias, level_labels, run_studies, stopped
 from hansen_app.display import chart, inputs, run_estimate
 from hansen_app.figures import shared_ranges
 from hansen_app.settings import CompareSpec
-from hansen_app.widgets import direct_refusal_of, explain
+from hansen_app.widgets import explain, refusals_of
 from hansen_core import METHOD_LABELS, HansenError
 
 RESULT = "_compare_result"
@@ -50,9 +50,9 @@ if seconds:
                f"sets, about {seconds:.0f} s on one core.", icon=":material/schedule:")
 if ignored:
     st.warning(ignored, icon=":material/warning:")
-refusal = direct_refusal_of(settings)
-if refusal:
-    st.info(refusal + " Only the Hansen scheme is run.", icon=":material/info:")
+refused = refusals_of(settings, CompareSpec.METHODS)
+if refused:
+    st.info(refusal_note(refused, CompareSpec.METHODS), icon=":material/info:")
 
 ended = stopped("cmp_stop")  # this run is the one the Stop button asked for: keep what was finished
 if ended is not None:
@@ -63,12 +63,12 @@ if go:
     try:
         studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
                                                   settings.ident)
-        results = run_studies([(label, without_direct(studies[key], refusal)) for key, label in NOISES],
+        results = run_studies([(label, without_refused(studies[key], refused)) for key, label in NOISES],
                               "cmp_stop")
         st.session_state[RESULT] = {key: results[label] for key, label in NOISES} | {
             "rho": settings.compare.rho, "notes": {}}
     except HansenError as exc:
-        st.error(str(exc), icon=":material/error:")
+        st.error(safe.message(exc), icon=":material/error:")
 
 saved = st.session_state.get(RESULT)
 if saved is not None:

@@ -9,9 +9,11 @@ from hansen_app import downloads, figures, state
 from hansen_app.checks import experiment_checks, loop_poles
 from hansen_app.compute import weakly
 from hansen_app.display import chart, inputs, loop_fails, reduced, run_estimate, show_checks
-from hansen_app.settings import NONLINEARITY_LABEL
+from hansen_app.settings import NOMINAL_NONLINEARITIES, NONLINEARITY_LABEL, ORDERS, ExperimentSpec
 from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
+from hansen_core.io import safe_cells
+from hansen_core.nonlinear import NONLINEARITY
 
 st.title("Experiment")
 st.caption("Set up the closed loop u = r2 + C(r1 − y), y = P u + v (Figure 1.1) and look at "
@@ -33,36 +35,43 @@ Youla–Kučera parameter R, whose input α depends on the references only.
 between the two lines the backlash is stuck and p stays constant — the hysteresis loop.
 """)
 
+#: The plant's linear part by order (na = nb), one label for each of ORDERS. (Bound methods
+#: of dicts, not lambdas, as format functions: a lambda defined in a page holds the page's
+#: globals, and with them its experiment, for as long as Streamlit keeps the widget.)
+LINEAR_LABEL = {1: "b/(z+a)", 2: "(b1 z + b2)/(z² + a1 z + a2)",
+                3: "(b1 z² + b2 z + b3)/(z³ + a1 z² + a2 z + a3)"}
+
 # Three columns and the controller below: four side by side were too narrow at 1280 px (labels
 # wrapped, radio options broke mid-word, the SNR and the reset button were cut).
 with inputs("Experiment settings"):  # folded in projector mode
     left, mid, right = st.columns(3, gap="medium")
     with left:
         st.subheader("Plant P (6.1)")
-        order = state.choice(st, "linear part", "experiment", "plant_order", (1, 2), horizontal=True,
-                             format_func={1: "b/(z+a)", 2: "(b1 z + b2)/(z² + a1 z + a2)"}.get)
+        order = state.choice(st, "linear part", "experiment", "plant_order", ORDERS, horizontal=True,
+                             format_func=LINEAR_LABEL.get)
         kind = state.choice(st, "nonlinearity", "experiment", "plant_nl", tuple(NONLINEARITY_LABEL),
                             format_func=NONLINEARITY_LABEL.get, horizontal=True,
                             help="backlash (6.2)–(6.3) as in the paper, or a static dead-zone or saturation")
         one = order == 1
-        state.number(st, "a  (pole at z = −a)" if one else "a1", "experiment", "a",
-                     min_value=-5.0, max_value=5.0, step=0.05, format="%.4f",
-                     help=("y_t = −a y_{t−1} + b p_{t−1}. |a| < 1: a stable plant; a = −1: an integrator; "
-                           "|a| > 1: unstable. The plant may be unstable when C stabilises the loop."
-                           if one else "the plant may be open-loop unstable when C stabilises the loop"))
-        if not one:
-            state.number(st, "a2", "experiment", "a2", min_value=-5.0, max_value=5.0, step=0.05,
-                         format="%.4f")
-        state.number(st, "b  (gain)" if one else "b1", "experiment", "b", min_value=-10.0, max_value=10.0,
-                     step=0.05, format="%.4f")
-        if not one:
-            state.number(st, "b2", "experiment", "b2", min_value=-10.0, max_value=10.0, step=0.05, format="%.4f")
-        if kind != "none":
-            state.number(st, {"backlash": "w  (backlash width)", "deadzone": "w  (dead-zone width)",
-                              "saturation": "c  (saturation level)"}[kind], "experiment", "w",
-                         step=0.01, format="%.4f",
-                         help="width of the dead band (6.2)–(6.3); 0 = linear" if kind != "saturation"
-                         else "output limited to [−c, c]; must be > 0")
+        record = NONLINEARITY[kind]
+        for name in state.group("experiment").structure().param_names:  # the plant's θ (6.1)
+            key = ExperimentSpec.plant_field(name)
+            if name in record.parameters:
+                i = record.parameters.index(name)
+                state.number(st, f"{name}  ({record.parameter_labels[i]})", "experiment", key, step=0.01,
+                             format="%.4f", help=f"{record.parameter_labels[i]}, "
+                             f"{'>' if record.lower_open[i] else '>='} {record.lower[i]:g}")
+            elif name.startswith("a"):
+                state.number(st, "a  (pole at z = −a)" if one else name, "experiment", key,
+                             min_value=-5.0, max_value=5.0, step=0.05, format="%.4f",
+                             help=("y_t = −a y_{t−1} + b p_{t−1}. |a| < 1: a stable plant; a = −1: an "
+                                   "integrator; |a| > 1: unstable. The plant may be unstable when C "
+                                   "stabilises the loop." if one else
+                                   "the plant may be open-loop unstable when C stabilises the loop")
+                             if name in ("a", "a1") else None)
+            else:
+                state.number(st, "b  (gain)" if one else name, "experiment", key, min_value=-10.0,
+                             max_value=10.0, step=0.05, format="%.4f")
     with mid:
         st.subheader("Noise v = H e")
         state.number(st, "σ²  (variance of e)", "experiment", "sigma2", step=1e-6, format="%.2e",
@@ -104,9 +113,9 @@ with inputs("Experiment settings"):  # folded in projector mode
             state.text(c1, "P0 numerator", "factors", "p0_num")
             state.text(c2, "P0 denominator", "factors", "p0_den")
         with more:
-            p0_kind = state.choice(st, "φ0 of P0", "factors", "p0_nl", ("none", "deadzone", "saturation"),
-                                   format_func={"none": "none", "deadzone": "dead-zone",
-                                                "saturation": "saturation"}.get, horizontal=True,
+            p0_kind = state.choice(st, "φ0 of P0", "factors", "p0_nl", NOMINAL_NONLINEARITIES,
+                                   format_func={"none": "none", **NONLINEARITY_LABEL}.get,
+                                   horizontal=True,
                                    help="a known static nonlinearity: P0 = (n/d) ∘ φ0 makes N_l nonlinear")
             if p0_kind != "none":
                 state.number(st, "φ0 width / level", "factors", "p0_nl_par", step=0.01, format="%.3f")
@@ -180,8 +189,8 @@ d1.download_button("Data CSV (t, r1, r2, u, y, alpha, beta)",
                    downloads.experiment_csv(weakly(prepared)),  # built on click, not per rerun
                    file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                    key="dl_data", icon=":material/download:", disabled=stale)
-d2.download_button("Settings JSON", json.dumps(
+d2.download_button("Settings JSON", json.dumps(safe_cells(  # no text cell starts a formula (issue 26)
     {"experiment": {**settings.experiment.to_dict(), **settings.factors.to_dict()},
-     "core": data.settings.to_dict(), "factors": f.to_dict()}, indent=2),
+     "core": data.settings.to_dict(), "factors": f.to_dict()}), indent=2),
     file_name="hansen_experiment.json", mime="application/json", on_click="ignore",
     key="dl_settings", icon=":material/download:", disabled=stale)

@@ -2,7 +2,7 @@
 
 import streamlit as st
 
-from hansen_app import downloads, live, report_view, state, surface_view
+from hansen_app import downloads, live, report_view, safe, state, surface_view
 from hansen_app.compute import experiment_key, weakly
 from hansen_app.settings import spec_key
 from hansen_app.widgets import explain, prepared_or_last_good
@@ -55,7 +55,7 @@ try:  # one problem for the run and the result plots; a bad data filter L is rep
     prob = settings.ident.problem(prepared.data, prepared.factors)
 except HansenError as exc:
     prob = None
-    st.error(f"{exc}", icon=":material/error:")
+    st.error(safe.message(exc), icon=":material/error:")
 truth = prepared.data.settings.plant.true_theta(settings.ident.structure())
 if run and prob is not None:
     live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key)
@@ -66,7 +66,7 @@ problem_key = current["exp_key"] + spec_key(settings.ident)
 
 
 def cost_surface():
-    surface_view.section(prob, problem_key, result=fitting, steps=steps["records"] if steps else (),
+    surface_view.section(prob, problem_key, result=fitting, steps=steps.records if steps else (),
                          truth=truth, fixed=settings.ident.fixed())
 
 
@@ -82,10 +82,10 @@ def data_download(saved):
                        file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_data_ident", icon=":material/download:")
     # the report needs the problem the run was fitted on: the same data and identification settings
-    same = saved.get("exp_key") == prepared.key and saved["ident_key"] == spec_key(settings.ident)
+    same = saved.matches({"exp_key": prepared.key}, spec_key(settings.ident))
     recipe = report_view.problem_recipe(settings.ident, get)
-    report_view.report_button(recipe if same and prob is not None else None, saved["result"],
-                              report_view.sections(settings), key="ident", truth=saved["truth"])
+    report_view.report_button(recipe if same and prob is not None else None, saved.result,
+                              report_view.sections(settings), key="ident", truth=saved.truth)
 
 
 surface_here = steps is None and fitting is not None and prob is not None

@@ -2,12 +2,13 @@
 
 import streamlit as st
 
-from hansen_app import figures, state
-from hansen_app.checks import study_settings_note, without_direct
+from hansen_app import figures, safe, state
+from hansen_app.checks import refusal_note, study_settings_note, without_refused
 from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_studies, stopped, summary_table
 from hansen_app.display import ROW_PX, chart, inputs, study_size
-from hansen_app.widgets import direct_refusal_of, explain
+from hansen_app.widgets import explain, refusals_of
 from hansen_core import METHOD_LABELS, METHODS, HansenError
+from hansen_core.io import safe_cells
 
 RESULT = "_mc_result"
 #: Why the result shown is a part of the study asked for (set by a press of Stop).
@@ -55,9 +56,9 @@ with c3:
 st.caption(uses)
 if ignored:
     st.warning(ignored, icon=":material/warning:")
-refusal = direct_refusal_of(settings) if "direct" in settings.study.methods else None
-if refusal:
-    st.info(refusal, icon=":material/info:")
+refused = refusals_of(settings, settings.study.methods)
+if refused:
+    st.info(refusal_note(refused, settings.study.methods), icon=":material/info:")
 
 ended = stopped("mc_stop")  # this run is the one the Stop button asked for: keep what was finished
 if ended is not None:
@@ -65,14 +66,14 @@ if ended is not None:
     st.session_state[STOPPED_NOTE] = ended.notes.get(LABEL)  # none if it had just finished
 if go:
     try:
-        study = without_direct(settings.study.study_settings(settings.experiment.settings(),
-                                                             settings.coprime_factors(), settings.ident),
-                               refusal)
+        study = without_refused(settings.study.study_settings(settings.experiment.settings(),
+                                                              settings.coprime_factors(), settings.ident),
+                                refused)
         if study is not None:
             st.session_state[RESULT] = run_studies([(LABEL, study)], "mc_stop")[LABEL]
             st.session_state.pop(STOPPED_NOTE, None)
     except HansenError as exc:
-        st.error(str(exc), icon=":material/error:")
+        st.error(safe.message(exc), icon=":material/error:")
 
 result = st.session_state.get(RESULT)
 note = st.session_state.get(STOPPED_NOTE)
@@ -97,8 +98,8 @@ if failed:
     st.caption(f"{failed} of {len(result.runs)} runs did not meet the convergence test (their last "
                "estimate is still counted; the status column of the runs CSV says why).")
 d1, d2 = st.columns(2)
-d1.download_button("Runs CSV (one row per run)", result.runs.to_csv(index=False),
+d1.download_button("Runs CSV (one row per run)", safe_cells(result.runs).to_csv(index=False),
                    file_name="hansen_mc_runs.csv", mime="text/csv", on_click="ignore",
                    key="dl_mc_runs", icon=":material/download:")
-d2.download_button("Summary CSV", summary.to_csv(index=False), file_name="hansen_mc_summary.csv",
+d2.download_button("Summary CSV", safe_cells(summary).to_csv(index=False), file_name="hansen_mc_summary.csv",
                    mime="text/csv", on_click="ignore", key="dl_mc_summary", icon=":material/download:")

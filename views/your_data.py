@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_app import display, downloads, figures, live, state
+from hansen_app import display, downloads, figures, live, safe, state
 from hansen_app.settings import spec_key
-from hansen_app.uploads import UPLOAD_LIMIT_MB, code_span, size_problem
+from hansen_app.uploads import UPLOAD_LIMIT_MB, size_problem
 from hansen_app.widgets import explain
 from hansen_core import HansenError, read_data_csv
 
@@ -56,7 +56,8 @@ if upload is not None:
             data = read_data_csv(raw, reference=layout)
             st.session_state[DATA] = {"key": (digest, layout), "name": upload.name, "data": data}
         except HansenError as exc:
-            st.error(f"{code_span(upload.name)}: {str(exc).removeprefix('data: ')}", icon=":material/error:")
+            st.error(f"{safe.code_span(upload.name)}: {safe.message(str(exc).removeprefix('data: '))}",
+                     icon=":material/error:")
 
 loaded = st.session_state.get(DATA)
 if loaded is None:
@@ -65,7 +66,7 @@ if loaded is None:
     st.stop()
 
 data = loaded["data"]
-st.markdown(f"{code_span(loaded['name'])}: {data.n} samples")
+st.markdown(f"{safe.code_span(loaded['name'])}: {data.n} samples")
 p1, p2 = st.columns([0.35, 0.65])
 with p1:
     st.dataframe(pd.DataFrame({"r1": data.r1, "r2": data.r2, "u": data.u, "y": data.y}).head(200),
@@ -77,7 +78,7 @@ with p2:
 try:
     factors = state.settings().coprime_factors()
 except HansenError as exc:
-    st.error(str(exc), icon=":material/error:")
+    st.error(safe.message(exc), icon=":material/error:")
     st.stop()
 
 pause, run = live.controls(data.n)
@@ -89,7 +90,7 @@ try:  # one problem for the run, the result plots and the export
     prob = settings.ident.problem(data, factors)
 except HansenError as exc:
     prob = None
-    st.error(str(exc), icon=":material/error:")
+    st.error(safe.message(exc), icon=":material/error:")
 if run and prob is not None:
     live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key)
 
