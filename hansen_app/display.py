@@ -156,12 +156,16 @@ def chart(fig, container=None, **kwargs) -> None:
 
 @st.cache_resource(show_spinner="Measuring this machine's speed…")
 def seconds_per_sample() -> float:
-    """Seconds per sample of one identification (simulation and Gauss–Newton), measured once
-    per process on the paper's example at N = 20 000 (about 0.3 s)."""
+    """Seconds per sample of one identification of a study (simulation and Gauss–Newton with
+    its end-point checks, ``check=False`` as the studies run it), measured once per process
+    on the paper's example with noise (σ² = 5·10⁻⁶) at N = 20 000 (one to two seconds): on
+    noisy data a converged run is confirmed from several starts, which noise-free data,
+    fitted exactly, skip — a noise-free measurement would promise a study far too short."""
     n = 20_000
     start = time.perf_counter()
-    problem = make_problem(simulate(ExperimentSettings(n=n)), "hansen-exact", factors=coprime_factors())
-    gauss_newton(problem, ModelStructure(1, 1, "backlash").default_theta0())
+    problem = make_problem(simulate(ExperimentSettings(n=n, sigma2=5e-6)), "hansen-exact",
+                           factors=coprime_factors())
+    gauss_newton(problem, ModelStructure(1, 1, "backlash").default_theta0(), check=False)
     return (time.perf_counter() - start) / n
 
 
