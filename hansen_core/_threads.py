@@ -23,7 +23,8 @@ def map_on_copies(problem: Any, items: int, work: Callable[[Any, int], T], jobs:
 
     ``progress(done, items)`` is called after each item from the calling thread (``jobs == 1``
     only); ``stop()``, when given, is asked before each item and ends the work early (the items
-    done so far are returned). With ``jobs == 1`` the problem itself is used, no copy.
+    done so far are returned). With ``jobs == 1`` the problem itself is used, no copy; with
+    more, the first item runs alone first (it compiles what the others then share).
     """
     def chunk(indices: list[int]) -> list[tuple[int, T]]:
         own = problem if jobs == 1 else copy.deepcopy(problem)
@@ -36,10 +37,16 @@ def map_on_copies(problem: Any, items: int, work: Callable[[Any, int], T], jobs:
                 progress(len(out), items)
         return out
 
-    parts = [list(range(items))[i::jobs] for i in range(jobs)]
-    if jobs == 1:
-        pairs = chunk(parts[0])
-    else:
-        with ThreadPoolExecutor(jobs) as pool:
-            pairs = [p for part in pool.map(chunk, parts) for p in part]
+    if jobs == 1 or items <= 1:
+        return chunk(list(range(items)))
+    # The first item runs alone, on this thread: it compiles every kernel signature the work
+    # needs (on a fresh numba cache), which several threads compiling the same signature at
+    # once trip over (numba's dispatcher asserts in _set_uuid; seen on a clean checkout).
+    pairs = chunk([0])
+    if not pairs:  # stopped before the first item
+        return pairs
+    rest = list(range(1, items))
+    parts = [rest[i::jobs] for i in range(jobs)]
+    with ThreadPoolExecutor(jobs) as pool:
+        pairs += [p for part in pool.map(chunk, parts) for p in part]
     return sorted(pairs, key=lambda kv: kv[0])
