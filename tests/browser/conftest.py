@@ -61,8 +61,21 @@ def _app_path() -> Path:
     return Path(override).resolve() if override else REPO_ROOT / "app.py"
 
 
+@pytest.fixture(scope="session")
+def compiled_kernel() -> None:
+    """The sample loop compiled into numba's on-disk cache before a first server starts.
+
+    On a clean checkout (CI) nothing is cached: the server's warm-up then compiles for tens
+    of seconds holding the GIL, and the first page a test opens waits past its timeout. The
+    servers load what this compiles (the cache sits beside the source), as a lecturer's
+    server does after its first start.
+    """
+    from hansen_core import warm_up
+    warm_up()
+
+
 @pytest.fixture(scope="module")
-def streamlit_server(tmp_path_factory):
+def streamlit_server(tmp_path_factory, compiled_kernel):
     app = _app_path()
     if not app.is_file():
         pytest.fail(f"Streamlit app not found: {app} (set HANSEN_APP_PATH to override)")
