@@ -177,7 +177,13 @@ APP_IDLE_SELECTOR = '[data-testid="stApp"][data-test-script-state="notRunning"]'
 EXCEPTION_SELECTOR = '[data-testid="stException"]'
 
 
-def wait_for_app_idle(page, timeout_ms: int = 30_000, expect_selector: str | None = None) -> None:
+#: How long a test waits for a page to be drawn or idle. Generous: on a clean checkout of a
+#: shared 2-core machine (CI) a cold server's first pages took 25-40 s while another test
+#: process ran (measured); a page that hangs still fails, only later.
+WAIT_MS = 90_000
+
+
+def wait_for_app_idle(page, timeout_ms: int = WAIT_MS, expect_selector: str | None = None) -> None:
     """Wait until the Streamlit script run has finished.
 
     Right after a click the app may still read ``notRunning`` before the
@@ -227,7 +233,7 @@ def open_app(page, base_url: str, timeout_ms: int = 60_000) -> None:
     wait_for_app_idle(page, timeout_ms, expect_selector=SIDEBAR_LINK_SELECTOR)
 
 
-def go_to_page(page, title: str, expect_selector: str, timeout_ms: int = 30_000) -> None:
+def go_to_page(page, title: str, expect_selector: str, timeout_ms: int = WAIT_MS) -> None:
     """Switch page with the sidebar link named ``title`` (keeps the session, unlike goto).
 
     ``expect_selector`` is something only the target page shows; it is awaited
