@@ -34,7 +34,7 @@ for path in (HERE, ROOT):  # helpers.py, and tools/ as a package
 
 from helpers import assert_no_streamlit_exception, new_session_page, serve, wait_for_app_idle  # noqa: E402,F401
 
-from tools.browser import CHROMIUM, CHROMIUM_ARGS, REPO_ROOT  # noqa: E402
+from tools.browser import CHROMIUM, CHROMIUM_ARGS, REPO_ROOT, WAIT_MS  # noqa: E402
 
 
 def pytest_configure(config):
@@ -122,7 +122,7 @@ def pytest_runtest_makereport(item, call):
 def page(browser, request, tmp_path):
     context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
     pg = context.new_page()
-    pg.set_default_timeout(30_000)
+    pg.set_default_timeout(WAIT_MS)  # tools.browser: a loaded CI machine draws a cold page slowly
     errors: list[str] = []
 
     def on_console(msg):
