@@ -13,6 +13,8 @@ signals α and β (4.2), the model-based predictor of the Youla–Kučera parame
 from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet
 from .errors import DataError, HansenError, StabilityError
 from .experiment import ExperimentData, ExperimentSettings, simulate
+from .controller import CONTROLLER_NONLINEARITIES, Controller
+from .coprimeness import Coprimeness, differential_coprimeness
 from .factors import CoprimeFactors, coprime_factors, explicit_factors
 from .estimators import ESTIMATORS, METHOD_LABELS, METHODS, Estimator, make_problem
 from .identify import Fit, fit, identify
@@ -38,7 +40,8 @@ __version__ = "0.1.0"
 __all__ = [
     "DataError", "HansenError", "StabilityError",
     "DataSet", "MIN_SAMPLES", "MAX_SAMPLES", "ExperimentData", "ExperimentSettings", "simulate",
-    "CoprimeFactors", "coprime_factors", "explicit_factors",
+    "CoprimeFactors", "coprime_factors", "explicit_factors", "Controller", "CONTROLLER_NONLINEARITIES",
+    "Coprimeness", "differential_coprimeness",
     "DirectProblem", "HansenProblem", "METHODS", "METHOD_LABELS", "ESTIMATORS", "Estimator",
     "make_problem", "fit", "Fit",
     "IdentificationResult", "IterationRecord", "STATUS_MESSAGES", "gauss_newton",

@@ -19,6 +19,8 @@ import numpy as np
 from .data import DataSet
 from .errors import HansenError
 from .experiment import ExperimentSettings, simulate
+from .controller import controller_nonlinearity
+from .coprimeness import differential_coprimeness
 from .factors import CoprimeFactors, coprime_factors
 from .io import read_data_csv, safe_cells, write_data_csv, write_history_csv
 from .lti import TransferFunction
@@ -84,6 +86,10 @@ def _experiment_options(p: argparse.ArgumentParser) -> None:
                    metavar="C", help="controller C numerator, descending powers of z; default 1 (6.4)")
     g.add_argument("--controller-den", type=_number("--controller-den"), nargs="+", default=[1.0],
                    metavar="C", help="controller C denominator; default 1")
+    g.add_argument("--controller-nonlinearity", nargs=2, metavar=("KIND", "PARAM"),
+                   help="a static nonlinearity on the control error, C = C_lin ∘ φ_c: saturation LEVEL "
+                        "(an error limiter) or deadzone WIDTH (ignores small errors); U_l = U_lin ∘ φ_c "
+                        "is then nonlinear (section 4.2, (4.3), (5.4), (5.6)); default none (linear C)")
     g.add_argument("--noise-num", type=_number("--noise-num"), nargs="+", default=[1.0], metavar="H",
                    help="noise filter H numerator (v = H e); default 1")
     g.add_argument("--noise-den", type=_number("--noise-den"), nargs="+", default=[1.0], metavar="H",
@@ -120,12 +126,30 @@ def _plant(args: argparse.Namespace) -> Plant:
     return Plant(structure, tuple(theta))
 
 
+def _kind_parameter(option: str, pair: Sequence[str] | None) -> tuple[str, float] | None:
+    """``KIND PARAM`` of ``option`` as (kind, number); None when not given."""
+    if not pair:
+        return None
+    kind, par = pair
+    try:
+        value = float(par)
+    except ValueError:
+        raise HansenError(f"{option} expects KIND NUMBER, got {par!r}") from None
+    return kind, value
+
+
+def _controller_nonlinearity(args: argparse.Namespace) -> tuple[str, Any] | None:
+    pair = _kind_parameter("--controller-nonlinearity", args.controller_nonlinearity)
+    return None if pair is None else controller_nonlinearity(*pair)
+
+
 def _settings(args: argparse.Namespace) -> ExperimentSettings:
     return ExperimentSettings(
         plant=_plant(args), sigma2=args.sigma2, n=args.n,
         seed=args.seed, r_std=args.r_std, r_pole=args.r_pole,
         controller=TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"),
-        noise=TransferFunction(tuple(args.noise_num), tuple(args.noise_den), "H"))
+        noise=TransferFunction(tuple(args.noise_num), tuple(args.noise_den), "H"),
+        controller_nonlinearity=_controller_nonlinearity(args))
 
 
 def _identify_options(p: argparse.ArgumentParser):
@@ -295,7 +319,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                 "n_converged"]
         records = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                     for k, v in row.items()} for row in result.summary[cols].to_dict("records")]
-        sys.stdout.write(json.dumps(safe_cells({"summary": records}), default=_json_default) + "\n")
+        sys.stdout.write(json.dumps(safe_cells({"controller": base.control_law.to_dict(), "summary": records}),
+                                    default=_json_default) + "\n")
     elif not args.out:
         sys.stdout.write(result.summary.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
     return 0
@@ -334,13 +359,12 @@ def _fit(args: argparse.Namespace) -> _Fit:
     """The data (simulated or read), the problem and the Gauss–Newton result of ``args``."""
     factors = coprime_factors(
         TransferFunction(tuple(args.controller_num), tuple(args.controller_den), "C"), _nominal(args))
-    if args.nominal_nonlinearity:
-        kind, par = args.nominal_nonlinearity
-        try:
-            value = float(par)
-        except ValueError:
-            raise HansenError(f"--nominal-nonlinearity expects KIND NUMBER, got {par!r}") from None
-        factors = factors.with_nominal_nonlinearity(kind, value)
+    nominal = _kind_parameter("--nominal-nonlinearity", args.nominal_nonlinearity)
+    if nominal is not None:
+        factors = factors.with_nominal_nonlinearity(*nominal)
+    control = _controller_nonlinearity(args)
+    if control is not None:
+        factors = factors.with_controller_nonlinearity(*control)
     structure = ModelStructure(args.model_na, args.model_nb, args.model_nonlinearity)
     if args.data:
         data = read_data_csv(args.data, reference=args.reference)
@@ -367,9 +391,12 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     checked = validate(problem, result) if args.validate else None
     if args.out:
         _write(write_history_csv(result), args.out)
+    coprime = differential_coprimeness(factors, data)
     if args.json:
         out: dict[str, Any] = result.to_json_dict()
         out["bezout_residual"] = factors.bezout_residual
+        out["controller"] = factors.control_law.to_dict()
+        out["coprimeness"] = coprime.to_json_dict()
         out["n_samples"] = data.n
         if truth is not None:
             out["truth"] = truth
@@ -380,6 +407,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(safe_cells(out), allow_nan=False, default=_json_default) + "\n")
     else:
         sys.stdout.write(_report(result, truth, factors.bezout_residual))
+        if factors.controller_nonlinearity is not None:
+            sys.stdout.write(f"controller: C = {factors.control_law}\nfactors: {coprime.describe()}\n")
         if done.boot is not None:
             sys.stdout.write(_bootstrap_report(done.boot, truth))
         if checked is not None:
@@ -400,6 +429,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
     settings["factors"] = {k: v for k, v in settings["factors"].items() if k not in ("--data", "--reference")}
     settings["identification"]["--theta0"] = list(done.result.history[0].theta)  # the default, resolved
     settings["identification"]["Bezout residual"] = done.factors.bezout_residual
+    if done.factors.controller_nonlinearity is not None:
+        settings["factors"]["controller"] = f"C = {done.factors.control_law}"
+        settings["factors"]["differential coprimeness"] = differential_coprimeness(
+            done.factors, done.data).describe()
     text = report_html(done.problem, done.result, settings, truth=done.truth,
                        surface_params=args.surface, surface_points=args.grid)
     _write(text, args.out)

@@ -2,7 +2,8 @@
 
 ``u = r2 + C (r1 − y)``, ``y = P u + v``, ``v = H e``, with ``P = B/A ∘ φ`` a plant
 of the model family (the paper's ``b/(z+a) ∘ backlash(w)`` by default), a
-proper linear controller C (default 1), a stable noise filter H (default 1) and
+proper controller C (default 1: linear, or ``C_lin ∘ φ_c`` with a static nonlinearity on
+the control error, :mod:`hansen_core.controller`), a stable noise filter H (default 1) and
 ``e`` white Gaussian of variance σ².
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 from . import _validate
 from .data import MAX_SAMPLES, MIN_SAMPLES, DataSet, as_dataset
 from .errors import HansenError, StabilityError
+from .controller import Controller, as_controller
 from .factors import PAPER_CONTROLLER
 from .lti import ONE, TransferFunction, as_tf, require_stabilizing
 from .loop import LureLoop
@@ -51,10 +53,14 @@ class ExperimentSettings:
         scaled so that r keeps its standard deviation; 0 is white.
     r1_share : float
         ``r1 = r1_share · r``, ``r2 = (1 − r1_share) · r``; 0.5 is the paper's r/2 each.
-    controller : TransferFunction
-        C, proper; default 1 (6.4).
+    controller : TransferFunction or Controller
+        C, proper; default 1 (6.4). A :class:`~hansen_core.controller.Controller` with a
+        nonlinearity sets ``controller_nonlinearity`` from it.
     noise : TransferFunction
         H, stable and proper; default 1 (white measurement noise).
+    controller_nonlinearity : (kind, parameter) or None
+        A static nonlinearity φ_c on the control error, ``C = C_lin ∘ φ_c``:
+        ``("saturation", LEVEL)`` or ``("deadzone", WIDTH)``; None (default) for a linear C.
     """
 
     plant: Plant = field(default_factory=lambda: PAPER_PLANT)
@@ -66,6 +72,7 @@ class ExperimentSettings:
     r1_share: float = 0.5
     controller: TransferFunction = PAPER_CONTROLLER
     noise: TransferFunction = ONE
+    controller_nonlinearity: tuple[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.plant, Plant):
@@ -77,11 +84,18 @@ class ExperimentSettings:
         object.__setattr__(self, "r_pole", _validate.real("r_pole", self.r_pole, lo=0.0, hi=1.0,
                                                           hi_open=True))
         object.__setattr__(self, "r1_share", _validate.real("r1_share", self.r1_share, lo=0.0, hi=1.0))
-        object.__setattr__(self, "controller", as_tf(self.controller, "C").renamed("C"))
+        law = as_controller(self.controller, self.controller_nonlinearity)
+        object.__setattr__(self, "controller", law.linear)
+        object.__setattr__(self, "controller_nonlinearity", law.nonlinearity)
         noise = as_tf(self.noise, "H").renamed("H").require_stable("(it filters the noise)")
         object.__setattr__(self, "noise", noise)
         lin = self.plant.structure.linear_part(self.plant.theta).renamed("P")
         require_stabilizing(self.controller, lin, "the plant's linear part")
+
+    @property
+    def control_law(self) -> Controller:
+        """The whole controller ``C = C_lin ∘ φ_c`` (:attr:`controller` is ``C_lin``)."""
+        return Controller(self.controller, self.controller_nonlinearity)
 
     def true_theta(self, structure: ModelStructure) -> dict[str, float]:
         """The true θ of this experiment for a model of ``structure`` (:meth:`Plant.true_theta`)."""
@@ -91,7 +105,7 @@ class ExperimentSettings:
         return {"plant": {"structure": self.plant.structure.to_dict(), "theta": self.plant.as_dict()},
                 "sigma2": self.sigma2, "n": self.n, "seed": self.seed, "r_std": self.r_std,
                 "r_pole": self.r_pole, "r1_share": self.r1_share,
-                "controller": self.controller.to_dict(), "noise": self.noise.to_dict()}
+                "controller": self.control_law.to_dict(), "noise": self.noise.to_dict()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +178,7 @@ def simulate(settings: ExperimentSettings | None = None) -> ExperimentData:
     r1 = s.r1_share * r
     r2 = (1.0 - s.r1_share) * r
     structure, theta = s.plant.structure, np.asarray(s.plant.theta)
-    u, y, out = closed_loop(r1, r2, v, s.controller, structure, theta)
+    u, y, out = closed_loop(r1, r2, v, s.control_law, structure, theta)
     if out.diverged_at is not None:
         raise StabilityError(f"the closed loop diverged at sample {out.diverged_at}: "
                              "C does not stabilize this plant")
@@ -172,19 +186,35 @@ def simulate(settings: ExperimentSettings | None = None) -> ExperimentData:
                           p=out.p.copy(), mode=out.mode.copy())
 
 
-def closed_loop(r1: np.ndarray, r2: np.ndarray, v: np.ndarray, controller: TransferFunction | tuple,
+def closed_loop(r1: np.ndarray, r2: np.ndarray, v: np.ndarray,
+                controller: TransferFunction | Controller | tuple,
                 structure: ModelStructure, theta: np.ndarray):
     """``u = r2 + C (r1 − y)``, ``y = P(θ) u + v`` (Figure 1.1) for a plant of ``structure``
     at ``θ``, sample by sample: ``(u, y, loop output)``; the loop output's ``diverged_at``
     says whether (and where) the loop left its bounds, when u and y are not to be used.
 
     With ``C = nc/dc`` aligned, ``dc u = dc r2 + nc (r1 − v) − nc ŷ`` and ``ŷ = B/A φ(u)``
-    (strictly proper), then ``y = ŷ + v``. All filters start at rest; a backlash starts centred.
-    ``controller`` may also be its aligned ``(nc, dc)``, as :meth:`TransferFunction.aligned`
-    gives them (for callers that run the loop many times).
+    (strictly proper), then ``y = ŷ + v``. With a nonlinear ``C = C_lin ∘ φ_c``
+    (a :class:`~hansen_core.controller.Controller`) ``dc u = dc r2 + nc φ_c(r1 − v − ŷ)``,
+    in the same compiled loop. All filters start at rest; a backlash starts centred.
+    ``controller`` may also be its aligned ``(nc, dc)`` — or ``(nc, dc, controller)`` for a
+    nonlinear one — as :meth:`TransferFunction.aligned` gives them (for callers that run the
+    loop many times).
     """
     n = r1.size
-    nc, dc = controller if isinstance(controller, tuple) else controller.aligned()
-    x = np.convolve(dc, r2)[:n] + np.convolve(nc, r1 - v)[:n]
-    out = LureLoop(x, nc, dc, structure)(theta)
+    law = None
+    if isinstance(controller, tuple):
+        nc, dc = controller[:2]
+        law = controller[2] if len(controller) > 2 else None
+    elif isinstance(controller, Controller):
+        law = controller
+        nc, dc = controller.linear.aligned()
+    else:
+        nc, dc = controller.aligned()
+    if law is None or law.is_linear:
+        x = np.convolve(dc, r2)[:n] + np.convolve(nc, r1 - v)[:n]
+        out = LureLoop(x, nc, dc, structure)(theta)
+    else:
+        x = np.convolve(dc, r2)[:n]
+        out = LureLoop(x, nc, dc, structure, control=law.kernel_arguments(), error=r1 - v)(theta)
     return out.z.copy(), out.y + v, out

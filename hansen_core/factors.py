@@ -14,6 +14,7 @@ import numpy as np
 from . import _validate
 from .errors import HansenError
 from .lti import TransferFunction, as_tf, characteristic_polynomial, require_stabilizing
+from .controller import Controller, controller_nonlinearity
 from .nonlinear import NONLINEARITY, STATIC_NONLINEARITIES, static_nonlinearity
 
 __all__ = ["CoprimeFactors", "coprime_factors", "explicit_factors", "characteristic_polynomial",
@@ -43,6 +44,11 @@ class CoprimeFactors:
         ``P0 = (n/d) ∘ φ0``; then ``N_l = (n/f) ∘ φ0`` is nonlinear and its
         linearization ``ΔN_l = (n/f) φ0'(z)`` enters (5.5). The Bezout identity is that of
         the linear parts (the differential coprimeness of section 2 at the origin).
+    controller_nonlinearity : (kind, parameter) or None
+        The static nonlinearity φ_c of a nonlinear controller ``C = C_lin ∘ φ_c`` on the
+        control error (:mod:`hansen_core.controller`); then ``U_l = (nc/g) ∘ φ_c`` is
+        nonlinear (``V_l`` stays linear), α is computed from the data (section 4.2) and its
+        linearization ``ΔU_l = (nc/g) φ_c'`` enters (5.6). ``U_l`` above is its linear part.
     """
 
     N_l: TransferFunction
@@ -51,6 +57,7 @@ class CoprimeFactors:
     V_l: TransferFunction
     bezout_residual: float
     nominal_nonlinearity: tuple[str, Any] | None = None
+    controller_nonlinearity: tuple[str, Any] | None = None
 
     @property
     def satisfies_bezout(self) -> bool:
@@ -71,9 +78,28 @@ class CoprimeFactors:
         par = NONLINEARITY[kind].check(parameter, "nominal nonlinearity parameter ")
         return replace(self, nominal_nonlinearity=(kind, float(par[0]) if par.size == 1 else tuple(par)))
 
+    def with_controller_nonlinearity(self, kind: str, parameter: Any = ()) -> "CoprimeFactors":
+        """The same factors for the controller ``C = C_lin ∘ φ_c``, with ``C_lin = V_l⁻¹ U_l``
+        of these factors and φ_c a static nonlinearity on the control error (one of
+        :data:`hansen_core.controller.CONTROLLER_NONLINEARITIES`; "none" for a linear
+        controller): ``U_l = U_lin ∘ φ_c``."""
+        return replace(self, controller_nonlinearity=controller_nonlinearity(kind, parameter))
+
+    @property
+    def control_law(self) -> Controller:
+        """The whole controller ``C = V_l⁻¹ U_l``: its linear part and φ_c."""
+        return Controller(self.controller, self.controller_nonlinearity)
+
+    def apply_U_l(self, e: np.ndarray) -> np.ndarray:
+        """``U_l e = U_lin φ_c(e)`` (``U_l e`` for a linear controller)."""
+        if self.controller_nonlinearity is None:
+            return self.U_l.filter(e)
+        return self.U_l.filter(static_nonlinearity(*self.controller_nonlinearity, e)[0])
+
     @property
     def controller(self) -> TransferFunction:
-        """``C = V_l^{-1} U_l``."""
+        """``C = V_l^{-1} U_l``: the linear part ``C_lin`` when the controller is nonlinear
+        (:attr:`control_law` is the whole controller)."""
         return TransferFunction(tuple(np.polymul(self.U_l.num, self.V_l.den)),
                                 tuple(np.polymul(self.U_l.den, self.V_l.num)), "C")
 
@@ -118,11 +144,18 @@ class CoprimeFactors:
         dn, nn, dd = np.convolve(dn, nd), np.convolve(nn, dd), np.convolve(dd, nd)  # untrimmed
         return dn / dd[0], nn / dd[0], dd / dd[0]
 
-    def to_dict(self) -> dict[str, dict[str, list[float]]]:
-        return {k: getattr(self, k).to_dict() for k in ("N_l", "D_l", "U_l", "V_l")}
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {k: getattr(self, k).to_dict() for k in ("N_l", "D_l", "U_l", "V_l")}
+        if self.controller_nonlinearity is not None:
+            kind, par = self.controller_nonlinearity
+            out["controller_nonlinearity"] = {"kind": kind, "parameter": list(np.atleast_1d(par).tolist())}
+        return out
 
     def describe(self) -> str:
-        return "\n".join(f"{k} = {getattr(self, k)}" for k in ("N_l", "D_l", "U_l", "V_l"))
+        lines = [f"{k} = {getattr(self, k)}" for k in ("N_l", "D_l", "U_l", "V_l")]
+        if self.controller_nonlinearity is not None:
+            lines[2] += f" ∘ {self.control_law.describe_nonlinearity()}"
+        return "\n".join(lines)
 
 
 def _split_roots(roots: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:

@@ -30,6 +30,7 @@ from .estimators import METHOD_LABELS
 from .model import hat
 from .nonlinear import KINDS
 from .surface import CostSurface, step_directions
+from .youla import ALPHA_TITLE, ALPHA_TITLE_NONLINEAR
 
 if TYPE_CHECKING:  # pandas is imported on use (hansen_core._jit says why)
     import pandas as pd
@@ -128,10 +129,22 @@ def _zoom_start(fig: go.Figure, t: np.ndarray, samples: int = SHOWN_SAMPLES) -> 
         fig.update_xaxes(range=[float(t[0]), float(t[samples])])
 
 
-def alpha_beta(t: np.ndarray, alpha: np.ndarray, beta: np.ndarray, max_points: int = MAX_POINTS) -> go.Figure:
-    """The open-loop signals of the Youla–Kučera parameter: α (6.8) and β (6.9)."""
-    return fitted_map(t, alpha, beta, ("α", "β"), ("α = U_l r1 + V_l r2   (6.8)", "β = −N_l u + D_l y   (6.9)"),
-                      max_points)
+
+
+def alpha_beta(t: np.ndarray, alpha: np.ndarray, beta: np.ndarray, max_points: int = MAX_POINTS,
+               alpha_linear: np.ndarray | None = None) -> go.Figure:
+    """The open-loop signals of the Youla–Kučera parameter: α (6.8) and β (6.9).
+
+    With ``alpha_linear`` (a nonlinear controller), α is that of section 4.2 and the α a
+    linear controller's factors would give, ``U_lin r1 + V_l r2``, is drawn dashed beside it:
+    where they differ, the controller's nonlinearity acted (and α carries the noise)."""
+    title = ALPHA_TITLE if alpha_linear is None else ALPHA_TITLE_NONLINEAR
+    fig = fitted_map(t, alpha, beta, ("α", "β"), (title, "β = −N_l u + D_l y   (6.9)"), max_points)
+    if alpha_linear is not None:
+        sl = slice(0, min(len(t), max_points))
+        fig.add_trace(go.Scatter(x=t[sl], y=np.asarray(alpha_linear)[sl], name="U_lin r1 + V_l r2 (linear C)",
+                                 line=dict(width=1.2, color="#1f77b4", dash="dash")), 1, 1)
+    return fig
 
 
 def fitted_map(t: np.ndarray, x: np.ndarray, y: np.ndarray, names: tuple[str, str],

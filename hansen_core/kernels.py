@@ -7,8 +7,9 @@ nonlinearity (a Lur'e system), sample by sample:
 
     y_t &= -\\sum_{k=1}^{n_a} a_k y_{t-k} + \\sum_{k=1}^{n_b} b_k p_{t-k}
           \\qquad (\\text{the linear part } B/A \\text{ of } P(\\theta),\\ (6.1), (6.10)) \\\\
-    \\sum_{k=0}^{m} d_k z_{t-k} &= x_t - \\sum_{k=0}^{m} c_k y_{t-k}
-          \\qquad (\\text{the loop } V_l z = \\alpha - U_l P(\\theta) z,\\ (5.4)) \\\\
+    \\sum_{k=0}^{m} d_k z_{t-k} &= x_t - \\sum_{k=0}^{m} c_k h_{t-k}, \\quad
+          h_t = -\\phi_c(e_t - y_t)
+          \\qquad (\\text{the loop } V_l z = \\alpha + U_l(-P(\\theta) z),\\ (5.4)) \\\\
     p_t &= \\phi(z_t; s_{t-1}) \\qquad (\\text{the nonlinearity and its state } s,
           \\text{ e.g. backlash (6.2)-(6.3)})
 
@@ -16,6 +17,12 @@ nonlinearity (a Lur'e system), sample by sample:
 ``V_l``'s denominator applied to α, for the closed-loop experiment it is
 ``dc r2 + nc (r1 - v)``, with ``c/d`` the controller in the loop. With ``c = 0``
 and ``d = 1`` the loop is open (``z = x``), which gives the direct method.
+
+A nonlinear controller ``C = C_lin ∘ φ_c`` (a static φ_c on the control error, so that
+``U_l = U_lin ∘ φ_c`` is nonlinear and ``V_l`` linear) enters through ``h``: φ_c acts on
+``e_t − y_t`` with ``e = r1 − v`` in the experiment (then ``x = dc r2``) and ``e = 0`` in
+the predictor, whose loop is (5.4) ``z = V_l⁻¹(α + U_l(−P(θ) z))``. For a linear controller
+φ_c is the identity and ``e = 0``, so ``h = y`` exactly and the loop is the linear one.
 
 For the predictor the same pass also runs the output recursion
 ``ff β = fy y − fz φ0(z)``, i.e. β(θ) = D_l P(θ) z − N_l z (5.3) with ``D_l = fy/ff`` and
@@ -62,9 +69,13 @@ OK = -1
 #: The strictly proper linear part B/A: ``a = (a_1..a_na)``, ``b = (b_1..b_nb)`` (tuples of
 #: floats), ``(b_1 z^{na-1} + ... + b_nb z^{na-nb}) / (z^na + a_1 z^{na-1} + ... + a_na)``.
 Linear = namedtuple("Linear", ["a", "b"])
-#: The loop ``d z = x − c y``: the controller ``c(z)/d(z)`` aligned to one length m+1 in
-#: descending powers of z, ``d[0] != 0`` (tuples of floats).
-Loop = namedtuple("Loop", ["c", "d"])
+#: The loop ``d z = x − c h`` with ``h = −φ_c(e − y)``: the controller's linear part
+#: ``c(z)/d(z)`` aligned to one length m+1 in descending powers of z, ``d[0] != 0`` (tuples of
+#: floats), the static nonlinearity φ_c on the control error (its code ``kind`` and parameter
+#: tuple ``par``, as :class:`Nonlinearity`'s; the identity for a linear controller, when ``h = y``
+#: exactly) and the control error's exogenous part ``e`` ((N,) floats: ``r1 − v`` for the experiment, 0
+#: for the predictor, whose loop (5.4) is ``V_l z = α + U_l(−y)`` with ``U_l = U_lin ∘ φ_c``).
+Loop = namedtuple("Loop", ["c", "d", "kind", "par", "e"])
 #: The nonlinearity φ: its code (:data:`hansen_core.nonlinear.NL_CODE`), its parameters
 #: ``par`` (a tuple of :data:`~hansen_core.nonlinear.MAX_PARAMETERS` floats,
 #: :func:`~hansen_core.nonlinear.parameter_tuple`), its ``state`` ((n_state,) floats, e.g.
@@ -80,8 +91,10 @@ Nonlinearity = namedtuple("Nonlinearity", ["kind", "par", "state", "dstate", "pa
 OutputRecursion = namedtuple("OutputRecursion", ["active", "fy", "fz", "ff", "kind", "par"])
 #: The work arrays, written: loop signal ``z`` (the plant or model input), φ's output ``p``,
 #: linear output ``y`` ((N,) floats), ``mode`` ((N,) int8: +1 moving up / above, −1
-#: moving down / below, 0 stuck / inside), and the output ``beta`` ((N,) or empty).
-Signals = namedtuple("Signals", ["z", "p", "y", "mode", "beta"])
+#: moving down / below, 0 stuck / inside), the output ``beta`` ((N,) or empty), the
+#: controller's view of the output ``h = −φ_c(e − y)`` and its slope ``g = φ_c'(e − y)``
+#: (= ∂h/∂y, the linearization ΔU_l of (5.6) up to U_lin), both (N,) floats.
+Signals = namedtuple("Signals", ["z", "p", "y", "mode", "beta", "h", "g"])
 #: The sensitivities, written, one row per parameter ((n_theta, N) floats; ``n_theta = 0``
 #: skips them): of z, p, y, and of β — that is ψ (5.5) — (``(0, N)`` without the output).
 Sensitivities = namedtuple("Sensitivities", ["dz", "dp", "dy", "dbeta"])
@@ -91,10 +104,13 @@ NO_OUTPUT = OutputRecursion(False, (0.0,), (0.0,), (1.0,), 0, nonlinear.paramete
 
 
 @njit(cache=True, nogil=True, inline="always")
-def model_sample(t, x, lin, loop, y, z, p):  # pragma: no cover - compiled; py_func is tested
-    """``(y_t, z_t)``: the linear part (6.10), which uses p up to t−1 (strictly proper),
-    then the loop ``d z = x − c y`` (5.4). Sums over past samples stop at t = 0 (at rest)."""
-    (a, b), (c, d) = lin, loop
+def model_sample(t, x, lin, loop, y, z, p, h):  # pragma: no cover - compiled; py_func is tested
+    """``(y_t, z_t, h_t, g_t)``: the linear part (6.10), which uses p up to t−1 (strictly
+    proper), the controller's nonlinearity ``h_t = −φ_c(e_t − y_t)`` with its slope ``g_t``,
+    then the loop ``d z = x − c h`` (5.4), i.e. ``V_l z = α + U_l(−y)`` with ``U_l = U_lin ∘ φ_c``.
+    Sums over past samples stop at t = 0 (at rest). For a linear controller (φ_c the identity,
+    ``e = 0``) ``h_t = y_t`` exactly, the loop ``d z = x − c y`` of a linear C."""
+    (a, b), (c, d, ck, cp, e) = lin, loop
     acc = 0.0
     for k in range(1, len(a) + 1):
         if k <= t:
@@ -103,11 +119,14 @@ def model_sample(t, x, lin, loop, y, z, p):  # pragma: no cover - compiled; py_f
         if k <= t:
             acc += b[k - 1] * p[t - k]
     yt = acc
-    acc = x[t] - c[0] * yt
+    q = e[t] - yt
+    et, me = static_step(ck, cp, q)
+    ht = -et
+    acc = x[t] - c[0] * ht
     for k in range(1, len(d)):
         if k <= t:
-            acc -= c[k] * y[t - k] + d[k] * z[t - k]
-    return yt, acc * (1.0 / d[0])
+            acc -= c[k] * h[t - k] + d[k] * z[t - k]
+    return yt, acc * (1.0 / d[0]), ht, slope(ck, cp, q, me)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -129,7 +148,9 @@ def sensitivity_sample(t, lin, loop, kind, par, state, ds, paper, zt, mt, sig, s
     """Sample t of the sensitivity equations (5.5)-(5.6), for every parameter j of θ:
 
     * ``∂y_t = −Σ a_k ∂y_{t−k} + Σ b_k ∂p_{t−k} − y_{t−k}[j = a_k] + p_{t−k}[j = b_k]``
-    * ``d_0 ∂z_t = −Σ_{k≥0} c_k ∂y_{t−k} − Σ_{k≥1} d_k ∂z_{t−k}``  (5.6)
+    * ``d_0 ∂z_t = −Σ_{k≥0} c_k g_{t−k} ∂y_{t−k} − Σ_{k≥1} d_k ∂z_{t−k}``  (5.6), where
+      ``g = φ_c'`` is the slope of the controller's nonlinearity along the trajectory, so
+      that ``c g / d`` is ``ΔV_l⁻¹ ΔU_l`` (1 for a linear controller)
     * ``∂p_t`` and the state's ``∂s_t`` (row j of ``ds``) from
       :func:`hansen_core.nonlinear.derivative` (exact, or the paper's (6.11)).
 
@@ -144,8 +165,8 @@ def sensitivity_sample(t, lin, loop, kind, par, state, ds, paper, zt, mt, sig, s
     One call per sample, the parameters looped inside: arrays handed to an inlined function
     are reference-counted per call, which once per parameter cost a factor of four.
     """
-    (a, b), (c, d) = lin, loop
-    _, p, y, _, _ = sig
+    (a, b), (c, d, _, _, _) = lin, loop
+    _, p, y, _, _, _, g = sig
     dz, dp, dy, _ = sens
     na, jn = len(a), len(a) + len(b)  # jn: index of the first nonlinearity parameter in θ
     for j in range(dy.shape[0]):
@@ -163,10 +184,10 @@ def sensitivity_sample(t, lin, loop, kind, par, state, ds, paper, zt, mt, sig, s
             if j - na < t:
                 acc += p[t - j + na - 1]
         dyt = acc
-        acc = -c[0] * dyt  # (5.6)
+        acc = -c[0] * (g[t] * dyt)  # (5.6) with ΔU_l = U_lin φ_c'
         for k in range(1, len(d)):
             if k <= t:
-                acc -= c[k] * dy[j, t - k] + d[k] * dz[j, t - k]
+                acc -= c[k] * (g[t - k] * dy[j, t - k]) + d[k] * dz[j, t - k]
         dzt = acc * (1.0 / d[0])
         dpt = derivative(kind, par, state, zt, mt, dzt, ds, j, j - jn, paper)
         dy[j, t] = dyt
@@ -226,15 +247,17 @@ def lure_loop(x, lin, loop, nl, out, sig, sens, limit):  # pragma: no cover - co
     # through Python: measured 5 µs more per call). The arrays are unpacked once here and
     # passed on plainly: taken from a tuple inside the loop, each access would cost a
     # reference count (measured: 14x slower).
-    z, p, y, mode, beta = sig
+    z, p, y, mode, beta, h, g = sig
     dz, dp, dy, dbeta = sens
     kind, par, state, ds, paper = nl
     active = out[0]
     nth = dz.shape[0]
     for t in range(x.shape[0]):
-        yt, zt = model_sample(t, x, lin, loop, y, z, p)  # (5.4)
+        yt, zt, ht, gt = model_sample(t, x, lin, loop, y, z, p, h)  # (5.4)
         y[t] = yt
         z[t] = zt
+        h[t] = ht
+        g[t] = gt
         if not (abs(zt) <= limit):
             return t
         pt, mt = step(kind, par, state, zt)  # φ, e.g. (6.2)-(6.3); updates its state

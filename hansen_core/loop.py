@@ -77,6 +77,8 @@ class LoopOutput:
         sensitivities, or None (no output filter, no sensitivities requested, or a diverged
         run). ``dbeta`` is a new array on every call, not a work array: it becomes the
         Jacobian that an optimizer keeps while it tries its next step, so it needs no copy.
+    h, g : the controller's view of the output ``h = −φ_c(e − y)`` and the slope ``g`` of φ_c
+        there (``h = y``, ``g = 1`` for a linear controller).
     """
 
     z: np.ndarray
@@ -90,6 +92,8 @@ class LoopOutput:
     beta: np.ndarray | None = None
     dbeta: np.ndarray | None = None
     dp: np.ndarray | None = None
+    h: np.ndarray | None = None
+    g: np.ndarray | None = None
 
     @property
     def s_final(self) -> float:
@@ -98,7 +102,8 @@ class LoopOutput:
 
 
 class LureLoop:
-    """``y = B/A p``, ``d z = x − c y``, ``p = φ(z)`` over a fixed input ``x``.
+    """``y = B/A p``, ``d z = x − c h``, ``h = −φ_c(e − y)``, ``p = φ(z)`` over a fixed input ``x``
+    (``h = y`` for a linear controller).
 
     Parameters
     ----------
@@ -111,13 +116,27 @@ class LureLoop:
     gradient : {"exact", "paper"}
     output : OutputFilter, optional
         An output filter run in the same pass (the predictor's β(θ) (5.3) and ψ (5.5)).
+    control : (code, parameters), optional
+        The static nonlinearity φ_c of a nonlinear controller ``C = (c/d) ∘ φ_c`` on the
+        control error (a code of :data:`hansen_core.nonlinear.NL_CODE` and its parameters);
+        default the identity, a linear controller.
+    error : (N,) array, optional
+        The control error's exogenous part ``e`` (φ_c acts on ``e − y``): ``r1 − v`` for the
+        experiment with a nonlinear controller; default 0 (the predictor (5.4)).
     """
 
     def __init__(self, x: np.ndarray, c: np.ndarray, d: np.ndarray, structure: ModelStructure,
-                 gradient: str = "exact", output: OutputFilter | None = None) -> None:
+                 gradient: str = "exact", output: OutputFilter | None = None,
+                 control: tuple[int, Any] | None = None, error: np.ndarray | None = None) -> None:
         self.x = np.ascontiguousarray(x, dtype=float)
+        n = self.x.size
         self.c, self.d = _coefficients(c), _coefficients(d)
-        self._loop = tuple(kernels.Loop(self.c, self.d))
+        code, cpar = control if control is not None else (NL_NONE, ())
+        e = np.zeros(n) if error is None else np.ascontiguousarray(error, dtype=float)
+        if e.shape != (n,):
+            raise ValueError(f"`error` must have the input's {n} samples, got shape {e.shape}")
+        self.control = (int(code), parameter_tuple(cpar))
+        self._loop = tuple(kernels.Loop(self.c, self.d, self.control[0], self.control[1], e))
         self.structure = structure
         self.paper = gradient == "paper"
         self._code = structure.nl_code
@@ -128,12 +147,14 @@ class LureLoop:
         self.output = output
         self._has_output = output is not None
         self._out_args = tuple(output.kernel_arguments() if output is not None else kernels.NO_OUTPUT)
-        n = self.x.size
-        self.limit = 1e10 * (float(np.max(np.abs(self.x))) + 1.0) if n else 1.0
+        scale = max(float(np.max(np.abs(self.x))), float(np.max(np.abs(e)))) if n else 0.0
+        self.limit = 1e10 * (scale + 1.0) if n else 1.0
         self._z, self._p, self._y = np.empty(n), np.empty(n), np.empty(n)
         self._mode = np.empty(n, np.int8)
         self._beta = np.empty(n if self._has_output else 0)
-        self._signals = tuple(kernels.Signals(self._z, self._p, self._y, self._mode, self._beta))
+        self._h, self._g = np.empty(n), np.empty(n)
+        self._signals = tuple(kernels.Signals(self._z, self._p, self._y, self._mode, self._beta,
+                                              self._h, self._g))
         self._none = np.empty((0, n))
         self._sens: tuple[np.ndarray, ...] | None = None  # dz, dp, dy: allocated when first asked
 
@@ -176,4 +197,4 @@ class LureLoop:
                           int(status) if diverged else None, state,
                           self._beta if self._has_output else None,
                           dbeta if jacobian and self._has_output and not diverged else None,
-                          dp if jacobian else None)
+                          dp if jacobian else None, self._h, self._g)

@@ -929,8 +929,10 @@ def assess_uncertainty(problem: Problem, result: IdentificationResult,
                 "section 4.2 b is stretched; use the bootstrap (--bootstrap B), or more SNR")
     if not note and np.any(ratio > BIAS_LIMIT):
         worst = int(np.argmax(ratio))
-        note = (f"at this noise level the scheme is biased (section 4.2 b: the noise passes through the "
-                f"plant's nonlinearity): {names[worst]} by about {lr.bias[worst]:.3g}, {ratio[worst]:.2g} "
+        why = ("the noise passes through the plant's nonlinearity, and through the controller's into α, "
+               "(4.3)" if getattr(problem, "noisy_input", False) else
+               "the noise passes through the plant's nonlinearity")
+        note = (f"at this noise level the scheme is biased (section 4.2 b: {why}): {names[worst]} by about {lr.bias[worst]:.3g}, {ratio[worst]:.2g} "
                 "standard errors. The intervals are corrected for the estimated bias, but the small-noise "
                 "theory behind their width is stretched: use the bootstrap (--bootstrap B) for intervals "
                 "that hold, or more SNR")

@@ -17,12 +17,13 @@ import numpy as np
 from . import _validate
 from .data import DataSet, as_dataset
 from .errors import HansenError
+from .controller import Controller, as_controller
 from .experiment import closed_loop
 from .factors import CoprimeFactors
 from .lti import STABILITY_RADIUS, TransferFunction, as_tf, poly_radius
 from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
-from .youla import HansenPredictor, alpha_beta, beta_signal
+from .youla import ALPHA_TITLE, ALPHA_TITLE_NONLINEAR, HansenPredictor, alpha_beta, beta_signal
 
 __all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "EXACT_FIT", "is_exact_fit"]
 
@@ -73,8 +74,12 @@ class Problem(Protocol):
     #: Whether the predictor runs the model in the loop with the controller (5.4), so that
     #: the loop's gain while a backlash is stuck matters for ψ (else it runs open loop).
     closes_loop: bool
-    #: The controller that ran the loop, when the problem knows it (else None).
+    #: The controller that ran the loop, when the problem knows it (else None); its linear
+    #: part ``C_lin`` when the controller is nonlinear.
     controller: TransferFunction | None
+    #: The whole controller ``C_lin ∘ φ_c`` (:class:`hansen_core.controller.Controller`), the
+    #: one a re-simulation of the loop runs (None when the problem does not know it).
+    control_law: Controller | None
     #: Its record in :data:`hansen_core.estimators.ESTIMATORS` (set by ``make_problem``;
     #: :func:`hansen_core.estimators.estimator_of` also finds it for a problem made directly).
     estimator: Any
@@ -165,7 +170,7 @@ class HansenProblem:
         self.data_filter = _check_filter(data_filter)
         self.alpha, self.beta = alpha_beta(self.data, factors)
         self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
-        self._controller: tuple[np.ndarray, np.ndarray] | None = None  # C aligned, for resampled()
+        self._controller: tuple | None = None  # C aligned, for resampled()
         # The closed-loop characteristic polynomial of C with the model's linear part,
         # χ(θ) = B(θ) n_c + A(θ) d_c, is affine in θ: χ(θ) = χ(0) + M θ, built once here so that
         # the stability check before every trial step is one small matrix product.
@@ -187,8 +192,24 @@ class HansenProblem:
 
     @property
     def controller(self) -> TransferFunction:
-        """C of the factors (3.4): C = V_l⁻¹ U_l."""
+        """C of the factors (3.4): C = V_l⁻¹ U_l (its linear part for a nonlinear controller)."""
         return self.factors.controller
+
+    @property
+    def control_law(self) -> Controller:
+        """The whole controller of the factors, ``C_lin ∘ φ_c``."""
+        return self.factors.control_law
+
+    @property
+    def input_title(self) -> str:
+        """α's formula for people: (6.8) for a linear controller, section 4.2's for a nonlinear one."""
+        return ALPHA_TITLE_NONLINEAR if self.factors.controller_nonlinearity is not None else ALPHA_TITLE
+
+    @property
+    def noisy_input(self) -> bool:
+        """Whether α carries the noise: with a nonlinear controller it is computed from the
+        measured y (section 4.2, (4.3)), so a re-simulation with other noise has another α."""
+        return self.factors.controller_nonlinearity is not None
 
     def kernel_orders(self) -> tuple[int, ...]:
         """Model orders and the orders of the loop (5.4) and output (5.3) recursions."""
@@ -218,14 +239,18 @@ class HansenProblem:
         by the measured r1, r2 and the output noise ``v``. α depends on r1, r2 only, so it
         and the predictor are shared; only β (4.2) is new. None if the loop diverges."""
         if self._controller is None:
-            self._controller = self.factors.controller.aligned()
+            self._controller = (*self.factors.controller.aligned(), self.factors.control_law)
         u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float),
                                 self._controller, self.structure, np.asarray(theta, dtype=float))
         if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
             return None
         clone = copy.copy(self)
         clone.data = DataSet._trusted(self.data.r1, self.data.r2, u, y)
-        clone.beta = beta_signal(clone.data, self.factors)
+        if self.factors.controller_nonlinearity is None:
+            clone.beta = beta_signal(clone.data, self.factors)
+        else:  # α depends on the measured y too (section 4.2): a new α and predictor
+            clone.alpha, clone.beta = alpha_beta(clone.data, self.factors)
+            clone.predictor = HansenPredictor(clone.alpha, self.factors, self.structure, self.gradient)
         return clone
 
     def with_gradient(self, gradient: str) -> "HansenProblem":
@@ -267,7 +292,9 @@ class DirectProblem:
     """The direct method: fit ``P(θ) u`` to ``y`` by output error, ignoring the feedback.
 
     The baseline a user tries first; under feedback with coloured noise it is biased,
-    because u is correlated with the noise.
+    because u is correlated with the noise. It needs no factors, so it runs as it is under a
+    nonlinear controller; ``controller`` (a transfer function or a
+    :class:`~hansen_core.controller.Controller`) only serves to re-simulate the loop.
     """
 
     def __init__(self, data: DataSet, structure: ModelStructure | None = None,
@@ -277,7 +304,8 @@ class DirectProblem:
         self.structure = structure or ModelStructure()
         self.gradient = _validate.choice("gradient", gradient, GRADIENTS)
         self.data_filter = _check_filter(data_filter)
-        self.controller = None if controller is None else as_tf(controller, "C").renamed("C")
+        self.control_law = None if controller is None else as_controller(controller)
+        self.controller = None if controller is None else self.control_law.linear
         self._loop = LureLoop(self.data.u, np.zeros(1), np.ones(1), self.structure, gradient)
 
     input_name, target_name, closes_loop = "u", "y", False
@@ -323,12 +351,12 @@ class DirectProblem:
         (see :meth:`HansenProblem.resampled`); None without a controller or if it diverges."""
         if self.controller is None:
             return None
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.controller,
+        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.control_law,
                                 self.structure, np.asarray(theta, dtype=float))
         if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
             return None
         clone = DirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure,
-                              self.gradient, self.data_filter, self.controller)
+                              self.gradient, self.data_filter, self.control_law)
         clone.estimator = self.estimator
         return clone
 
@@ -338,7 +366,7 @@ class DirectProblem:
         gradient = _validate.choice("gradient", gradient, GRADIENTS)
         if gradient == self.gradient:
             return self
-        clone = DirectProblem(self.data, self.structure, gradient, self.data_filter, self.controller)
+        clone = DirectProblem(self.data, self.structure, gradient, self.data_filter, self.control_law)
         clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
         return clone
 

@@ -195,13 +195,14 @@ def _figures(problem: Any, result: IdentificationResult, truth: Mapping[str, flo
     more = f", up to {fg.MAX_POINTS}" if data.n > fg.MAX_POINTS else ""
     shown = f"the first {fg.SHOWN_SAMPLES} samples (zoom out for more{more})"
     record = estimator_of(problem)
+    input_title = getattr(problem, "input_title", None) or record.input_title  # α of a nonlinear C
     figs.append(ReportFigure(record.signals_key, f"The signals {record.input_name} and {record.target_name}",
-                             f"{_html(record.input_title)} and {_html(record.target_title)}, the input and the "
+                             f"{_html(input_title)} and {_html(record.target_title)}, the input and the "
                              f"fitted signal of the map the {_html(record.label)} identifies "
                              f"({_html(record.summary)}); {shown}.",
                              fg.fitted_map(t, problem.input_signal, problem.target,
                                            (record.input_name, record.target_name),
-                                           (record.input_title, record.target_title))))
+                                           (input_title, record.target_title))))
     if validation is not None:
         x = validation.input_name
         figs.append(ReportFigure("validation", f"Validation: ε against the past of {x}, and y re-simulated",

@@ -124,6 +124,11 @@ class StudySettings:
                     f"`factors` belong to C = {self.factors.controller}, but the experiment's controller "
                     f"is C = {self.base.controller}; the scheme needs the factors of the controller "
                     "that ran the loop")
+            if self.factors.controller_nonlinearity != self.base.controller_nonlinearity:
+                raise HansenError(
+                    f"`factors` belong to C = {self.factors.control_law}, but the experiment's "
+                    f"controller is C = {self.base.control_law}; the scheme needs the factors of the "
+                    "controller that ran the loop, its nonlinearity included")
 
 
 @dataclass(frozen=True)
@@ -164,7 +169,7 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
     sigma2 = settings.sigma2[level]
     exp = replace(settings.base, sigma2=sigma2, seed=seed)
     data = simulate(exp)
-    factors = settings.factors or coprime_factors(exp.controller, settings.nominal)
+    factors = settings.factors or _factors(exp, settings.nominal)
     rows = []
     for method in settings.methods:
         refusal = ESTIMATORS[method].refusal(settings.base.plant)
@@ -179,11 +184,20 @@ def _one(settings: StudySettings, level: int, run: int, seed: int) -> list[dict[
         except HansenError as exc:  # e.g. θ0 gives an unstable model loop for this method
             est = np.full(settings.structure.n_params, np.nan)
             cost, n_iter, status, ok = np.nan, 0, f"{'refused' if refusal else 'error'}: {exc}", False
-        row = {"method": method, "sigma2": sigma2, "snr_db": data.snr_db, "run": run, "seed": seed}
+        row = {"method": method, "sigma2": sigma2, "snr_db": data.snr_db, "run": run, "seed": seed,
+               "controller": f"C = {exp.control_law}"}
         row.update(zip(settings.structure.param_names, map(float, est)))
         row.update(cost=cost, n_iter=n_iter, status=status, success=ok)
         rows.append(row)
     return rows
+
+
+def _factors(exp: ExperimentSettings, nominal) -> CoprimeFactors:
+    """The factors of the experiment's controller (its nonlinearity φ_c on U_l) and P0."""
+    factors = coprime_factors(exp.controller, nominal)
+    if exp.controller_nonlinearity is not None:
+        factors = factors.with_controller_nonlinearity(*exp.controller_nonlinearity)
+    return factors
 
 
 def direct_refusal(plant: Plant) -> str | None:

@@ -160,6 +160,19 @@ def linear_response(problem, theta: np.ndarray, jac: np.ndarray, free: np.ndarra
         pinv = np.linalg.pinv(jf)
     else:
         pinv = np.linalg.solve(hessian, jf.T) / n
+    # Where the fitted map's input carries the noise (α of a nonlinear controller, section
+    # 4.2), ψ of a re-simulated data set differs from ψ at θ̂, and the product of the two
+    # first-order errors — the errors-in-variables bias — is what a step with the fixed ψ would
+    # miss: each step then takes its own data set's ψ.
+    own = bool(getattr(problem, "noisy_input", False))
+
+    def step(other_res) -> np.ndarray:
+        if not own:
+            return pinv @ other_res.eps
+        j = other_res.jac[:, free]
+        if hessian is None:
+            return np.linalg.lstsq(j, other_res.eps, rcond=None)[0]
+        return np.linalg.solve(hessian, j.T @ other_res.eps) / n
     rng = np.random.default_rng(seed)
     even, odd = [], []
     for _ in range(k):
@@ -169,10 +182,10 @@ def linear_response(problem, theta: np.ndarray, jac: np.ndarray, free: np.ndarra
             other = problem.resampled(theta, sign * v)
             if other is None:
                 break
-            res = other.residual(theta, jacobian=False)
-            if res.diverged_at is not None or not np.isfinite(res.eps).all():
+            res = other.residual(theta, jacobian=own)
+            if not res.usable or not np.isfinite(res.eps).all():
                 break
-            steps.append(pinv @ res.eps)
+            steps.append(step(res))
         if len(steps) == 2:
             even.append(0.5 * (steps[0] + steps[1]))
             odd.append(0.5 * (steps[0] - steps[1]))

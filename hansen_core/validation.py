@@ -207,7 +207,7 @@ def _resimulated(problem, theta: np.ndarray) -> np.ndarray:
     for a problem that runs the model open loop (the direct method). NaN where the loop
     diverges."""
     data = problem.data
-    controller = problem.controller
+    controller = getattr(problem, "control_law", None) or problem.controller
     if not problem.closes_loop or controller is None:
         predicted = problem.prediction(theta)[0]
         return predicted.copy()

@@ -6,8 +6,9 @@ noise-free case ``β = R α`` with R the Youla–Kučera parameter (4.1). R is
 parametrized by a plant model P(θ) (5.2):
 
     β(θ) = D_l P(θ) z − N_l z,          (5.3)
-    V_l z = α − U_l P(θ) z,             (5.4)
+    V_l z = α + U_l(−P(θ) z),           (5.4)
 
+(``U_l(−y) = −U_l y`` for a linear controller; ``U_lin φ_c(−y)`` for ``C = C_lin ∘ φ_c``)
 all at rest at t = 0; ψ = ∂β(θ)/∂θ follows from the sensitivity equations
 (5.5)-(5.6), computed in the same sample loop.
 """
@@ -25,19 +26,40 @@ from .loop import GRADIENTS, LureLoop, OutputFilter
 from .model import ModelStructure
 from .nonlinear import NL_CODE
 
-__all__ = ["alpha_beta", "beta_signal", "HansenPredictor", "Prediction"]
+__all__ = ["ALPHA_TITLE", "ALPHA_TITLE_NONLINEAR", "alpha_beta", "alpha_linear", "beta_signal", "HansenPredictor", "Prediction"]
+
+
+#: α's formula for people: for a linear controller (6.8), for a nonlinear one (section 4.2).
+ALPHA_TITLE = "α = U_l r1 + V_l r2   (6.8)"
+ALPHA_TITLE_NONLINEAR = "α = V_l u − U_l(−y)   (section 4.2)"
 
 
 def alpha_beta(data: DataSet, factors: CoprimeFactors) -> tuple[np.ndarray, np.ndarray]:
-    """``α = U_l r1 + V_l r2`` (6.8) and ``β = D_l y − N_l u`` (4.2), (6.9).
+    """α (section 4.2, (6.8)) and ``β = D_l y − N_l u`` (4.2), (6.9).
 
     With a nonlinear nominal model, ``N_l u = (n/f) φ0(u)``.
 
-    Both filters start at rest. Since ``C`` is linear, ``α = V_l u + U_l y`` too,
-    with or without noise.
+    For a linear controller ``α = U_l r1 + V_l r2`` (6.8), which equals ``V_l u + U_l y``
+    with or without noise. For a nonlinear controller ``C = C_lin ∘ φ_c``
+    (``U_l = U_lin ∘ φ_c``) it is the first line of section 4.2,
+    ``α = V_l u − U_l(−y) = ∂U_l(−y) r1 + V_l r2``, computed from the measured u and y:
+    then α depends on the measured y, and so on the noise — the noise enters in two places
+    (4.3)-(4.4), and the open-loop problem is biased at low SNR.
+
+    All filters start at rest.
     """
-    alpha = factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
+    if factors.controller_nonlinearity is None:
+        alpha = alpha_linear(data, factors)
+    else:
+        alpha = factors.V_l.filter(data.u) - factors.apply_U_l(-data.y)
     return alpha, beta_signal(data, factors)
+
+
+def alpha_linear(data: DataSet, factors: CoprimeFactors) -> np.ndarray:
+    """``U_l r1 + V_l r2`` (6.8) with the linear parts of the factors: α of a linear
+    controller, which for ``C = C_lin ∘ φ_c`` differs from :func:`alpha_beta`'s α where φ_c
+    acts (and by the noise it feeds into α)."""
+    return factors.U_l.filter(data.r1) + factors.V_l.filter(data.r2)
 
 
 def beta_signal(data: DataSet, factors: CoprimeFactors) -> np.ndarray:
@@ -82,7 +104,8 @@ class HansenPredictor:
 
     Notes
     -----
-    The loop ``V_l z = α − U_l y`` is run as ``d z = X α − c y`` with ``c/d = C``
+    The loop (5.4) ``V_l z = α + U_l(−y)`` is run as ``d z = X α − c h`` with ``c/d = C``
+    (the linear part, ``h = −φ_c(−y)``: ``h = y`` for a linear controller)
     (:meth:`CoprimeFactors.loop_polynomials`), so ``X α`` is filtered once outside
     the sample loop and the controller's poles stay inside the stable model loop.
     ``β(θ) = D_l y − N_l z`` and ``ψ = D_l ∂y − N_l ∂z`` are computed in the same pass
@@ -98,8 +121,9 @@ class HansenPredictor:
         c, d, X = factors.loop_polynomials()
         kind, par = factors.nominal_nonlinearity or ("none", ())
         output = OutputFilter(*factors.beta_polynomials(), NL_CODE[kind], par)
+        control = factors.control_law.kernel_arguments()
         self._loop = LureLoop(X.filter(np.asarray(alpha, float)), c, d, self.structure, gradient,
-                              output)
+                              output, control=control)
 
     def __call__(self, theta: np.ndarray, jacobian: bool = True) -> Prediction:
         out = self._loop(theta, jacobian=jacobian)

@@ -10,6 +10,7 @@ import from this file; shared helpers are therefore handed out as fixtures.
 * ``clear_streamlit_caches``: empty ``st.cache_data`` and the dashboard's experiment caches
   (``st.cache_resource``) before and after a test (the dashboard's AppTest modules use it
   through ``pytestmark``).
+* ``plotly_array``: an array of a figure's JSON (a list, or plotly ≥ 6's base64 ``bdata``).
 * ``paper_data`` / ``paper_factors``: the noise-free experiment of the paper's
   section 6 and its factors (6.7) (pure functions of fixed settings, computed once).
 """
@@ -64,6 +65,20 @@ def _max_rel_diff(actual, reference) -> float:
 @pytest.fixture(scope="session")
 def max_rel_diff():
     return _max_rel_diff
+
+
+def _plotly_array(value) -> np.ndarray:
+    """A plotly array from the figure JSON: a list, or plotly ≥ 6's {"dtype", "bdata"}."""
+    if isinstance(value, dict):
+        import base64
+
+        return np.frombuffer(base64.b64decode(value["bdata"]), dtype=value["dtype"])
+    return np.asarray(value, dtype=float)
+
+
+@pytest.fixture(scope="session")
+def plotly_array():
+    return _plotly_array
 
 
 @pytest.fixture(scope="session")

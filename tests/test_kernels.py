@@ -25,9 +25,9 @@ def _run_plain(fun, x, a, b, c, d, kind, par, s0, limit=1e12):
     none = np.zeros((0, 0))
     state = np.array([s0], dtype=float)
     a, b, c, d = [tuple(float(v) for v in poly) for poly in (a, b, c, d)]
-    status = fun(x, kernels.Linear(a, b), kernels.Loop(c, d),
+    status = fun(x, kernels.Linear(a, b), kernels.Loop(c, d, 0, (0.0,), np.zeros(n)),
                  kernels.Nonlinearity(kind, (float(par),), state, np.zeros((0, 1)), False),
-                 kernels.NO_OUTPUT, kernels.Signals(z, p, y, mode, np.zeros(0)),
+                 kernels.NO_OUTPUT, kernels.Signals(z, p, y, mode, np.zeros(0), np.zeros(n), np.zeros(n)),
                  kernels.Sensitivities(none, none.copy(), none.copy(), none.copy()), limit)
     return status, float(state[0]), dict(z=z, p=p, y=y, mode=mode)
 

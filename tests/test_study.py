@@ -297,8 +297,9 @@ def test_rows_are_ordered_by_level_run_and_method():
     expected = [(s, k, m) for s in (5e-5, 0.0) for k in range(3) for m in ("direct", "hansen-paper")]
     assert list(zip(runs["sigma2"], runs["run"], runs["method"])) == expected
     assert list(runs.index) == list(range(len(expected)))
-    assert list(runs.columns) == ["method", "sigma2", "snr_db", "run", "seed", "a", "b", "w",
+    assert list(runs.columns) == ["method", "sigma2", "snr_db", "run", "seed", "controller", "a", "b", "w",
                                   "cost", "n_iter", "status", "success"]
+    assert set(runs["controller"]) == {"C = 1"}  # as it ran the loop (a nonlinear one: "C = 1 ∘ saturation(c = 0.05)")
 
 
 # --------------------------------------------------------------------------- summarize
