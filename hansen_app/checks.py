@@ -15,7 +15,7 @@ from typing import Mapping
 
 import numpy as np
 
-from hansen_core import (CoprimeFactors, ExperimentData, Plant, StabilityError, StudySettings,
+from hansen_core import (CoprimeFactors, Coprimeness, ExperimentData, Plant, StabilityError, StudySettings,
                          TransferFunction)
 from hansen_core.factors import BEZOUT_TOLERANCE
 from hansen_core.lti import STABILITY_RADIUS, characteristic_polynomial
@@ -49,9 +49,10 @@ class Check:
 
 
 def experiment_checks(factors: CoprimeFactors, data: ExperimentData,
-                      error: Exception | None = None) -> tuple[Check, ...]:
+                      error: Exception | None = None, coprimeness: Coprimeness | None = None) -> tuple[Check, ...]:
     """The Bezout identity of ``factors``, whether C stabilizes P0 and the plant, and how
-    often the plant's nonlinearity is stuck in ``data``.
+    often the plant's nonlinearity is stuck in ``data``; with a nonlinear controller also its
+    differential coprimeness along the data (``coprimeness``, section 2).
 
     ``error`` is why the current settings could not be prepared (``factors`` and
     ``data`` are then the last good ones): a :class:`~hansen_core.StabilityError` fails
@@ -71,7 +72,11 @@ def experiment_checks(factors: CoprimeFactors, data: ExperimentData,
                        f"the current settings are invalid: {error}")
     stuck = Check("nonlinearity stuck / in its dead band", f"{np.mean(data.mode == 0):.0%} of samples",
                   None, "fraction of samples where the backlash (or dead-zone) output does not follow u")
-    return bezout, stable, stuck
+    if coprimeness is None:
+        return bezout, stable, stuck
+    unit = Check("W_x a unit along the data (section 2)", "yes" if coprimeness.holds else "no",
+                 coprimeness.holds, coprimeness.describe())
+    return bezout, stable, unit, stuck
 
 
 def _z(p: complex) -> str:

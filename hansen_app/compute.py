@@ -20,7 +20,8 @@ from typing import Any, Callable
 import numpy as np
 import streamlit as st
 
-from hansen_core import CoprimeFactors, ExperimentData, IdentificationResult, alpha_beta, fit, simulate
+from hansen_core import (CoprimeFactors, Coprimeness, ExperimentData, IdentificationResult, alpha_beta,
+                         differential_coprimeness, fit, simulate)
 
 from .settings import ExperimentSpec, FactorSpec, IdentSpec, spec_key
 
@@ -36,6 +37,9 @@ class Prepared:
     snr_db: float
     #: The settings it was prepared from (:func:`weakly` prepares it again from them).
     specs: tuple[ExperimentSpec, FactorSpec]
+    #: The factor check of a nonlinear controller along these data (section 2); None for a
+    #: linear controller, whose check is the Bezout identity.
+    coprimeness: Coprimeness | None = None
 
     @property
     def key(self) -> str:
@@ -71,10 +75,11 @@ def _frozen(*objects: Any) -> None:
 
 
 def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
-    f = factors.factors(experiment.controller())
+    f = factors.factors(experiment.control_law())
     data = simulate(experiment.settings())
     alpha, beta = alpha_beta(data, f)
-    prepared = Prepared(data, f, alpha, beta, data.snr_db, (experiment, factors))
+    coprime = differential_coprimeness(f, data) if f.controller_nonlinearity is not None else None
+    prepared = Prepared(data, f, alpha, beta, data.snr_db, (experiment, factors), coprime)
     _frozen(data, prepared)
     return prepared
 

@@ -67,7 +67,7 @@ def loop_fails(settings, poles, error: Exception | None) -> bool:
 
 
 def show_checks(checks: Sequence[Check], error: Exception | None, loop_failed: bool) -> None:
-    """The checks as metrics in one row.
+    """The checks as metrics, three to a row.
 
     With invalid settings (``error``) the factors and data at hand are the last valid
     ones, so a check of them would describe other settings: each says "not checked" and
@@ -76,7 +76,9 @@ def show_checks(checks: Sequence[Check], error: Exception | None, loop_failed: b
     if error is not None:
         checks = [c if loop_failed and c.label.startswith("C stabilizes")
                   else Check(c.label, "not checked", None, f"not checked: {error}") for c in checks]
-    for col, check in zip(st.columns(len(checks)), checks):
+    per_row = 3  # four metrics side by side were cut at 1280 px (tests/browser/test_layout.py)
+    cols = [c for i in range(0, len(checks), per_row) for c in st.columns(per_row)][:len(checks)]
+    for col, check in zip(cols, checks):
         if check.passed is None:
             col.metric(check.label, check.value, help=safe.message(check.reason))
         else:
@@ -190,8 +192,10 @@ def study_size(settings) -> str:
     except HansenError:
         return "Fix the noise levels first."
     methods, n = len(study.methods), settings.experiment.n
-    total = study.runs * levels * methods
+    twice = study.linear_too and settings.experiment.c_nl != "none"  # also with the linear C
+    total = study.runs * levels * methods * (2 if twice else 1)
     text = (f"{study.runs} realizations × {levels} level{'s' * (levels != 1)} × {methods} "
-            f"estimator{'s' * (methods != 1)} = {total} identifications of N = {n} samples")
+            f"estimator{'s' * (methods != 1)}" + (" × 2 controllers" if twice else "")
+            + f" = {total} identifications of N = {n} samples")
     seconds = run_estimate(n, total)
     return text + (f": about {seconds:.0f} s on one core." if seconds else ": a few seconds.")

@@ -190,8 +190,37 @@ where the other starts stopped.
 )
 
 #: The lessons in the order the picker shows them.
+#: The paper's plant under an error limiter: C = 1 ∘ saturation(0.05), clipping the control error
+#: on about a third of the samples; the Monte Carlo page runs the study twice (with C_lin = 1
+#: alone too) at the same SNRs (issue 22).
+NONLINEAR_CONTROLLER = Lesson(
+    key="nonlinear-controller",
+    title="A nonlinear controller: the noise enters twice",
+    story="""
+The paper's setting is a plant under *possibly nonlinear* feedback. This lesson limits the control
+error: C = 1 ∘ saturation(0.05), so |r1 − y| is clipped at 0.05 on about a third of the samples and
+U_l = U_lin ∘ φ_c is nonlinear. Then α = V_l u − U_l(−y) (first line of section 4.2) has to be
+computed from the measured u and y: it carries the noise, which now enters in **two** places,
+(4.3)–(4.4) — in β, as always, and in α, the input of the open-loop problem.
+
+* **Experiment**: the α and β tab draws α beside the α a linear controller's factors would give
+  (U_lin r1 + V_l r2, dashed); they part where the saturation clips.
+* **Monte Carlo**: press **Run study** — 20 realizations at 24 and 14 dB, with the saturating
+  controller and, at the same SNRs, with its linear part C_lin = 1 alone. Read the table under the
+  boxes: at 14 dB b̂ comes out about 0.008 too small under the saturating controller, more than
+  twice its bias under the linear one (about 0.003, the scheme's own low-SNR bias, section 4.2 b)
+  and about twice its spread. The noise in α adds an errors-in-variables bias; without noise the
+  scheme recovers the plant exactly under either controller (press Run on **Identification**).
+""",
+    settings=Settings(experiment=ExperimentSpec(c_nl="saturation", c_nl_par=0.05),
+                      study=StudySpec(kind="snr", snr_levels="24, 14", runs=20, methods=("hansen-exact",),
+                                      linear_too=True)),
+    next_page="views/monte_carlo.py",
+    next_label="Run the study on the Monte Carlo page",
+)
+
 LESSONS: dict[str, Lesson] = {x.key: x for x in (FIGURE_6_1, COLOURED_NOISE, LINEAR_MODEL, LOW_SNR,
-                                                 PAPER_GRADIENT, LOCAL_MINIMA, SERVO)}
+                                                 PAPER_GRADIENT, LOCAL_MINIMA, SERVO, NONLINEAR_CONTROLLER)}
 
 
 def lesson(key: str) -> Lesson:

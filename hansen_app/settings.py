@@ -50,6 +50,7 @@ from hansen_core import (MAX_SAMPLES, METHODS, MIN_SAMPLES, NONLINEARITIES, Copr
                          ExperimentSettings, HansenError, ModelStructure, Plant, StudySettings,
                          TransferFunction, coprime_factors, explicit_factors, make_problem,
                          sigma2_for_snr)
+from hansen_core.controller import CONTROLLER_NONLINEARITIES, Controller, controller_nonlinearity
 from hansen_core.nonlinear import NONLINEARITY, STATIC_NONLINEARITIES
 from hansen_core.nonlinear import NONLINEARITY_LABEL as NONLINEARITY_LABEL
 
@@ -65,6 +66,8 @@ ORDERS = (1, 2, 3)
 ORDER_LABEL = {1: "1st order", 2: "2nd order", 3: "3rd order"}
 #: The choices of φ0 of a nominal model: none or a static nonlinearity of the registry.
 NOMINAL_NONLINEARITIES = ("none",) + STATIC_NONLINEARITIES
+#: The choices of φ_c of a controller: none first (a linear controller), then the static kinds.
+CONTROLLER_NONLINEARITY_CHOICES = ("none",) + tuple(k for k in CONTROLLER_NONLINEARITIES if k != "none")
 #: Keys that the old dashboard's fields shared: a1 with a, b1 with b, a saturation's c with w.
 _SHARED_KEY = {"a1": "a", "b1": "b", "c": "w"}
 #: The keys of parameter vectors: the linear part's, and the nonlinearities' (by the registry).
@@ -371,7 +374,10 @@ class ExperimentSpec(_Spec):
     n, seed : int
         Number of samples N and the seed of the random streams.
     c_num, c_den : str
-        Controller C (6.4).
+        Controller C (6.4), its linear part ``C_lin`` when it has a nonlinearity.
+    c_nl, c_nl_par : str, float
+        A static nonlinearity φ_c on the control error, ``C = C_lin ∘ φ_c``
+        (:mod:`hansen_core.controller`): none, saturation (level) or deadzone (width).
     """
 
     plant_order: int = setting(1, "plant_order", choices=ORDERS)
@@ -386,6 +392,8 @@ class ExperimentSpec(_Spec):
     seed: int = setting(0, "seed", lo=0, hi=2**31 - 1)
     c_num: str = setting("1", "c_num")
     c_den: str = setting("1", "c_den")
+    c_nl: str = setting("none", "c_nl", choices=CONTROLLER_NONLINEARITY_CHOICES)
+    c_nl_par: float = setting(0.05, "c_nl_par", lo=0.0, hi=5.0)
 
     def structure(self) -> ModelStructure:
         return ModelStructure(self.plant_order, self.plant_order, self.plant_nl)
@@ -400,7 +408,16 @@ class ExperimentSpec(_Spec):
         return Plant(structure, tuple(self.value(k) for k in self._keys()))
 
     def controller(self) -> TransferFunction:
+        """C, or its linear part ``C_lin`` when it has a nonlinearity (:meth:`control_law`)."""
         return _tf(self.c_num, self.c_den, "C", "controller C")
+
+    def controller_nonlinearity(self) -> tuple[str, Any] | None:
+        """φ_c as ``(kind, parameter)``, validated (None for a linear controller)."""
+        return controller_nonlinearity(self.c_nl, self.c_nl_par)
+
+    def control_law(self) -> Controller:
+        """The whole controller ``C_lin ∘ φ_c``."""
+        return Controller(self.controller(), self.controller_nonlinearity())
 
     def noise(self) -> TransferFunction:
         return _tf(self.h_num, self.h_den, "H", "noise filter H")
@@ -409,7 +426,7 @@ class ExperimentSpec(_Spec):
         """The core's settings of this experiment (validated there)."""
         return ExperimentSettings(plant=self.plant(), sigma2=self.sigma2, n=self.n, seed=self.seed,
                                   r_std=self.r_std, r_pole=self.r_pole, controller=self.controller(),
-                                  noise=self.noise())
+                                  noise=self.noise(), controller_nonlinearity=self.controller_nonlinearity())
 
 
 @dataclass(frozen=True)
@@ -445,9 +462,12 @@ class FactorSpec(_Spec):
     def nominal(self) -> TransferFunction:
         return _tf(self.p0_num, self.p0_den, "P0", "nominal model P0")
 
-    def factors(self, controller: TransferFunction) -> CoprimeFactors:
+    def factors(self, controller: TransferFunction | Controller) -> CoprimeFactors:
         """Computed from ``controller`` and P0, or the four factors given explicitly (then
-        ``controller`` must match V_l⁻¹U_l); with φ0 of P0 when one is chosen."""
+        ``controller`` must match V_l⁻¹U_l); with φ0 of P0 when one is chosen, and with the
+        controller's φ_c on U_l when ``controller`` is a nonlinear :class:`Controller`."""
+        law = controller if isinstance(controller, Controller) else Controller(controller)
+        controller = law.linear
         if self.mode == "explicit":
             f = explicit_factors(_tf(self.nl_num, self.nl_den, "N_l", "N_l"),
                                  _tf(self.dl_num, self.dl_den, "D_l", "D_l"),
@@ -461,6 +481,8 @@ class FactorSpec(_Spec):
             f = coprime_factors(controller, self.nominal())
         if self.p0_nl != "none":
             f = f.with_nominal_nonlinearity(self.p0_nl, self.p0_nl_par)
+        if law.nonlinearity is not None:
+            f = f.with_controller_nonlinearity(*law.nonlinearity)
         return f
 
 
@@ -574,6 +596,9 @@ class StudySpec(_Spec):
         Realizations K per level.
     methods : tuple of str
         Estimators, from :data:`hansen_core.METHODS`.
+    linear_too : bool
+        With a nonlinear controller, also run the same study with its linear part alone
+        (φ_c removed) at the same levels: what the noise entering α (4.3) adds to the bias.
     """
 
     kind: str = setting("sigma2", "mc_kind", choices=("sigma2", "snr"))
@@ -581,6 +606,7 @@ class StudySpec(_Spec):
     snr_levels: str = setting("30, 20, 10", "mc_snr")
     runs: int = setting(20, "mc_runs", lo=2, hi=2000)
     methods: tuple[str, ...] = setting(("hansen-exact", "direct"), "mc_methods", choices=METHODS)
+    linear_too: bool = setting(False, "mc_linear_too")
 
     @property
     def levels_field(self) -> str:
@@ -599,6 +625,16 @@ class StudySpec(_Spec):
         sigma2 = values if self.kind == "sigma2" else sigma2_for_snr(base, values)
         return StudySettings(base=base, sigma2=tuple(sigma2), runs=self.runs, methods=self.methods,
                              factors=factors, **ident.study_options())
+
+    def linear_twin(self, base: ExperimentSettings, factors: CoprimeFactors,
+                    ident: IdentSpec) -> StudySettings | None:
+        """The same study with the controller's linear part alone (φ_c removed, U_l linear) at
+        the same levels — the same SNRs when the levels are SNRs — or None when the controller
+        is linear already or :attr:`linear_too` is off."""
+        if not self.linear_too or base.controller_nonlinearity is None:
+            return None
+        return self.study_settings(replace(base, controller_nonlinearity=None),
+                                   replace(factors, controller_nonlinearity=None), ident)
 
 
 @dataclass(frozen=True)
@@ -685,7 +721,7 @@ class Settings:
 
     def coprime_factors(self) -> CoprimeFactors:
         """The factors of the experiment's controller (:meth:`FactorSpec.factors`)."""
-        return self.factors.factors(self.experiment.controller())
+        return self.factors.factors(self.experiment.control_law())
 
 
 def spec_key(*specs: _Spec) -> str:

@@ -14,7 +14,7 @@ def summary() -> None:
         experiment = s.experiment.settings()
         plant = experiment.plant.structure.describe(experiment.plant.theta)
         theta0 = ", ".join(f"{v:g}" for v in s.ident.theta0())
-        lines = [f"**Plant** P = {plant}", f"**Controller** C = {experiment.controller}",
+        lines = [f"**Plant** P = {plant}", f"**Controller** C = {experiment.control_law}",
                  f"**Nominal** P0 = {s.factors.nominal()}" if s.factors.mode == "computed"
                  else "**Factors** given explicitly",
                  f"**Noise** σ² = {experiment.sigma2:g}, H = {experiment.noise}",

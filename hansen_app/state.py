@@ -169,6 +169,13 @@ def choice(container, label: str, group_name: str, name: str, options: Sequence[
     return getattr(group(group_name), name)
 
 
+def toggle(container, label: str, group_name: str, name: str, **kwargs) -> bool:
+    """A toggle bound to a bool field."""
+    container.toggle(label, key=bind(group_name, name, bool), on_change=commit, args=(group_name, name),
+                     **kwargs)
+    return bool(getattr(group(group_name), name))
+
+
 def select_slider(container, label: str, group_name: str, name: str, options: Sequence[Any],
                   **kwargs) -> Any:
     def nearest(v):

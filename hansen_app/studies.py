@@ -300,3 +300,38 @@ def largest_bias(result: StudyResult) -> dict[str, float]:
     """The largest |bias| over the parameters, per estimator."""
     return result.summary.assign(abs_bias=result.summary["bias"].abs()).groupby(
         "method", sort=False)["abs_bias"].max().to_dict()
+
+
+def controller_comparison(nonlinear: StudyResult, linear: StudyResult) -> pd.DataFrame:
+    """Bias and spread per estimator, SNR and parameter under the nonlinear controller and
+    under its linear part alone (the studies of the Monte Carlo page's two controllers), with
+    the ratio of the two |bias|: the part the noise entering α (4.3) adds."""
+    keys = ["method", "level", "param"]
+
+    def part(result: StudyResult, tag: str) -> pd.DataFrame:
+        s = result.summary.copy()
+        s["level"] = s["sigma2"].map({v: i for i, v in enumerate(result.settings.sigma2)})
+        return s[keys + ["snr_db", "bias", "std"]].rename(
+            columns={"snr_db": f"SNR {tag} (dB)", "bias": f"bias {tag}", "std": f"std {tag}"})
+
+    both = part(nonlinear, "φ_c").merge(part(linear, "linear C"), on=keys)
+    both["|bias| ratio"] = both["bias φ_c"].abs() / both["bias linear C"].abs().where(
+        both["bias linear C"] != 0)
+    both["method"] = both["method"].map(METHOD_LABELS)
+    return both.drop(columns=["level"]).rename(columns={"param": "parameter"})
+
+
+def noise_twice_note(table: pd.DataFrame, controller: str) -> str:
+    """What to notice in :func:`controller_comparison`'s table, computed from it: at the
+    lowest SNR, the parameter whose bias the nonlinear controller raises most."""
+    if table.empty:
+        return ""
+    lowest = table[table["SNR φ_c (dB)"] == table["SNR φ_c (dB)"].min()]
+    row = lowest.loc[lowest["bias φ_c"].abs().idxmax()]
+    ratio = row["|bias| ratio"]
+    times = f"{ratio:.1f} times as much" if ratio == ratio else "where the linear controller gives none"
+    return (f"At {row['SNR φ_c (dB)']:.0f} dB the {row['method']} estimate of {row['parameter']} is biased by "
+            f"{row['bias φ_c']:.2e} under C = {controller}, and by {row['bias linear C']:.2e} under its linear "
+            f"part alone at {row['SNR linear C (dB)']:.0f} dB: {times}. With a linear C, α = U_l r1 + V_l r2 "
+            "is free of noise; with φ_c on the error, α = V_l u − U_l(−y) carries it — the noise enters twice, "
+            "(4.3)–(4.4), and the errors in α bias the fit.")

@@ -327,7 +327,7 @@ def test_a_bad_data_filter_is_reported_on_the_page(app):
 NON_DEFAULT = {
     "experiment": ExperimentSpec(plant_order=2, plant_nl="deadzone",
                                  plant_theta={"a": 0.3, "a2": 0.1, "b": 0.7, "b2": 0.2, "w": 0.05}, sigma2=5e-6, h_num="1, 0", h_den="1, -0.9", r_std=0.2, r_pole=0.5, n=500,
-                                 seed=7, c_num="0.8", c_den="1, -0.2"),
+                                 seed=7, c_num="0.8", c_den="1, -0.2", c_nl="deadzone", c_nl_par=0.03),
     "factors": FactorSpec(mode="explicit", p0_num="0.5", p0_den="1, 0.2", nl_num="0.5", nl_den="1, 0.6",
                           dl_num="1, 0.2", dl_den="1, 0.6", ul_num="0.8", ul_den="1, 0", vl_num="1, -0.2",
                           vl_den="1, 0", p0_nl="saturation", p0_nl_par=0.3),
@@ -336,7 +336,7 @@ NON_DEFAULT = {
                        gradient="paper",
                        fix=("a1", "c"), l_num="0.5", l_den="1, -0.5"),
     "study": StudySpec(kind="snr", sigma2_levels="1e-6", snr_levels="40, 20", runs=5,
-                       methods=("hansen-paper",)),
+                       methods=("hansen-paper",), linear_too=True),
     "compare": CompareSpec(sigma2=1e-4, rho=0.5, runs=4),
     "upload": UploadSpec(layout="r"),
 }

@@ -20,6 +20,10 @@ seeds too. Measured with the library (study seeds or experiment seeds 0..19):
   ending within 6e-5 of the paper's end point.
 * local minima (θ[0] = (−0.5, 1.0, 0.3)): one start "not_identifiable" for all seeds,
   σ² = 0 and 5e-6; 16 starts converged at the truth (6 or 7 of them reach it).
+* nonlinear controller (C = 1 ∘ saturation(0.05), 24 and 14 dB, K = 20, study and experiment
+  seeds 0, 1, 2): at 14 dB the bias of b̂ is −8.1e-3 … −9.6e-3 under the saturating controller
+  and −3.3e-3 … −4.4e-3 under C_lin = 1 alone, 2.2–2.4 times as much, and 1.7–2.2 times b̂'s
+  spread (std 4.3e-3 … 4.8e-3).
 """
 
 from __future__ import annotations
@@ -404,6 +408,28 @@ def test_the_low_snr_lesson_shows_the_schemes_own_bias_at_low_snr():
         assert -0.09 < bias < -0.04 and abs(bias) > std, (name, bias, std)
     # the direct method (white noise: its noise model is right) is far less biased
     assert abs(direct.loc[(low, "w"), "bias"]) < abs(hansen.loc[(low, "w"), "bias"]) / 5
+
+
+def test_the_nonlinear_controller_lesson_the_noise_in_alpha_adds_to_the_bias():
+    at = _on_its_page("nonlinear-controller")
+    assert at.toggle(key="w_mc_linear_too").value                  # the study runs twice
+    at.button(key="mc_run").click().run()
+    assert not at.exception and not at.error
+    (table,) = [d.value for d in at.dataframe if "bias φ_c" in d.value.columns]
+    table = table.set_index(["method", "parameter"])
+    low = table[table["SNR φ_c (dB)"] < 20].loc[HANSEN]
+    assert len(table) == 6 and np.all(np.abs(low["SNR φ_c (dB)"] - 14) < 1) and np.all(np.abs(low["SNR linear C (dB)"] - 14) < 1)
+    bias_nl, bias_lin, std_nl = low.loc["b", ["bias φ_c", "bias linear C", "std φ_c"]]
+    # "b̂ about 0.008 too small under the saturating controller, more than twice its bias under
+    # the linear one (about 0.003), and about twice its spread"
+    assert -0.011 < bias_nl < -0.006 and -0.005 < bias_lin < -0.002, (bias_nl, bias_lin)
+    assert abs(bias_nl) > 2 * abs(bias_lin) and abs(bias_nl) > 1.5 * std_nl
+    note = [i.value for i in at.info if i.value.startswith("At 14 dB")]
+    assert note and "estimate of b is biased by" in note[0] and "times as much" in note[0]
+    # and without noise the scheme recovers the plant exactly under this controller
+    at.switch_page("views/identification.py").run()
+    assert _run_identification(at).status == "converged"
+    assert np.all(np.abs(at.dataframe[0].value["error"].to_numpy()) < 1e-8)
 
 
 def test_the_paper_gradient_lesson_stalls_and_the_exact_gradient_converges():

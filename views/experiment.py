@@ -5,13 +5,15 @@ import json
 import numpy as np
 import streamlit as st
 
-from hansen_app import downloads, figures, state
+from hansen_app import downloads, figures, safe, state
 from hansen_app.checks import experiment_checks, loop_poles
 from hansen_app.compute import weakly
 from hansen_app.display import chart, inputs, loop_fails, reduced, run_estimate, show_checks
-from hansen_app.settings import NOMINAL_NONLINEARITIES, NONLINEARITY_LABEL, ORDERS, ExperimentSpec
+from hansen_app.settings import (CONTROLLER_NONLINEARITY_CHOICES, NOMINAL_NONLINEARITIES, NONLINEARITY_LABEL, ORDERS,
+                                 ExperimentSpec)
 from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
+from hansen_core.youla import alpha_linear
 from hansen_core.io import safe_cells
 from hansen_core.nonlinear import NONLINEARITY
 
@@ -30,6 +32,12 @@ directly is biased. With left coprime factors C = V_l⁻¹U_l and P0 = D_l⁻¹N
 the Bezout identity N_l U_l + D_l V_l = 1, the signals α = U_l r1 + V_l r2 (6.8) and
 β = −N_l u + D_l y (6.9) are related by β = R α (4.2) — an *open-loop* problem for the
 Youla–Kučera parameter R, whose input α depends on the references only.
+
+**A nonlinear controller.** With a static nonlinearity φ_c on the control error — an error
+limiter (saturation) or a controller that ignores small errors (dead-zone) — C = C_lin ∘ φ_c and
+U_l = U_lin ∘ φ_c is nonlinear. Then α = V_l u − U_l(−y) (first line of section 4.2) must be
+computed from the measured u and y, so it carries the noise: the noise enters in two places,
+(4.3)–(4.4), and the scheme is biased at low SNR more than with a linear C.
 
 **The backlash plot** shows p against u: moving up, p = u − w/2; moving down, p = u + w/2;
 between the two lines the backlash is stuck and p stays constant — the hysteresis loop.
@@ -105,6 +113,15 @@ with inputs("Experiment settings"):  # folded in projector mode
         c1, c2 = st.columns(2, vertical_alignment="bottom")
         state.text(c1, "C numerator", "experiment", "c_num")
         state.text(c2, "C denominator", "experiment", "c_den")
+        c_kind = state.choice(st, "φ_c on the control error", "experiment", "c_nl", CONTROLLER_NONLINEARITY_CHOICES,
+                              format_func={"none": "none (linear C)", **NONLINEARITY_LABEL}.get, horizontal=True,
+                              help="C = C_lin ∘ φ_c: an error limiter (saturation) or a controller that ignores "
+                                   "small errors (dead-zone). U_l = U_lin ∘ φ_c is then nonlinear, α is computed "
+                                   "from u and y (section 4.2) and the noise enters it too (4.3)")
+        if c_kind != "none":
+            state.number(st, "φ_c level / width", "experiment", "c_nl_par", step=0.01, format="%.3f",
+                         help="saturation: |e| clipped at this level (> 0); dead-zone: errors within half "
+                              "this width give no control (>= 0)")
         mode = state.choice(st, "Coprime factors", "factors", "mode", ("computed", "explicit"), horizontal=True,
                             format_func={"computed": "from C and P0", "explicit": "enter N_l, D_l, U_l, V_l"}.get)
     if mode == "computed":
@@ -159,7 +176,7 @@ noise_free = not np.isfinite(prepared.snr_db)
 snr_slot.metric("SNR (noise free, σ² = 0)" if noise_free else "SNR", "∞" if noise_free else f"{prepared.snr_db:.1f} dB",
                 help="10 log10(mean(y − v)² / var v)")
 with checks_slot:
-    show_checks(experiment_checks(f, data, error), error, loop_fails(settings, poles, error))
+    show_checks(experiment_checks(f, data, error, prepared.coprimeness), error, loop_fails(settings, poles, error))
 with text_col.expander("The factors (6.5)–(6.7)", expanded=False):
     # P0 = D_l⁻¹N_l and C = V_l⁻¹U_l as products carry the factors' common pole: shown cancelled
     st.code(f.describe() + f"\n\nC  = V_l⁻¹ U_l = {reduced(f.controller)}\nP0 = D_l⁻¹ N_l = {reduced(f.nominal)}",
@@ -172,7 +189,13 @@ with tabs[0]:
     chart(figures.signals(t, data.r, data.u, data.y, data.v if data.settings.sigma2 else None),
           key="fig_signals")
 with tabs[1]:
-    chart(figures.alpha_beta(t, prepared.alpha, prepared.beta), key="fig_alpha_beta")
+    nonlinear_c = f.controller_nonlinearity is not None
+    if nonlinear_c:
+        st.caption(f"C = {safe.escape(f.control_law)} is nonlinear: α = V_l u − U_l(−y) (section 4.2) is computed from "
+                   "the measured u and y, so it carries the noise — the noise enters twice, (4.3)–(4.4). "
+                   "Dashed: the α a linear controller's factors would give, U_lin r1 + V_l r2.")
+    chart(figures.alpha_beta(t, prepared.alpha, prepared.beta,
+                             alpha_linear=alpha_linear(data, f) if nonlinear_c else None), key="fig_alpha_beta")
 with tabs[2]:
     plant = data.settings.plant
     if plant.structure.nonlinearity == "none":

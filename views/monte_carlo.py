@@ -4,16 +4,20 @@ import streamlit as st
 
 from hansen_app import figures, safe, state
 from hansen_app.checks import refusal_note, study_settings_note, without_refused
-from hansen_app.studies import SUMMARY_FORMAT, level_labels, run_studies, stopped, summary_table
+from hansen_app.studies import (SUMMARY_FORMAT, controller_comparison, level_labels, noise_twice_note, run_studies,
+                                stopped, summary_table)
 from hansen_app.display import ROW_PX, chart, inputs, study_size
 from hansen_app.widgets import explain, refusals_of
 from hansen_core import METHOD_LABELS, METHODS, HansenError
 from hansen_core.io import safe_cells
 
 RESULT = "_mc_result"
+#: The same study with the controller's linear part alone (φ_c removed), when asked for.
+RESULT_LINEAR = "_mc_result_linear"
 #: Why the result shown is a part of the study asked for (set by a press of Stop).
 STOPPED_NOTE = "_mc_stopped_note"
 LABEL = "Monte Carlo"
+LABEL_LINEAR = "Monte Carlo, linear C"
 
 st.title("Monte Carlo")
 st.caption("Repeat the experiment K times per noise level with independent noise and see the spread "
@@ -27,6 +31,9 @@ the **Experiment** page (same settings, new seeds from one `SeedSequence`) are i
 * **bias** = mean(θ̂) − θ, **std** = spread of θ̂, **RMSE** = √(bias² + std²).
 * The Hansen scheme relies on a small-noise linearization of R (section 4.2 b): at low SNR its
   estimates become biased, too.
+* With a **nonlinear controller** (φ_c on the control error, Experiment page) α is computed
+  from the measured u and y and carries the noise (4.3): switch on *also with the linear
+  controller* to see, at the same SNRs, what that adds to the bias.
 * The **direct method** fits P(θ) to (u, y) and ignores the feedback. With white noise it is
   fine; with coloured noise under feedback it is biased — see **Compare methods**.
 """)
@@ -48,6 +55,10 @@ with inputs("Study settings"):
     # the page's width: in a column its chips were cut ("direct meth…")
     state.multi(st, "estimators", "study", "methods", METHODS, widget="multiselect",
                 format_func=METHOD_LABELS.get)
+    if state.group("experiment").c_nl != "none":
+        state.toggle(st, "also with the linear controller C_lin (φ_c removed), at the same levels", "study",
+                     "linear_too", help="runs the study twice: with C = C_lin ∘ φ_c as set on the Experiment "
+                     "page, and with C_lin alone — the bias the noise adds by entering α (4.3)")
 settings = state.settings()
 uses, ignored = study_settings_note(settings.ident)
 with c3:
@@ -63,14 +74,20 @@ if refused:
 ended = stopped("mc_stop")  # this run is the one the Stop button asked for: keep what was finished
 if ended is not None:
     st.session_state[RESULT] = ended.results.get(LABEL)
-    st.session_state[STOPPED_NOTE] = ended.notes.get(LABEL)  # none if it had just finished
+    st.session_state[RESULT_LINEAR] = ended.results.get(LABEL_LINEAR)
+    st.session_state[STOPPED_NOTE] = " ".join(n for n in (ended.notes.get(LABEL), ended.notes.get(LABEL_LINEAR))
+                                              if n) or None  # none if it had just finished
 if go:
     try:
-        study = without_refused(settings.study.study_settings(settings.experiment.settings(),
-                                                              settings.coprime_factors(), settings.ident),
-                                refused)
+        base, factors = settings.experiment.settings(), settings.coprime_factors()
+        study = without_refused(settings.study.study_settings(base, factors, settings.ident), refused)
+        twin = settings.study.linear_twin(base, factors, settings.ident)
+        twin = without_refused(twin, refused) if twin is not None else None
         if study is not None:
-            st.session_state[RESULT] = run_studies([(LABEL, study)], "mc_stop")[LABEL]
+            done = run_studies([(LABEL, study)] + ([(LABEL_LINEAR, twin)] if twin is not None else []),
+                               "mc_stop")
+            st.session_state[RESULT] = done[LABEL]
+            st.session_state[RESULT_LINEAR] = done.get(LABEL_LINEAR)
             st.session_state.pop(STOPPED_NOTE, None)
     except HansenError as exc:
         st.error(safe.message(exc), icon=":material/error:")
@@ -97,6 +114,21 @@ failed = int((~result.runs["success"]).sum())
 if failed:
     st.caption(f"{failed} of {len(result.runs)} runs did not meet the convergence test (their last "
                "estimate is still counted; the status column of the runs CSV says why).")
+linear = st.session_state.get(RESULT_LINEAR)
+if linear is not None:
+    law = result.settings.base.control_law
+    st.subheader("The same study with the linear controller C_lin alone")
+    chart(figures.study_boxes(linear.runs.assign(level=level_labels(linear.runs)), linear.truth,
+                              linear.settings.structure.param_names), key="fig_mc_boxes_linear")
+    comparison = controller_comparison(result, linear)
+    st.markdown(f"**Bias under C = {safe.escape(law)} and under C_lin = {safe.escape(law.linear)}**, "
+                "per estimator, level and parameter")
+    st.dataframe(comparison, hide_index=True, key="mc_controllers", row_height=ROW_PX,
+                 height=ROW_PX * (len(comparison) + 1) + 3,
+                 column_config={c: st.column_config.NumberColumn(format="%.2e" if "bias" in c or "std" in c
+                                                                 else "%.1f")
+                                for c in comparison.columns if c not in ("method", "parameter")})
+    st.info(safe.message(noise_twice_note(comparison, str(law))), icon=":material/lightbulb:")
 d1, d2 = st.columns(2)
 d1.download_button("Runs CSV (one row per run)", safe_cells(result.runs).to_csv(index=False),
                    file_name="hansen_mc_runs.csv", mime="text/csv", on_click="ignore",

@@ -7,7 +7,7 @@ import pandas as pd
 import streamlit as st
 
 from hansen_app import display, downloads, figures, live, safe, state
-from hansen_app.settings import spec_key
+from hansen_app.settings import CONTROLLER_NONLINEARITY_CHOICES, NONLINEARITY_LABEL, spec_key
 from hansen_app.uploads import UPLOAD_LIMIT_MB, size_problem
 from hansen_app.widgets import explain
 from hansen_core import HansenError, read_data_csv
@@ -22,7 +22,8 @@ explain("""
 a column `t` and other extra columns are ignored) — or `r, u, y` when both references were the
 same signal split as r1 = r2 = r/2 (the paper's (6.4)). Cells must be plain numbers, UTF-8.
 
-**What the scheme needs from you.** The controller C that ran the loop (C = V_l⁻¹ U_l) and a
+**What the scheme needs from you.** The controller C that ran the loop (C = V_l⁻¹ U_l, with its
+nonlinearity φ_c on the control error if it clipped or ignored small errors) and a
 nominal model P0 that C stabilizes; from them the coprime factors and the signals α (6.8) and
 β (6.9) are computed. They are the settings of the **Experiment** page, shown here and shared
 with it. The model P(θ) and θ[0] are those of the **Identification** page.
@@ -39,6 +40,13 @@ with c2:
     a1, a2 = st.columns(2)
     state.text(a1, "C numerator", "experiment", "c_num")
     state.text(a2, "C denominator", "experiment", "c_den")
+    a1, a2 = st.columns([0.6, 0.4], vertical_alignment="bottom")
+    c_kind = state.choice(a1, "φ_c on the control error", "experiment", "c_nl", CONTROLLER_NONLINEARITY_CHOICES,
+                          format_func={"none": "none (linear C)", **NONLINEARITY_LABEL}.get, horizontal=True,
+                          help="C = C_lin ∘ φ_c, as the controller ran: α is then computed from u and y "
+                               "(section 4.2)")
+    if c_kind != "none":
+        state.number(a2, "φ_c level / width", "experiment", "c_nl_par", step=0.01, format="%.3f")
     a1, a2 = st.columns(2)
     state.text(a1, "P0 numerator", "factors", "p0_num")
     state.text(a2, "P0 denominator", "factors", "p0_den")
@@ -84,7 +92,8 @@ except HansenError as exc:
 pause, run = live.controls(data.n)
 live.recover(STORE)
 settings = state.settings()
-controller = (settings.experiment.c_num, settings.experiment.c_den)
+controller = (settings.experiment.c_num, settings.experiment.c_den, settings.experiment.c_nl,
+              settings.experiment.c_nl_par)
 data_key = f"{loaded['key'][0]}{loaded['key'][1]}{controller}{spec_key(settings.factors)}"
 try:  # one problem for the run, the result plots and the export
     prob = settings.ident.problem(data, factors)

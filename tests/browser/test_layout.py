@@ -35,6 +35,11 @@ PAGES = {
     "your_data": ("your_data", None, '[data-testid="stFileUploader"]'),
     "monte_carlo": ("monte_carlo?mc_runs=2", "Run study", PLOTLY_SELECTOR),
     "compare": ("compare?cmp_runs=2", "Compare", f"{PLOTLY_SELECTOR} >> nth=1"),
+    # a nonlinear controller (issue 22): its φ_c fields and the W_x check; the Monte Carlo page's
+    # second study under the linear C, with the table of both biases
+    "experiment_nonlinear_c": ("experiment?c_nl=saturation", None, "text=W_x a unit along the data"),
+    "monte_carlo_nonlinear_c": ("monte_carlo?mc_runs=2&c_nl=saturation&mc_linear_too=1", "Run study",
+                                "text=The same study with the linear controller C_lin alone"),
     # projector mode (item 5): larger fonts, the inputs folded, and still nothing cut
     "experiment_projector": ("experiment?projector=1", None, PLOTLY_SELECTOR),
     "identification_projector": ("identification?projector=1", None, "text=pause per iteration (s)"),
