@@ -4,8 +4,10 @@ Three random or seeded scans, each a table:
 
 1. **False successes** (``--part scan``). Random noise-free closed loops of several families
    (first-order backlash, dead-zone and saturation plants, a second-order backlash plant, and
-   open-loop unstable backlash plants), each under a random controller (1, 0.5, a PI, a lead;
-   one that stabilises the plant), a random reference level and a random backlash width, and
+   open-loop unstable backlash plants, and a backlash plant under a nonlinear controller
+   C_lin ∘ φ_c with a random error saturation or dead-zone), each under a random controller
+   (1, 0.5, a PI, a lead; one that stabilises the plant), a random reference level and a
+   random backlash width, and
    each identified from random starts θ0 with ``gauss_newton(problem, θ0, iterations=100)``
    and the model of the plant's own family. On noise-free data a run that says *converged*
    must be at the truth: a success more than 1e-6 (relative to max(|θ_j|, 0.1)) from it is a
@@ -32,6 +34,7 @@ cores). ``python benchmarks/honesty.py`` runs all three (about ten minutes on tw
 
     python benchmarks/honesty.py
     python benchmarks/honesty.py --part scan --loops 100 --seed 3
+    python benchmarks/honesty.py --only controller      # the nonlinear controllers' rows (issue 22)
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -80,6 +83,8 @@ class Family:
     na: int
     nonlinearity: str
     unstable: bool = False
+    #: a random static nonlinearity φ_c on the control error (C = C_lin ∘ φ_c, issue 22)
+    nonlinear_controller: bool = False
 
 
 FAMILIES = (
@@ -88,7 +93,22 @@ FAMILIES = (
     Family("saturation", 1, "saturation"),
     Family("backlash-2nd-order", 2, "backlash"),
     Family("backlash-unstable", 1, "backlash", unstable=True),
+    Family("backlash, nonlinear controller", 1, "backlash", nonlinear_controller=True),
 )
+
+
+def _draw_controller_nonlinearity(rng: np.random.Generator, r_std: float) -> tuple[str, float]:
+    """A saturation at 0.2–1.5 times the reference's std, or a dead-zone of 0.05–0.5 times it."""
+    if rng.random() < 0.5:
+        return "saturation", float(rng.uniform(0.2, 1.5) * r_std)
+    return "deadzone", float(rng.uniform(0.05, 0.5) * r_std)
+
+
+def _factors(controller, nominal, settings: ExperimentSettings):
+    """The factors of the loop's controller, its nonlinearity φ_c included."""
+    f = coprime_factors(controller, nominal)
+    nl = settings.controller_nonlinearity
+    return f if nl is None else f.with_controller_nonlinearity(*nl)
 
 
 def _stable_poly(rng: np.random.Generator, order: int, radius: float) -> np.ndarray:
@@ -121,9 +141,11 @@ def draw_loop(rng: np.random.Generator, fam: Family, n: int = 2000) -> dict[str,
         name = str(rng.choice(list(CONTROLLERS)))
         num, den = CONTROLLERS[name]
         r_std = float(rng.choice([0.03, 0.05, 0.1, 0.2]))
+        control = _draw_controller_nonlinearity(rng, r_std) if fam.nonlinear_controller else None
         try:
             settings = ExperimentSettings(plant=plant, n=n, seed=int(rng.integers(1000)), r_std=r_std,
-                                          controller=TransferFunction(num, den, "C"))
+                                          controller=TransferFunction(num, den, "C"),
+                                          controller_nonlinearity=control)
             nominal = PAPER_NOMINAL
             try:
                 coprime_factors(settings.controller, nominal)
@@ -132,6 +154,8 @@ def draw_loop(rng: np.random.Generator, fam: Family, n: int = 2000) -> dict[str,
                 coprime_factors(settings.controller, nominal)
         except HansenError:
             continue
+        if control is not None:
+            simulate(settings)  # a saturating controller may not hold an unstable loop: draw again
         return {"settings": settings, "nominal": nominal, "controller": name}
     raise RuntimeError(f"no stabilised loop drawn for {fam.name}")
 
@@ -185,7 +209,7 @@ def scan_loop(task: tuple[int, int, int, int]) -> list[dict[str, Any]]:
     structure = settings.plant.structure
     truth = np.array(settings.plant.theta)
     problem = make_problem(data, "hansen-exact",
-                           factors=coprime_factors(settings.controller, loop["nominal"]),
+                           factors=_factors(settings.controller, loop["nominal"], settings),
                            structure=structure)
     informative = _informative(data, fam)
     rows = []
@@ -244,6 +268,8 @@ def _example(settings: ExperimentSettings, nominal: TransferFunction, theta0: np
     c = settings.controller
     if c.num != (1.0,) or c.den != (1.0,):
         parts += [f"--controller-num {' '.join(map(repr, c.num))} --controller-den {' '.join(map(repr, c.den))}"]
+    if settings.controller_nonlinearity is not None:
+        parts += ["--controller-nonlinearity {} {!r}".format(*settings.controller_nonlinearity)]
     if nominal.num != PAPER_NOMINAL.num or nominal.den != PAPER_NOMINAL.den:
         parts += [f"--nominal-num {' '.join(map(repr, nominal.num))} --nominal-den {' '.join(map(repr, nominal.den))}"]
     parts += [f"--theta0 {' '.join(repr(float(v)) for v in theta0)} --iterations 100"]
@@ -303,9 +329,11 @@ class Case:
     noise: tuple[tuple[float, ...], tuple[float, ...]] = ((1.0,), (1.0,))
     snr_db: float = 25.0
     r_std: float = 0.1
+    controller_nonlinearity: tuple[str, float] | None = None
 
 
 M1 = ModelStructure()
+SATURATING = ("saturation", 0.05)
 CASES = (
     Case("paper, backlash model", Plant(), M1, True),
     Case("paper, coloured noise, backlash model", Plant(), M1, True, noise=((1.0, 0.0), (1.0, -0.9))),
@@ -314,6 +342,7 @@ CASES = (
          ModelStructure(1, 1, "deadzone"), True),
     Case("saturation plant, saturation model", Plant.first_order(0.2, 0.5, 0.04, "saturation"),
          ModelStructure(1, 1, "saturation"), True),
+    Case("saturating controller, backlash model", Plant(), M1, True, controller_nonlinearity=SATURATING),
     Case("2nd-order plant, 2nd-order model", Plant(ModelStructure(2, 2), (-0.5, 0.3, 0.5, 0.2, 0.1)),
          ModelStructure(2, 2), True),
     Case("dead-zone plant, backlash model", Plant.first_order(0.2, 0.5, 0.1, "deadzone"), M1, False),
@@ -321,6 +350,8 @@ CASES = (
          M1, False),
     Case("backlash plant, linear model", Plant(), ModelStructure(1, 1, "none"), False),
     Case("saturation plant, backlash model", Plant.first_order(0.2, 0.5, 0.04, "saturation"), M1, False),
+    Case("saturating controller, linear model", Plant(), ModelStructure(1, 1, "none"), False,
+         controller_nonlinearity=SATURATING),
 )
 
 
@@ -333,11 +364,11 @@ def validation_case(task: tuple[int, int, int]) -> dict[str, Any]:
     case_index, seed, root = task
     case = CASES[case_index]
     base = ExperimentSettings(plant=case.plant, controller=TransferFunction(*case.controller, "C"),
-                              noise=TransferFunction(*case.noise, "H"), r_std=case.r_std)
+                              noise=TransferFunction(*case.noise, "H"), r_std=case.r_std,
+                              controller_nonlinearity=case.controller_nonlinearity)
     sigma2 = sigma2_for_snr(base, case.snr_db)[0]
-    data = simulate(ExperimentSettings(plant=case.plant, controller=base.controller, noise=base.noise,
-                                       r_std=case.r_std, sigma2=sigma2, seed=root * 1000 + seed))
-    factors = coprime_factors(base.controller, PAPER_NOMINAL)
+    data = simulate(replace(base, sigma2=sigma2, seed=root * 1000 + seed))
+    factors = _factors(base.controller, PAPER_NOMINAL, base)
     problem = make_problem(data, "hansen-exact", factors=factors, structure=case.model)
     row: dict[str, Any] = {"case": case.name, "right": case.right, "seed": seed}
     try:
@@ -359,6 +390,8 @@ def summarize_validation(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for case in CASES:
         mine = [r for r in rows if r["case"] == case.name]
+        if not mine:  # left out by --only
+            continue
         ok = [r for r in mine if r["outcome"] == "ok"]
         rejected = sum(not r["accepted"] for r in ok)
         rej_old = sum(not r["independent"] for r in ok)
@@ -398,10 +431,12 @@ class Loop:
     r_std: float = 0.1
     levels: tuple[float, ...] = (34.0, 24.0, 14.0)  # SNR, dB
     start: str = "truth"  # or "default": the model's default θ0 (the paper's (6.12))
+    controller_nonlinearity: tuple[str, float] | None = None
 
     def base(self) -> ExperimentSettings:
         return ExperimentSettings(plant=self.plant, controller=TransferFunction(*self.controller, "C"),
-                                  noise=TransferFunction(*self.noise, "H"), r_std=self.r_std)
+                                  noise=TransferFunction(*self.noise, "H"), r_std=self.r_std,
+                                  controller_nonlinearity=self.controller_nonlinearity)
 
 
 LOOPS = (
@@ -413,6 +448,8 @@ LOOPS = (
     Loop("coloured noise 1/(1-0.9q^-1)", Plant(), noise=((1.0, 0.0), (1.0, -0.9))),
     Loop("2nd-order plant", Plant(ModelStructure(2, 2), (-0.5, 0.3, 0.5, 0.2, 0.1))),
     Loop("dead-zone plant", Plant.first_order(0.2, 0.5, 0.1, "deadzone")),
+    Loop("saturating controller 0.05", Plant(), controller_nonlinearity=SATURATING),
+    Loop("dead-zone controller 0.02", Plant(), controller_nonlinearity=("deadzone", 0.02)),
     # from the truth ψ explodes and every run ends "not identifiable": start where a user would
     Loop("stuck loop gain 2.4", Plant.first_order(-0.5, 1.2, 0.3), start="default"),
 )
@@ -428,9 +465,8 @@ def calibration_run(task: tuple[int, int, int, int, int]) -> dict[str, Any]:
     base = loop.base()
     snr = loop.levels[level_index]
     sigma2 = sigma2_for_snr(base, snr)[0]
-    data = simulate(ExperimentSettings(plant=loop.plant, controller=base.controller, noise=base.noise,
-                                       r_std=loop.r_std, sigma2=sigma2, seed=root * 100_000 + seed))
-    factors = coprime_factors(base.controller, TransferFunction(*loop.nominal, "P0"))
+    data = simulate(replace(base, sigma2=sigma2, seed=root * 100_000 + seed))
+    factors = _factors(base.controller, TransferFunction(*loop.nominal, "P0"), base)
     problem = make_problem(data, "hansen-exact", factors=factors, structure=loop.plant.structure)
     truth = np.array(loop.plant.theta)
     row: dict[str, Any] = {"loop": loop.name, "snr_db": snr, "seed": seed}
@@ -547,23 +583,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--quick", action="store_true", help="a smoke run: 8 loops, 10 seeds, 30 runs")
     p.add_argument("--json", metavar="FILE", help="write the summaries as JSON")
+    p.add_argument("--only", metavar="TEXT", default="",
+                   help="only the families, cases and loops whose name contains TEXT (e.g. 'controller')")
     args = p.parse_args(argv)
+    chosen = lambda name: args.only.lower() in name.lower()  # noqa: E731
     if args.quick:
         args.loops, args.seeds, args.runs, args.boot_runs = 8, 10, 30, 20
     report: dict[str, Any] = {"seed": args.seed}
     t0 = time.perf_counter()
     if args.part in ("scan", "all"):
-        tasks = [(f, k, args.seed, args.starts) for f in range(len(FAMILIES)) for k in range(args.loops)]
+        tasks = [(f, k, args.seed, args.starts) for f in range(len(FAMILIES)) for k in range(args.loops)
+                 if chosen(FAMILIES[f].name)]
         rows = [r for part in _map(scan_loop, tasks, args.jobs) for r in part]
         report["scan"] = summarize_scan(rows)
         print_scan(report["scan"])
     if args.part in ("validation", "all"):
-        tasks = [(c, s, args.seed) for c in range(len(CASES)) for s in range(args.seeds)]
+        tasks = [(c, s, args.seed) for c in range(len(CASES)) for s in range(args.seeds) if chosen(CASES[c].name)]
         report["validation"] = summarize_validation(_map(validation_case, tasks, args.jobs))
         print_validation(report["validation"])
     if args.part in ("calibration", "all"):
         tasks = [(i, j, s, args.seed, 0) for i, loop in enumerate(LOOPS) for j in range(len(loop.levels))
-                 for s in range(args.runs)]
+                 for s in range(args.runs) if chosen(loop.name)]
         rows = _map(calibration_run, tasks, args.jobs)
         if args.bootstrap:
             flagged = {(r["loop"], r["snr_db"]) for r in rows if r.get("untrusted")}
