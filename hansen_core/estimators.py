@@ -22,7 +22,10 @@ from .factors import CoprimeFactors, coprime_factors
 from .loop import GRADIENTS
 from .lti import STABILITY_RADIUS
 from .model import ModelStructure
+from .indirect import IndirectProblem
+from .pem import PemProblem
 from .problems import DirectProblem, HansenProblem
+from .twostage import ProjectionProblem, TwoStageProblem
 
 if TYPE_CHECKING:
     from .model import Plant
@@ -64,6 +67,9 @@ class Estimator:
         What its predictor is, for people ("the direct output-error predictor").
     input_title, target_title : str
         The two signals with their equations, as a figure's panel titles.
+    condition : str
+        When it is consistent, as the textbooks state it (Forssell & Ljung 1999; for the
+        Hansen scheme the paper's section 4.2), for the lecture's comparison.
     """
 
     name: str
@@ -79,11 +85,12 @@ class Estimator:
     predictor: str = "predictor"
     input_title: str = ""
     target_title: str = ""
+    condition: str = ""
 
     @property
     def signals_key(self) -> str:
         """An ASCII name of the fitted map's two signals ("alpha_beta", "u_y")."""
-        ascii_name = {"α": "alpha", "β": "beta"}
+        ascii_name = {"α": "alpha", "β": "beta", "û": "uhat"}
         return "_".join(ascii_name.get(n, n) for n in (self.input_name, self.target_name))
 
     def with_gradient(self, gradient: str) -> "Estimator":
@@ -199,6 +206,8 @@ def _direct(data, factors, structure, gradient, data_filter) -> DirectProblem:
 _HANSEN = dict(scheme="hansen", needs_factors=True, stable_models_only=False, input_name="α",
                target_name="β", build=_hansen, predictor="Hansen predictor (5.4)",
                input_title="α = U_l r1 + V_l r2   (6.8)", target_title="β = −N_l u + D_l y   (6.9)")
+_HANSEN["condition"] = ("consistent for any noise colour when the loop is linear: α depends on the references "
+                       "only (6.8); for a nonlinear plant or controller biased at low SNR (section 4.2 b, (4.3))")
 register(Estimator("hansen-exact", "Hansen (exact ψ)", gradient="exact",
                    summary="β(θ) (5.3) fitted to β (4.2) with the exact sensitivities (5.5)-(5.6)",
                    **_HANSEN))
@@ -209,4 +218,76 @@ register(Estimator("direct", "direct method", scheme="direct", gradient="exact",
                    stable_models_only=True, input_name="u", target_name="y", build=_direct,
                    summary="P(θ) u fitted to y by output error, ignoring the feedback",
                    predictor="direct output-error predictor", input_title="u, the measured plant input",
-                   target_title="y, the measured output"))
+                   target_title="y, the measured output",
+                   condition="consistent only when its noise model, H = 1 (output error), is the true one: white "
+                             "noise; under feedback coloured noise biases it"))
+
+
+def _controller(data, factors):
+    """The controller that ran the loop: the factors', else a simulated experiment's own, else None."""
+    if factors is not None:
+        return factors.control_law
+    settings = getattr(data, "settings", None)
+    return getattr(settings, "control_law", None)
+
+
+def _pem(order: int):
+    def build(data, factors, structure, gradient, data_filter) -> PemProblem:
+        return PemProblem(data, structure, gradient, data_filter, _controller(data, factors), noise_order=order)
+    return build
+
+
+def _two_stage(cls):
+    def build(data, factors, structure, gradient, data_filter):
+        return cls(data, structure, gradient, data_filter, _controller(data, factors))
+    return build
+
+
+def _indirect(data, factors, structure, gradient, data_filter) -> IndirectProblem:
+    """The indirect method needs the controller: the factors', a simulated experiment's own, or
+    the paper's C = 1 (6.4)."""
+    controller = _controller(data, factors)
+    return IndirectProblem(data, controller if controller is not None else coprime_factors().control_law,
+                           structure, gradient, data_filter)
+
+
+# The classical closed-loop methods (Forssell & Ljung 1999; Van den Hof & Schrama 1993), one
+# module each: hansen_core.pem, hansen_core.indirect, hansen_core.twostage.
+for _order, _name in ((1, "direct-pem"), (2, "direct-pem2")):
+    register(Estimator(_name, f"direct PEM, ARMA({_order},{_order}) noise", scheme=_name, gradient="exact",
+                       needs_factors=False, stable_models_only=True, input_name="u", target_name="y",
+                       build=_pem(_order),
+                       summary=(f"P(θ) u and a noise model H = C/D of order {_order} fitted to y by prediction "
+                                "error, ε = (D/C)(y − P(θ) u): consistent under feedback when H can describe the "
+                                "true noise"),
+                       predictor="direct prediction-error predictor", input_title="u, the measured plant input",
+                       target_title="y, the measured output",
+                       condition=(f"consistent when the ARMA({_order},{_order}) noise model can describe the true "
+                                  "noise (and the plant model is right): the prediction error is then white")))
+register(Estimator("indirect", "indirect (closed-loop OE)", scheme="indirect", gradient="exact",
+                   needs_factors=False, stable_models_only=False, input_name="r", target_name="y",
+                   build=_indirect,
+                   summary="the closed loop [P(θ), C] simulated from r1, r2 fitted to y (closed-loop output "
+                           "error): r is independent of the noise",
+                   predictor="indirect (closed-loop) predictor", input_title="r = r1 + r2, the references",
+                   target_title="y, the measured output",
+                   condition="consistent for any noise colour when the loop is linear (r is independent of v) and "
+                             "the controller is known exactly; for a nonlinear plant biased at low SNR"))
+register(Estimator("two-stage", "two-stage", scheme="two-stage", gradient="exact", needs_factors=False,
+                   stable_models_only=True, input_name="û", target_name="y", build=_two_stage(TwoStageProblem),
+                   summary="û = Ŝ r from a causal FIR of u on the references (order by BIC), then P(θ) û "
+                           "fitted to y by output error",
+                   predictor="two-stage output-error predictor",
+                   input_title="û, the input explained by the references (causal FIR)",
+                   target_title="y, the measured output",
+                   condition="consistent for a linear loop whose first stage is (a FIR long enough for the "
+                             "sensitivity); not for a nonlinear plant: û is only the linear part of u"))
+register(Estimator("projection", "projection", scheme="projection", gradient="exact", needs_factors=False,
+                   stable_models_only=True, input_name="û", target_name="y", build=_two_stage(ProjectionProblem),
+                   summary="û from a non-causal FIR of u on the references (order by BIC), then P(θ) û fitted "
+                           "to y by output error",
+                   predictor="projection output-error predictor",
+                   input_title="û, the input explained by the references (non-causal FIR)",
+                   target_title="y, the measured output",
+                   condition="as two-stage, also under a nonlinear controller (u − û uncorrelated with r at "
+                             "every lag); not for a nonlinear plant"))

@@ -25,7 +25,7 @@ from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
 from .youla import ALPHA_TITLE, ALPHA_TITLE_NONLINEAR, HansenPredictor, alpha_beta, beta_signal
 
-__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "EXACT_FIT", "is_exact_fit"]
+__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "LoopRadius", "EXACT_FIT", "is_exact_fit"]
 
 #: V_N at most this fraction of ``criterion_scale()`` (V_N of predicting nothing) is an
 #: exact fit, to working precision: ε is below 1e-8 of the fitted signal (RMS), as far as a
@@ -171,19 +171,7 @@ class HansenProblem:
         self.alpha, self.beta = alpha_beta(self.data, factors)
         self.predictor = HansenPredictor(self.alpha, factors, self.structure, gradient)
         self._controller: tuple | None = None  # C aligned, for resampled()
-        # The closed-loop characteristic polynomial of C with the model's linear part,
-        # χ(θ) = B(θ) n_c + A(θ) d_c, is affine in θ: χ(θ) = χ(0) + M θ, built once here so that
-        # the stability check before every trial step is one small matrix product.
-        controller = factors.controller
-        nc, dc = np.asarray(controller.num, float), np.asarray(controller.den, float)
-
-        def chi(theta: np.ndarray) -> np.ndarray:
-            num, den = self.structure.linear_polynomials(theta)
-            return _poly_add(np.convolve(num, nc), np.convolve(den, dc))
-
-        zero = np.zeros(self.structure.n_params)
-        self._chi0 = chi(zero)
-        self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
+        self._loop_radius = LoopRadius(self.structure, factors.controller)
 
     input_name, target_name, closes_loop = "α", "β", True
     #: The scheme's name in :mod:`hansen_core.estimators` (with ``gradient``, its record).
@@ -282,7 +270,31 @@ class HansenProblem:
         reason = self.structure.infeasibility(theta)
         if reason:
             return reason
-        radius = poly_radius(self._chi0 + self._chi_map @ theta)
+        return self._loop_radius.infeasibility(theta)
+
+
+class LoopRadius:
+    """Whether C stabilises the model's linear part: the largest root of the closed-loop
+    characteristic polynomial ``χ(θ) = B(θ) n_c + A(θ) d_c``, which is affine in θ,
+    ``χ(θ) = χ(0) + M θ``, built once so that the check before every trial step is one small
+    matrix product (the Hansen scheme's and the indirect method's model set)."""
+
+    def __init__(self, structure: ModelStructure, controller: TransferFunction) -> None:
+        nc, dc = np.asarray(controller.num, float), np.asarray(controller.den, float)
+
+        def chi(theta: np.ndarray) -> np.ndarray:
+            num, den = structure.linear_polynomials(theta)
+            return _poly_add(np.convolve(num, nc), np.convolve(den, dc))
+
+        zero = np.zeros(structure.n_params)
+        self._chi0 = chi(zero)
+        self._chi_map = np.column_stack([chi(e) - self._chi0 for e in np.eye(zero.size)])
+
+    def radius(self, theta: np.ndarray) -> float:
+        return poly_radius(self._chi0 + self._chi_map @ np.asarray(theta, dtype=float))
+
+    def infeasibility(self, theta: np.ndarray) -> str | None:
+        radius = self.radius(theta)
         if not radius < STABILITY_RADIUS:
             return f"C does not stabilize the model's linear part (closed-loop pole radius {radius:.4g})"
         return None

@@ -200,7 +200,7 @@ def _figures(problem: Any, result: IdentificationResult, truth: Mapping[str, flo
                              f"{_html(input_title)} and {_html(record.target_title)}, the input and the "
                              f"fitted signal of the map the {_html(record.label)} identifies "
                              f"({_html(record.summary)}); {shown}.",
-                             fg.fitted_map(t, problem.input_signal, problem.target,
+                             fg.fitted_map(t, getattr(problem, "map_input", problem.input_signal), problem.target,
                                            (record.input_name, record.target_name),
                                            (input_title, record.target_title))))
     if validation is not None:

@@ -16,7 +16,7 @@ CORE = Path(__file__).resolve().parent.parent / "hansen_core"
 #: The layers, bottom first; a module may import only modules of lower layers.
 LAYERS = [
     ["errors"], ["_validate", "_jit", "_threads"], ["lti"], ["nonlinear"], ["model", "controller"], ["kernels"],
-    ["loop"], ["factors"], ["data"], ["experiment", "noise", "coprimeness"], ["youla"], ["problems", "diagnostics"], ["estimators"],
+    ["loop"], ["factors"], ["data"], ["experiment", "noise", "coprimeness"], ["youla"], ["problems", "diagnostics"], ["pem", "indirect", "twostage"], ["estimators"],
     ["uncertainty", "starts"], ["optimizer"], ["multistart", "validation", "surface", "bootstrap", "summary"],
     ["identify", "figures"],
     ["study", "io", "report"], ["warmup", "cli"], ["__init__"], ["__main__"],

@@ -37,9 +37,11 @@ def throwaway():
 
 
 def test_the_registry_is_what_the_package_exports():
-    assert METHODS == tuple(ESTIMATORS) == ("hansen-exact", "hansen-paper", "direct")
+    assert METHODS == tuple(ESTIMATORS) == ("hansen-exact", "hansen-paper", "direct", "direct-pem", "direct-pem2",
+                                            "indirect", "two-stage", "projection")
     assert METHOD_LABELS == {name: e.label for name, e in ESTIMATORS.items()}
-    assert method_names() == ("hansen", "direct", "hansen-exact", "hansen-paper")
+    assert method_names() == ("hansen", "direct", "direct-pem", "direct-pem2", "indirect", "two-stage", "projection",
+                              "hansen-exact", "hansen-paper")
     for e in ESTIMATORS.values():
         assert isinstance(e, Estimator) and e.summary and e.label
 
@@ -56,8 +58,8 @@ def test_split_method(method, gradient, expected):
 
 
 def test_unknown_names_are_refused_with_the_choices():
-    with pytest.raises(HansenError, match="`method` must be one of hansen, direct, hansen-exact"):
-        estimator("two-stage")
+    with pytest.raises(HansenError, match="`method` must be one of hansen, direct, direct-pem"):
+        estimator("joint-io")
     with pytest.raises(ValueError, match="gradient"):
         make_problem(simulate(ExperimentSettings(n=50)), "hansen", gradient="steepest")
 
@@ -68,7 +70,9 @@ def test_a_problem_knows_its_estimator_and_its_kernel():
         problem = make_problem(data, name)
         assert problem.estimator is ESTIMATORS[name]
         assert problem.gradient == ESTIMATORS[name].gradient
-        assert problem.input_name == ESTIMATORS[name].input_name
+        # the fitted map's input; the two-stage methods check ε against the references (r),
+        # of which their map's input û is a function
+        assert problem.input_name == ("r" if hasattr(problem, "map_input") else ESTIMATORS[name].input_name)
         assert len(problem.kernel_orders()) == 4
         assert problem.with_gradient("paper").estimator.scheme == ESTIMATORS[name].scheme
     hansen = make_problem(data, "hansen-exact")

@@ -341,7 +341,8 @@ def test_result_tables(paper_data):
     (dict(step=1.5), HansenError, r"`step` must be <= 1, got 1.5"),
     (dict(iterations=0), HansenError, r"`iterations` must be >= 1, got 0"),
     (dict(tol=-1.0), HansenError, r"`tol` must be >= 0, got -1"),
-    (dict(method="indirect"), HansenError, r"`method` must be one of hansen, direct, hansen-exact, hansen-paper; got 'indirect'"),
+    (dict(method="joint-io"), HansenError, r"`method` must be one of hansen, direct, direct-pem, direct-pem2, indirect, "
+                                           r"two-stage, projection, hansen-exact, hansen-paper; got 'joint-io'"),
     (dict(gradient="numeric"), HansenError, r"`gradient` must be one of exact, paper; got 'numeric'"),
     (dict(data_filter=TF((1.0,), (1.0, -1.5))), StabilityError,
      r"`L` must be stable \(the data filter of \(5.7\)\)"),
