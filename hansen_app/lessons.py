@@ -219,8 +219,44 @@ computed from the measured u and y: it carries the noise, which now enters in **
     next_label="Run the study on the Monte Carlo page",
 )
 
+#: Every classical closed-loop method beside the Hansen scheme on the paper's backlash plant at
+#: 14 dB, white and coloured noise (issue 25).
+CLOSED_LOOP_METHODS = Lesson(
+    key="closed-loop-methods",
+    title="Which closed-loop methods work on a nonlinear plant?",
+    story="""
+Every course on closed-loop identification teaches the same methods and their consistency for
+**linear** loops (Forssell & Ljung 1999): the direct method is consistent when its noise model is
+right, the indirect, two-stage and projection methods are consistent for any noise colour, because
+they use the references, which the noise does not reach. This lesson puts all of them beside the
+Hansen scheme on the paper's **backlash** plant, at 14 dB, with white and with coloured noise
+v = e/(1 − 0.9 q⁻¹).
+
+* **Compare methods**: press **Compare** (20 realizations per noise model, six methods). Read the
+  table *Every method, side by side* and the consistency table under it.
+* **Two-stage** and **projection** are biased with white noise as much as with coloured: â comes
+  out about 0.05 too large, ten times and more any other method's bias. Their first stage is a
+  *linear* FIR of u on the references, and with a backlash in the loop the noise-free u is not a
+  linear function of r: û misses part of it, and P(θ) û is not P(θ) u.
+* **The direct method** (output error) is fine with white noise and biased with coloured noise
+  (â about 0.01 too large): under feedback u carries the past noise, which its noise model H = 1
+  leaves in ε. **With a noise model** (direct PEM) it is unbiased again.
+* The **indirect** method and the **Hansen scheme** stay close in both (here, with C = 1 and
+  U_l = V_l = 1, they are one and the same fit: D_l + N_l = 1, so β − β(θ) = y − ŷ(θ)).
+
+Then choose the *linear* plant and compare again: two-stage and projection are unbiased there,
+as the textbook says.
+""",
+    settings=Settings(compare=CompareSpec(plant="backlash", kind="snr", snr=14.0, rho=0.9, runs=20,
+                                          methods=("hansen-exact", "direct", "direct-pem", "indirect", "two-stage",
+                                                   "projection"))),
+    next_page="views/compare.py",
+    next_label="Compare the methods",
+)
+
 LESSONS: dict[str, Lesson] = {x.key: x for x in (FIGURE_6_1, COLOURED_NOISE, LINEAR_MODEL, LOW_SNR,
-                                                 PAPER_GRADIENT, LOCAL_MINIMA, SERVO, NONLINEAR_CONTROLLER)}
+                                                 PAPER_GRADIENT, LOCAL_MINIMA, SERVO, NONLINEAR_CONTROLLER,
+                                                 CLOSED_LOOP_METHODS)}
 
 
 def lesson(key: str) -> Lesson:

@@ -54,7 +54,7 @@ from hansen_core.controller import CONTROLLER_NONLINEARITIES, Controller, contro
 from hansen_core.nonlinear import NONLINEARITY, STATIC_NONLINEARITIES
 from hansen_core.nonlinear import NONLINEARITY_LABEL as NONLINEARITY_LABEL
 
-__all__ = ["ExperimentSpec", "FactorSpec", "IdentSpec", "StudySpec", "CompareSpec", "UploadSpec",
+__all__ = ["COMPARE_PLANTS", "COMPARE_PLANT_LABEL", "ExperimentSpec", "FactorSpec", "IdentSpec", "StudySpec", "CompareSpec", "UploadSpec",
            "ViewSpec", "Settings", "parse_coefficients", "parse_levels", "spec_key",
            "NONLINEARITY_LABEL", "MAX_TEXT", "ORDERS", "ORDER_LABEL", "NOMINAL_NONLINEARITIES",
            "parameter_key", "vector_setting"]
@@ -637,39 +637,82 @@ class StudySpec(_Spec):
                                    replace(factors, controller_nonlinearity=None), ident)
 
 
+#: The plants the Compare page offers: the Experiment page's, or one of four prepared loops.
+COMPARE_PLANTS = ("experiment", "linear", "backlash", "deadzone", "unstable")
+COMPARE_PLANT_LABEL = {"experiment": "as on the Experiment page", "linear": "linear b/(z + a)",
+                       "backlash": "backlash (the paper's)", "deadzone": "dead-zone",
+                       "unstable": "unstable servo"}
+
+
 @dataclass(frozen=True)
 class CompareSpec(_Spec):
-    """The Compare-methods page: the same study with white and with coloured noise.
+    """The Compare-methods page: the chosen estimators, with white and with coloured noise.
 
     Attributes
     ----------
-    sigma2 : float
-        Variance σ² of e.
+    plant : str
+        The loop (:data:`COMPARE_PLANTS`): the Experiment page's, or a prepared one — a linear
+        plant 0.5/(z + 0.2), the paper's backlash plant, a dead-zone plant (the same linear part,
+        width 0.1), all under C = 1 with the paper's P0, or the servo 0.5/(z − 1) ∘ backlash(0.1)
+        under C = 0.8 with P0 = 0.4/(z − 1). A prepared loop is identified with a model of its own
+        family from its default θ[0]; N, the seed and the reference stay the Experiment page's.
+    kind : {"sigma2", "snr"}
+        The noise level given as σ² (the same for both noise models) or as an SNR in dB (each
+        noise model scaled to it).
+    sigma2, snr : float
+        Variance σ² of e, or the SNR in dB.
     rho : float
         Pole ρ of the coloured noise H = z/(z − ρ) (descending powers of z).
     runs : int
         Realizations K per noise model.
+    methods : tuple of str
+        The estimators compared (:data:`hansen_core.METHODS`).
     """
 
     sigma2: float = setting(5e-5, "cmp_sigma2", lo=0.0, hi=1.0)
     rho: float = setting(0.9, "cmp_rho", lo=0.0, hi=0.98)
     runs: int = setting(20, "cmp_runs", lo=2, hi=1000)
-
-    #: The two estimators compared.
-    METHODS = ("hansen-exact", "direct")
+    plant: str = setting("experiment", "cmp_plant", choices=COMPARE_PLANTS)
+    kind: str = setting("sigma2", "cmp_kind", choices=("sigma2", "snr"))
+    snr: float = setting(20.0, "cmp_snr", lo=-20.0, hi=80.0)
+    methods: tuple[str, ...] = setting(("hansen-exact", "direct"), "cmp_methods", choices=METHODS)
 
     def noise_models(self) -> dict[str, TransferFunction]:
         """``{"white": H = 1, "coloured": H = z/(z − ρ)}``."""
         return {"white": TransferFunction((1.0,), (1.0,), "H"),
                 "coloured": TransferFunction((1.0, 0.0), (1.0, -self.rho), "H")}
 
+    def loop(self, base: ExperimentSettings, factors: CoprimeFactors
+             ) -> tuple[ExperimentSettings, CoprimeFactors, ModelStructure | None]:
+        """The experiment, factors and model of the chosen plant: those given (the Experiment
+        page's; model None: the Identification page's), or a prepared loop's with a model of its
+        own family."""
+        if self.plant == "experiment":
+            return base, factors, None
+        servo = self.plant == "unstable"
+        plant = {"linear": Plant(ModelStructure(1, 1, "none"), (0.2, 0.5)),
+                 "backlash": Plant(),
+                 "deadzone": Plant.first_order(0.2, 0.5, 0.1, "deadzone"),
+                 "unstable": Plant.first_order(-1.0, 0.5, 0.1)}[self.plant]
+        controller = TransferFunction((0.8,) if servo else (1.0,), (1.0,), "C")
+        nominal = TransferFunction((0.4,), (1.0, -1.0), "P0") if servo else TransferFunction((0.6,), (1.0, 0.1), "P0")
+        loop = replace(base, plant=plant, controller=controller, controller_nonlinearity=None)
+        return loop, coprime_factors(controller, nominal), plant.structure
+
     def study_settings(self, base: ExperimentSettings, factors: CoprimeFactors,
                        ident: IdentSpec) -> dict[str, StudySettings]:
-        """One study per noise model, each with the Hansen scheme and the direct method."""
-        return {key: StudySettings(base=replace(base, noise=noise), sigma2=(self.sigma2,),
-                                   runs=self.runs, methods=self.METHODS, factors=factors,
-                                   **ident.study_options())
-                for key, noise in self.noise_models().items()}
+        """One study per noise model, each with the chosen estimators, at the chosen level."""
+        loop, factors, structure = self.loop(base, factors)
+        options = ident.study_options()
+        if structure is not None:  # a prepared loop: a model of its family from its default θ[0]
+            options = {**options, "structure": structure, "theta0": None, "fixed": ()}
+        out = {}
+        for key, noise in self.noise_models().items():
+            experiment = replace(loop, noise=noise)
+            sigma2 = (self.sigma2,) if self.kind == "sigma2" else sigma2_for_snr(experiment, self.snr)
+            out[key] = StudySettings(base=experiment, sigma2=tuple(sigma2), runs=self.runs, methods=self.methods,
+                                     factors=factors, **options)
+        return out
 
 
 @dataclass(frozen=True)

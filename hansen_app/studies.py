@@ -17,6 +17,7 @@ leaving the page) drops the studies as before, and the pool stays usable through
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import weakref
@@ -25,10 +26,11 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
+import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_core import METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
+from hansen_core import ESTIMATORS, METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
 from hansen_core.study import study_result
 
 from .pool import start_pool
@@ -335,3 +337,85 @@ def noise_twice_note(table: pd.DataFrame, controller: str) -> str:
             f"part alone at {row['SNR linear C (dB)']:.0f} dB: {times}. With a linear C, α = U_l r1 + V_l r2 "
             "is free of noise; with φ_c on the error, α = V_l u − U_l(−y) carries it — the noise enters twice, "
             "(4.3)–(4.4), and the errors in α bias the fit.")
+
+
+#: |bias| within this many standard errors of the mean (std/√K) reads as unbiased; beyond
+#: :data:`BIASED_SE` as biased; between, undecided at this K.
+UNBIASED_SE, BIASED_SE = 3.0, 5.0
+
+
+def _verdict(z: float) -> str:
+    if not np.isfinite(z):
+        return "no converged run"
+    if z <= UNBIASED_SE:
+        return "unbiased"
+    return "biased" if z > BIASED_SE else "undecided"
+
+
+def method_table(results: dict[str, StudyResult], labels: dict[str, str]) -> pd.DataFrame:
+    """Per estimator, noise model and parameter: bias, std, RMSE, the bias in standard errors
+    of the mean (std/√K over the converged runs) and the converged count."""
+    rows = []
+    for key, result in results.items():
+        if result is None:
+            continue
+        for _, r in result.summary.iterrows():
+            k = max(int(r["n"]), 1)  # bias and std count every finite estimate: so does the s.e.
+            se = float(r["std"]) / math.sqrt(k) if r["std"] > 0 else math.nan
+            rows.append({"method": METHOD_LABELS[r["method"]], "noise": labels[key], "SNR (dB)": r["snr_db"],
+                         "parameter": r["param"], "true": r["true"], "bias": r["bias"], "std": r["std"],
+                         "rmse": r["rmse"], "bias / s.e.": abs(float(r["bias"])) / se if se == se and se > 0 else math.nan,
+                         "converged": f"{int(r['n_converged'])}/{int(r['n'])}", "_method": r["method"],
+                         "_noise": key})
+    return pd.DataFrame(rows)
+
+
+def consistency_table(table: pd.DataFrame, labels: dict[str, str]) -> pd.DataFrame:
+    """Per estimator: the textbook's condition, and under each noise model what the numbers
+    show (the largest |bias| over the parameters in standard errors of the mean)."""
+    out = []
+    for method in dict.fromkeys(table["_method"]):
+        row = {"method": METHOD_LABELS[method], "consistent when (the textbook)": ESTIMATORS[method].condition}
+        for key, label in labels.items():
+            mine = table[(table["_method"] == method) & (table["_noise"] == key)]
+            if mine.empty:
+                row[f"{label}: the numbers"] = "not run"
+                continue
+            worst = mine.loc[mine["bias / s.e."].fillna(np.inf).idxmax()]
+            z = float(worst["bias / s.e."])
+            row[f"{label}: the numbers"] = (f"{_verdict(z)} (largest: {worst['parameter']} by {z:.1f} s.e.)"
+                                             if np.isfinite(z) else _verdict(z))
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def compare_notes(table: pd.DataFrame, labels: dict[str, str], nonlinear_plant: bool) -> list[str]:
+    """What to notice, computed from :func:`method_table`: which estimators are biased under
+    each noise model, and what that says."""
+    notes = []
+    verdicts: dict[str, dict[str, str]] = {}
+    for (method, key), mine in table.groupby(["_method", "_noise"], sort=False):
+        verdicts.setdefault(key, {})[method] = _verdict(float(mine["bias / s.e."].fillna(np.inf).max()))
+    names = lambda ms: ", ".join(METHOD_LABELS[m] for m in ms)  # noqa: E731
+    for key, label in labels.items():
+        got = verdicts.get(key, {})
+        biased = [m for m, v in got.items() if v == "biased"]
+        clean = [m for m, v in got.items() if v == "unbiased"]
+        if not got:
+            continue
+        text = f"With {label}: " + (f"biased — {names(biased)}" if biased else "no estimator is clearly biased")
+        text += f"; unbiased within {UNBIASED_SE:g} s.e. — {names(clean)}." if clean else "."
+        notes.append(text)
+    white, coloured = verdicts.get("white", {}), verdicts.get("coloured", {})
+    flips = [m for m in coloured if white.get(m) == "unbiased" and coloured[m] == "biased"]
+    if flips:
+        notes.append(f"Only the colour of the noise changed for {names(flips)}: "
+                     + ("its noise model (output error, H = 1) is right for white noise and wrong for coloured — "
+                        "under feedback u is correlated with the past noise, which the wrong noise model leaves "
+                        "in ε." if flips == ["direct"] else "their noise model cannot describe the coloured noise."))
+    both = [m for m in white if white[m] == "biased" and coloured.get(m) == "biased"]
+    if both and nonlinear_plant:
+        notes.append(f"Biased with white noise too: {names(both)} — the plant is nonlinear: a linear first stage (or "
+                     "a linear noise description) cannot separate the noise-free input, so the textbook's "
+                     "consistency for linear loops does not carry over.")
+    return notes

@@ -90,6 +90,8 @@ class Validation:
     y_sim: np.ndarray
     dependence: InputDependence
     exact_fit: bool = False
+    #: The fitted signal's name (β for the Hansen scheme, y for the others): ``fit_beta`` is its fit.
+    target_name: str = "β"
 
     @property
     def white(self) -> bool:
@@ -146,7 +148,9 @@ class Validation:
         white = ("ε is white at the 99 % level" if self.white else
                  "ε is coloured (expected in the Hansen scheme: the noise is filtered by D_l)"
                  if x == "α" else "ε is coloured")
-        return (f"fit: β {self.fit_beta:.1f} %, y (re-simulated) {self.fit_y:.1f} %\n"
+        fitted = (f"{self.target_name} {self.fit_beta:.1f} %, " if self.target_name != "y" else
+                  f"y (predicted) {self.fit_beta:.1f} %, ")
+        return (f"fit: {fitted}y (re-simulated) {self.fit_y:.1f} %\n"
                 f"{verdict}\n{white}")
 
     def to_json_dict(self) -> dict[str, Any]:
@@ -198,7 +202,8 @@ def validate(problem, result: IdentificationResult | Any, lags: int = 25) -> Val
     return Validation(lags=np.arange(lags + 1), autocorr=auto, autocorr_band=BAND_Z / math.sqrt(n),
                       cross_lags=dep.lags, crosscorr=dep.correlation[linear],
                       crosscorr_band=BAND_Z * dep.sigma[linear], input_name=name, fit_beta=fit_beta,
-                      fit_y=fit_y, y_sim=y_sim, dependence=dep, exact_fit=bool(exact))
+                      fit_y=fit_y, y_sim=y_sim, dependence=dep, exact_fit=bool(exact),
+                      target_name=getattr(problem, "target_name", "β"))
 
 
 def _resimulated(problem, theta: np.ndarray) -> np.ndarray:

@@ -337,7 +337,8 @@ NON_DEFAULT = {
                        fix=("a1", "c"), l_num="0.5", l_den="1, -0.5"),
     "study": StudySpec(kind="snr", sigma2_levels="1e-6", snr_levels="40, 20", runs=5,
                        methods=("hansen-paper",), linear_too=True),
-    "compare": CompareSpec(sigma2=1e-4, rho=0.5, runs=4),
+    "compare": CompareSpec(sigma2=1e-4, rho=0.5, runs=4, plant="deadzone", kind="snr", snr=15.0,
+                           methods=("indirect", "projection")),
     "upload": UploadSpec(layout="r"),
 }
 

@@ -24,6 +24,11 @@ seeds too. Measured with the library (study seeds or experiment seeds 0..19):
   seeds 0, 1, 2): at 14 dB the bias of b̂ is −8.1e-3 … −9.6e-3 under the saturating controller
   and −3.3e-3 … −4.4e-3 under C_lin = 1 alone, 2.2–2.4 times as much, and 1.7–2.2 times b̂'s
   spread (std 4.3e-3 … 4.8e-3).
+* closed-loop methods (the paper's plant at 14 dB, K = 20, study seeds 0..2): two-stage and
+  projection â +0.045 … +0.050 with white and coloured noise, 10.7–14 times the largest |bias|
+  of the Hansen scheme, indirect and direct PEM over every parameter (3.3e-3 … 4.2e-3); the
+  direct method's â +7.7e-3 … +1.1e-2 with coloured noise, |â| ≤ 8.5e-4 with white; direct
+  PEM's |â| ≤ 4.8e-4 with coloured noise.
 """
 
 from __future__ import annotations
@@ -430,6 +435,29 @@ def test_the_nonlinear_controller_lesson_the_noise_in_alpha_adds_to_the_bias():
     at.switch_page("views/identification.py").run()
     assert _run_identification(at).status == "converged"
     assert np.all(np.abs(at.dataframe[0].value["error"].to_numpy()) < 1e-8)
+
+
+def test_the_closed_loop_methods_lesson_two_stage_fails_on_the_nonlinear_plant():
+    at = _on_its_page("closed-loop-methods")
+    at.button(key="cmp_run").click().run()
+    assert not at.exception and not at.error
+    (table,) = [d.value for d in at.dataframe if "bias / s.e." in d.value.columns]
+    assert (table["SNR (dB)"].round() == 14).all()
+    bias = table.set_index(["method", "noise", "parameter"])["bias"]
+    white, coloured = "white noise", "coloured noise (ρ = 0.9)"
+    label = METHOD_LABELS.get
+    good = [label(m) for m in ("hansen-exact", "direct-pem", "indirect")]
+    for noise in (white, coloured):
+        for m in ("two-stage", "projection"):                      # "â about 0.05 too large"
+            assert 0.03 < bias[(label(m), noise, "a")] < 0.07
+            others = max(abs(bias[(g, noise, p)]) for g in good for p in ("a", "b", "w"))
+            assert bias[(label(m), noise, "a")] > 10 * others       # "ten times and more"
+    assert 0.005 < bias[(DIRECT, coloured, "a")] < 0.02             # "about 0.01 too large"
+    assert abs(bias[(DIRECT, white, "a")]) < 0.002                  # "fine with white noise"
+    assert abs(bias[(label("direct-pem"), coloured, "a")]) < 0.002  # "unbiased again"
+    assert np.allclose(bias.xs(HANSEN, level="method"), bias.xs(label("indirect"), level="method"), atol=1e-9)
+    notes = [i.value for i in at.info if i.value.startswith("With coloured noise")]
+    assert notes and "two-stage" in notes[0] and "projection" in notes[0]
 
 
 def test_the_paper_gradient_lesson_stalls_and_the_exact_gradient_converges():

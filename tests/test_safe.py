@@ -94,7 +94,7 @@ HELPERS = {"escape", "message", "code_span"}
 NUMERIC_CALLS = {"len", "int", "float", "round", "abs", "sum", "min", "max"}
 #: Names and attributes that are counts wherever they stand (``result.n_iter``, ``live.starts``).
 COUNTS = {"n", "n_iter", "nfev", "runs", "starts", "converged", "resamples", "limit", "failed", "done", "total",
-          "iteration", "iterations"}
+          "iteration", "iterations", "identifications"}
 #: Texts that are ours, by file and expression (a call as ``name(…)``): built from our
 #: constants, registry labels and numbers, never from a URL value, a field, a file or an
 #: exception's text.

@@ -1,23 +1,26 @@
-"""Compare methods: the Hansen scheme against the direct method, under white and coloured noise."""
+"""Compare methods: the closed-loop lecture in one page — every method beside the Hansen scheme,
+under white and coloured noise, on a linear or a nonlinear plant."""
 
 import streamlit as st
 
 from hansen_app import figures, safe, state
 from hansen_app.checks import refusal_note, study_settings_note, without_refused
-from hansen_app.studies import bias_table, largest_bias, level_labels, run_studies, stopped
-from hansen_app.display import chart, inputs, run_estimate
+from hansen_app.studies import (BIASED_SE, UNBIASED_SE, bias_table, compare_notes, consistency_table, largest_bias,
+                                level_labels, method_table, run_studies, stopped)
+from hansen_app.display import ROW_PX, chart, inputs, run_estimate
 from hansen_app.figures import shared_ranges
-from hansen_app.settings import CompareSpec
+from hansen_app.settings import COMPARE_PLANT_LABEL, COMPARE_PLANTS
+from hansen_app.checks import refusals
 from hansen_app.widgets import explain, refusals_of
-from hansen_core import METHOD_LABELS, HansenError
+from hansen_core import METHOD_LABELS, METHODS, HansenError
 
 RESULT = "_compare_result"
 #: The two studies: key in the result, label of the progress bar.
 NOISES = (("white", "white noise"), ("coloured", "coloured noise"))
 
 st.title("Compare methods")
-st.caption("Why closed-loop identification needs the Hansen scheme: the direct method against it, "
-           "side by side, with white and with coloured noise.")
+st.caption("The closed-loop lecture in one page: the classical methods beside the Hansen scheme, side by "
+           "side, with white and with coloured noise, on a linear or a nonlinear plant.")
 explain("""
 Under feedback the plant input u depends on past noise through the controller. The **direct
 method** fits P(θ) to (u, y) as if the loop were open. With **white** measurement noise the
@@ -30,11 +33,38 @@ take them: this H is `H num` = 1, 0 and `H den` = 1, −ρ on the Experiment pag
 The **Hansen scheme** uses α = U_l r1 + V_l r2, which depends on the references only (6.8), as
 the input of its open-loop problem β = R α: the noise does not enter the regressor, and the
 estimate stays (nearly) unbiased at high SNR.
+
+The classical methods (Forssell & Ljung, *Closed-loop identification revisited*, 1999; Van den
+Hof & Schrama, 1993):
+
+* **direct PEM** — the direct method with a noise model H = C/D fitted with the plant: consistent
+  when H can describe the true noise, because its prediction error is then white;
+* **indirect** — the closed loop [P(θ), C] simulated from the references and fitted to y: the
+  references are independent of the noise, so it is consistent for any noise colour (and it
+  handles an unstable plant, since the loop is stable);
+* **two-stage** — a causal FIR of u on the references gives û, the input the references explain,
+  then P(θ) is fitted from û to y; **projection** — the same with a non-causal FIR (also for a
+  nonlinear controller).
+
+These are the textbook's statements for **linear** loops. With a backlash in the plant the
+noise-free u is a nonlinear function of r: a linear first stage cannot reproduce it, so the
+two-stage and projection methods are biased even without noise — what the comparison shows.
 """)
 
 with inputs("Comparison settings"):
+    c1, c2 = st.columns([0.45, 0.55], gap="medium")
+    state.choice(c1, "plant", "compare", "plant", COMPARE_PLANTS, format_func=COMPARE_PLANT_LABEL.get,
+                 help="a prepared loop is identified with a model of its own family from its default θ[0]; "
+                      "the Experiment page's loop with the Identification page's model")
+    state.multi(c2, "methods", "compare", "methods", METHODS, widget="multiselect", format_func=METHOD_LABELS.get)
     c1, c2, c3, c4 = st.columns(4, gap="medium")
-    state.number(c1, "σ² (variance of e)", "compare", "sigma2", step=1e-6, format="%.1e")
+    with c1:
+        kind = state.choice(st, "noise level given as", "compare", "kind", ("sigma2", "snr"), horizontal=True,
+                            format_func={"sigma2": "σ²", "snr": "SNR (dB)"}.get)
+        if kind == "sigma2":
+            state.number(st, "σ² (variance of e)", "compare", "sigma2", step=1e-6, format="%.1e")
+        else:
+            state.number(st, "SNR (dB), both noise models", "compare", "snr", step=5.0, format="%.1f")
     state.slider(c2, "pole ρ of H = z/(z − ρ)", "compare", "rho", 0.0, 0.98, 0.02)
     state.number(c3, "realizations K", "compare", "runs", step=10)
     with c4:
@@ -42,44 +72,68 @@ with inputs("Comparison settings"):
         go = st.button("Compare", type="primary", key="cmp_run", icon=":material/play_arrow:")
 
 settings = state.settings()
+methods = settings.compare.methods
 uses, ignored = study_settings_note(settings.ident)
-st.caption(uses)
-seconds = run_estimate(settings.experiment.n, 2 * len(CompareSpec.METHODS) * settings.compare.runs)
+if settings.compare.plant == "experiment":
+    st.caption(uses)
+else:
+    st.caption(f"The loop: {COMPARE_PLANT_LABEL[settings.compare.plant]}, identified with a model of its own family "
+               "from its default θ[0]; N, the seed and the reference are the Experiment page's.")
+    ignored = None
+identifications = 2 * len(methods) * settings.compare.runs
+seconds = run_estimate(settings.experiment.n, identifications)
 if seconds:
-    st.warning(f"N = {settings.experiment.n}: the comparison identifies {4 * settings.compare.runs} data "
+    st.warning(f"N = {settings.experiment.n}: the comparison identifies {identifications} data "
                f"sets, about {seconds:.0f} s on one core.", icon=":material/schedule:")
 if ignored:
     st.warning(ignored, icon=":material/warning:")
-refused = refusals_of(settings, CompareSpec.METHODS)
+if not methods:
+    st.info("Choose at least one method.", icon=":material/info:")
+    st.stop()
+if settings.compare.plant == "experiment":
+    refused = refusals_of(settings, methods)
+else:
+    try:
+        refused = refusals(settings.compare.loop(settings.experiment.settings(), settings.coprime_factors())[0].plant,
+                           methods)
+    except HansenError:
+        refused = {}
 if refused:
-    st.info(refusal_note(refused, CompareSpec.METHODS), icon=":material/info:")
+    st.info(refusal_note(refused, methods), icon=":material/info:")
 
 ended = stopped("cmp_stop")  # this run is the one the Stop button asked for: keep what was finished
 if ended is not None:
     st.session_state[RESULT] = {key: ended.results.get(label) for key, label in NOISES} | {
-        "rho": settings.compare.rho, "notes": {key: ended.notes[label] for key, label in NOISES
-                                               if label in ended.notes}}
+        "rho": settings.compare.rho, "plant": settings.compare.plant,
+        "notes": {key: ended.notes[label] for key, label in NOISES if label in ended.notes}}
 if go:
     try:
         studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
                                                   settings.ident)
-        results = run_studies([(label, without_refused(studies[key], refused)) for key, label in NOISES],
-                              "cmp_stop")
+        runnable = [(label, without_refused(studies[key], refused)) for key, label in NOISES]
+        if all(study is None for _, study in runnable):
+            raise HansenError("none of the chosen methods can identify this plant")
+        results = run_studies(runnable, "cmp_stop")
         st.session_state[RESULT] = {key: results[label] for key, label in NOISES} | {
-            "rho": settings.compare.rho, "notes": {}}
+            "rho": settings.compare.rho, "plant": settings.compare.plant, "notes": {}}
     except HansenError as exc:
         st.error(safe.message(exc), icon=":material/error:")
 
 saved = st.session_state.get(RESULT)
 if saved is not None:
-    st.caption("The same σ² gives a lower SNR with the coloured noise: H amplifies e by "
-               "Σh² = 1/(1 − ρ²).")
+    snrs = [float(saved[key].runs["snr_db"].mean()) for key, _ in NOISES if saved[key] is not None]
+    if len(snrs) == 2 and abs(snrs[0] - snrs[1]) < 1.0:
+        st.caption(f"Both noise models at the same SNR, about {snrs[0]:.0f} dB: σ² of the coloured noise is "
+                   "scaled down by Σh² = 1/(1 − ρ²).")
+    else:
+        st.caption("The same σ² gives a lower SNR with the coloured noise: H amplifies e by "
+                   "Σh² = 1/(1 − ρ²).")
     for note in saved["notes"].values():
         st.warning(note, icon=":material/stop_circle:")
 shown = [saved[key] for key, _ in NOISES if saved[key] is not None] if saved is not None else []
 if not shown:
     st.info("Press **Compare**: K realizations with white noise and K with coloured noise, each "
-            "identified by the Hansen scheme and by the direct method.")
+            "identified by every chosen method.")
     st.stop()
 
 ranges = shared_ranges([res.runs for res in shown], shown[0].truth, shown[0].settings.structure.param_names)
@@ -104,3 +158,23 @@ for col, key, title in ((cols[0], "white", "white noise, H = 1"),
                      column_config={c: st.column_config.NumberColumn(format="%.2e") for c in table.columns})
         st.caption("largest |bias|: " + ", ".join(f"{METHOD_LABELS[m]} {v:.1e}"
                                                   for m, v in largest_bias(res).items()))
+
+labels = {"white": "white noise", "coloured": f"coloured noise (ρ = {saved['rho']:g})"}
+table = method_table({key: saved[key] for key, _ in NOISES}, labels)
+st.subheader("Every method, side by side")
+st.markdown("**Bias, spread and RMSE** per method, noise and parameter; *bias / s.e.* is |bias| in standard errors "
+            "of the mean (std/√K): within "
+            f"{UNBIASED_SE:g} reads as unbiased, beyond {BIASED_SE:g} as biased.")
+shown_table = table.drop(columns=["_method", "_noise"])
+st.dataframe(shown_table, hide_index=True, key="cmp_methods_table", row_height=ROW_PX,
+             height=min(ROW_PX * (len(shown_table) + 1) + 3, 600),
+             column_config={"SNR (dB)": st.column_config.NumberColumn(format="%.1f"),
+                            "true": st.column_config.NumberColumn(format="%.4g"),
+                            **{c: st.column_config.NumberColumn(format="%.2e") for c in ("bias", "std", "rmse")},
+                            "bias / s.e.": st.column_config.NumberColumn(format="%.1f")})
+st.markdown("**Consistency**: what the textbook says, and what these numbers show")
+st.dataframe(consistency_table(table, labels), hide_index=True, key="cmp_consistency",
+             column_config={"consistent when (the textbook)": st.column_config.TextColumn(width="large")})
+nonlinear = shown[0].settings.base.plant.structure.nonlinearity != "none"
+for note in compare_notes(table, labels, nonlinear):
+    st.info(safe.message(note), icon=":material/lightbulb:")

@@ -38,6 +38,10 @@ PAGES = {
     # a nonlinear controller (issue 22): its φ_c fields and the W_x check; the Monte Carlo page's
     # second study under the linear C, with the table of both biases
     "experiment_nonlinear_c": ("experiment?c_nl=saturation", None, "text=W_x a unit along the data"),
+    # every method side by side (issue 25): the wide tables, the consistency table, the notes
+    "compare_all_methods": ("compare?cmp_runs=2&cmp_plant=linear&cmp_kind=snr&cmp_snr=20&cmp_methods="
+                            "hansen-exact,direct,direct-pem,indirect,two-stage,projection", "Compare",
+                            "text=Every method, side by side"),
     "monte_carlo_nonlinear_c": ("monte_carlo?mc_runs=2&c_nl=saturation&mc_linear_too=1", "Run study",
                                 "text=The same study with the linear controller C_lin alone"),
     # projector mode (item 5): larger fonts, the inputs folded, and still nothing cut
