@@ -37,8 +37,9 @@ def test_every_method_on_a_linear_plant_with_the_consistency_table():
     assert set(table["method"]) == {METHOD_LABELS[m] for m in ALL}
     assert set(table["parameter"]) == {"a", "b"}                       # a linear model for a linear plant
     assert (table["SNR (dB)"].round() == 20).all()                     # both noise models at 20 dB
-    consistency = next(v for k, v in frames.items() if k[0] == "method" and k[1].startswith("consistent when"))
-    assert len(consistency) == len(ALL) and consistency.iloc[1, 1].startswith("consistent only when")
+    (consistency,) = [t.value for t in at.table]
+    assert len(consistency) == len(ALL) and consistency.columns[0] == "consistent when (the textbook)"
+    assert consistency.loc[METHOD_LABELS["direct"]].iloc[0].startswith("consistent only when")
     assert any(i.value.startswith("With white noise") for i in at.info)
 
 

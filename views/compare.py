@@ -173,8 +173,7 @@ st.dataframe(shown_table, hide_index=True, key="cmp_methods_table", row_height=R
                             **{c: st.column_config.NumberColumn(format="%.2e") for c in ("bias", "std", "rmse")},
                             "bias / s.e.": st.column_config.NumberColumn(format="%.1f")})
 st.markdown("**Consistency**: what the textbook says, and what these numbers show")
-st.dataframe(consistency_table(table, labels), hide_index=True, key="cmp_consistency",
-             column_config={"consistent when (the textbook)": st.column_config.TextColumn(width="large")})
+st.table(consistency_table(table, labels).set_index("method"))  # a static table: its sentences wrap
 nonlinear = shown[0].settings.base.plant.structure.nonlinearity != "none"
 for note in compare_notes(table, labels, nonlinear):
     st.info(safe.message(note), icon=":material/lightbulb:")
