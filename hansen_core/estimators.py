@@ -199,8 +199,7 @@ def _hansen(data, factors, structure, gradient, data_filter) -> HansenProblem:
 
 
 def _direct(data, factors, structure, gradient, data_filter) -> DirectProblem:
-    return DirectProblem(data, structure, gradient, data_filter,
-                         None if factors is None else factors.control_law)
+    return DirectProblem(data, structure, gradient, data_filter, _controller(data, factors))
 
 
 _HANSEN = dict(scheme="hansen", needs_factors=True, stable_models_only=False, input_name="α",

@@ -40,6 +40,7 @@ import numpy as np
 
 from . import _validate, diagnostics
 from .errors import HansenError
+from .estimators import estimator_of
 from .noise import innovation_kurtosis
 from .problems import Problem, Residual, is_exact_fit
 from .starts import start_points
@@ -929,10 +930,15 @@ def assess_uncertainty(problem: Problem, result: IdentificationResult,
                 "section 4.2 b is stretched; use the bootstrap (--bootstrap B), or more SNR")
     if not note and np.any(ratio > BIAS_LIMIT):
         worst = int(np.argmax(ratio))
-        why = ("the noise passes through the plant's nonlinearity, and through the controller's into α, "
-               "(4.3)" if getattr(problem, "noisy_input", False) else
-               "the noise passes through the plant's nonlinearity")
-        note = (f"at this noise level the scheme is biased (section 4.2 b: {why}): {names[worst]} by about {lr.bias[worst]:.3g}, {ratio[worst]:.2g} "
+        record = estimator_of(problem)
+        if record.scheme == "hansen":
+            why = ("the noise passes through the plant's nonlinearity, and through the controller's into α, "
+                   "(4.3)" if getattr(problem, "noisy_input", False) else
+                   "the noise passes through the plant's nonlinearity")
+            who = f"the scheme is biased (section 4.2 b: {why})"
+        else:  # another estimator: its own textbook condition says when it is not
+            who = f"the {record.label} is biased ({record.condition or 'its consistency condition does not hold'})"
+        note = (f"at this noise level {who}: {names[worst]} by about {lr.bias[worst]:.3g}, {ratio[worst]:.2g} "
                 "standard errors. The intervals are corrected for the estimated bias, but the small-noise "
                 "theory behind their width is stretched: use the bootstrap (--bootstrap B) for intervals "
                 "that hold, or more SNR")

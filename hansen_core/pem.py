@@ -148,8 +148,6 @@ class PemProblem(DirectProblem):
         k, the order of C and D (1: ARMA(1, 1), which holds a first-order coloured noise).
     """
 
-    #: u carries the noise under feedback: a re-simulated data set has its own ψ.
-    noisy_input = True
 
     def __init__(self, data: DataSet, structure: ModelStructure | None = None, gradient: str = "exact",
                  data_filter: Any = None, controller: Any = None, noise_order: int = 1) -> None:

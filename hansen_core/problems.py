@@ -323,6 +323,10 @@ class DirectProblem:
     input_name, target_name, closes_loop = "u", "y", False
     scheme = "direct"
     estimator: Any = None
+    #: Under feedback u carries the past noise, so ψ of a re-simulated data set is not ψ here:
+    #: the bias estimate steps with each data set's own ψ (what catches the direct method's
+    #: bias under coloured noise, an errors-in-variables one).
+    noisy_input = True
 
     def kernel_orders(self) -> tuple[int, ...]:
         """Model orders; the loop is open (no controller, no output recursion)."""

@@ -160,8 +160,6 @@ class TwoStageProblem(DirectProblem):
 
     scheme = "two-stage"
     noncausal = False
-    #: û is estimated from data whose u carries the noise (a re-simulation has its own û).
-    noisy_input = True
 
     def __init__(self, data: DataSet, structure: ModelStructure | None = None, gradient: str = "exact",
                  data_filter: Any = None, controller: Any = None, order: int | None = None) -> None:

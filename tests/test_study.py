@@ -27,7 +27,8 @@ from scipy import stats
 from hansen_core.errors import HansenError, StabilityError
 from hansen_core.experiment import ExperimentSettings, simulate
 from hansen_core.factors import coprime_factors
-from hansen_core.identify import DirectProblem, HansenProblem, gauss_newton
+from hansen_core.estimators import make_problem
+from hansen_core.identify import gauss_newton
 from hansen_core.lti import TransferFunction as TF
 from hansen_core.model import PAPER_THETA0, ModelStructure, Plant
 from hansen_core.study import (METHODS, StudyResult, StudySettings, run_study, sigma2_for_snr,
@@ -49,6 +50,14 @@ SMALL, PAPER = 5e-8, 5e-6
 #: m tests by Bonferroni (each test at ALPHA/m), so a correct library fails a family with
 #: probability below 1 %.
 ALPHA = 0.01
+
+
+#: The estimators the white-noise statistics below are about (the Hansen scheme's two gradients
+#: and the direct method); the classical methods' statistics are in tests/test_methods.py.
+STATISTICS = ("hansen-exact", "hansen-paper", "direct")
+#: Every estimator but the two-stage ones, which are biased on the backlash plant even without
+#: noise (their first stage is linear: tests/test_methods.py shows it).
+EXACT_ON_BACKLASH = tuple(m for m in METHODS if m not in ("two-stage", "projection"))
 
 
 def _serial(settings: StudySettings, **options) -> StudyResult:
@@ -79,7 +88,7 @@ def _t_limit(m: int) -> float:
 # --------------------------------------------------------------------------- accuracy
 
 
-@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+@pytest.mark.parametrize("method", EXACT_ON_BACKLASH, ids=EXACT_ON_BACKLASH)
 def test_noise_free_runs_converge_to_the_truth(method):
     # Without noise β = β(θ0) exactly (Hansen) and y = P(θ0) u exactly (direct): every
     # realization's minimum is the true θ, whatever the reference.
@@ -95,10 +104,10 @@ def test_noise_free_runs_converge_to_the_truth(method):
 def white_study():
     # White noise (H = 1), K realizations at SMALL and PAPER; realization k reuses one
     # standard-normal noise sequence at both levels (common random numbers).
-    return _serial(StudySettings(sigma2=(SMALL, PAPER), runs=K, methods=METHODS, seed=0))
+    return _serial(StudySettings(sigma2=(SMALL, PAPER), runs=K, methods=STATISTICS, seed=0))
 
 
-@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+@pytest.mark.parametrize("method", STATISTICS, ids=STATISTICS)
 def test_small_noise_estimates_are_unbiased_within_their_standard_error(white_study, method):
     # With white noise all three estimators are consistent: the Hansen scheme fits β(θ) to
     # α = U_l r1 + V_l r2, which holds no noise, and output error (direct) sees a v that is
@@ -110,17 +119,17 @@ def test_small_noise_estimates_are_unbiased_within_their_standard_error(white_st
     # a defect, but a test with many realizations would see it; hence the small level.)
     for param in TRUTH:
         t = _t_statistic(white_study, method, SMALL, param)
-        assert abs(t) <= _t_limit(len(METHODS) * len(TRUTH)), (param, t)
+        assert abs(t) <= _t_limit(len(STATISTICS) * len(TRUTH)), (param, t)
 
 
-@pytest.mark.parametrize("method", METHODS, ids=METHODS)
+@pytest.mark.parametrize("method", STATISTICS, ids=STATISTICS)
 def test_standard_deviation_scales_with_the_noise_amplitude(white_study, method):
     # To first order in the noise the estimation error is linear in e = σ z, so the std of
     # an estimate is proportional to σ: 100 × σ² gives 10 × the std. Sampling spread: for
     # independent levels, (s1/s2)² / (σ1/σ2)² is F(K − 1, K − 1); the common random numbers
     # correlate the two levels positively, which only narrows the spread, so the F limit
     # is conservative. Family: 3 methods × 3 parameters.
-    m = len(METHODS) * len(TRUTH)
+    m = len(STATISTICS) * len(TRUTH)
     q = float(np.sqrt(stats.f.ppf(1.0 - ALPHA / (2 * m), K - 1, K - 1)))   # ≈ 1.88 for K = 30
     for param in TRUTH:
         ratio = (_estimates(white_study, method, PAPER, param).std(ddof=1)
@@ -132,7 +141,7 @@ def test_summary_of_a_study_is_consistent(white_study):
     # rmse² = bias² + (n − 1)/n · std² (std with ddof = 1), since
     # mean((x − θ)²) = (mean(x) − θ)² + mean((x − mean(x))²); every run gave an estimate.
     s = white_study.summary
-    assert len(s) == 2 * len(METHODS) * len(TRUTH)
+    assert len(s) == 2 * len(STATISTICS) * len(TRUTH)
     assert (s["n"] == K).all() and (s["n_failed"] == 0).all()
     np.testing.assert_allclose(s["rmse"] ** 2, s["bias"] ** 2 + (s["n"] - 1) / s["n"] * s["std"] ** 2,
                                rtol=1e-10)
@@ -147,7 +156,7 @@ def test_summary_of_a_study_is_consistent(white_study):
 def coloured_study():
     # The paper's σ² = 5e-6 with coloured noise v_t = 0.9 v_{t−1} + e_t, K realizations.
     return _serial(StudySettings(base=ExperimentSettings(noise=H_AR1), sigma2=(PAPER,), runs=K,
-                                 methods=METHODS, seed=0))
+                                 methods=STATISTICS, seed=0))
 
 
 @pytest.mark.parametrize("param", ["a", "b"], ids=["a", "b"])
@@ -176,7 +185,7 @@ def test_hansen_scheme_is_unbiased_with_coloured_noise_under_feedback(coloured_s
 # --------------------------------------------------------------------------- executors
 
 #: 2 levels × 4 runs = 8 realizations, one per task (chunksize=1).
-EXECUTOR_STUDY = StudySettings(sigma2=(5e-6, 5e-5), runs=4, methods=METHODS, seed=3)
+EXECUTOR_STUDY = StudySettings(sigma2=(5e-6, 5e-5), runs=4, methods=STATISTICS, seed=3)
 N_TASKS = 8
 
 
@@ -275,14 +284,11 @@ def test_each_realization_has_its_own_seed():
 @pytest.mark.parametrize("method", METHODS, ids=METHODS)
 def test_a_row_is_reproduced_from_its_seed_alone(method):
     # A row's (σ², seed) rebuild its data set, and identifying it again gives its estimate.
-    settings = StudySettings(sigma2=(5e-6, 5e-5), runs=3, methods=METHODS, seed=7)
+    settings = StudySettings(sigma2=(5e-6, 5e-5), runs=3, methods=(method,), seed=7)
     runs = _serial(settings).runs
     row = runs[(runs["method"] == method) & (runs["sigma2"] == 5e-5) & (runs["run"] == 2)].iloc[0]
     data = simulate(replace(settings.base, sigma2=5e-5, seed=int(row["seed"])))
-    if method == "direct":
-        problem = DirectProblem(data, settings.structure)
-    else:
-        problem = HansenProblem(data, coprime_factors(), settings.structure, method.split("-")[1])
+    problem = make_problem(data, method, factors=coprime_factors(), structure=settings.structure)
     res = gauss_newton(problem, settings.theta0, iterations=settings.iterations, tol=settings.tol)
     np.testing.assert_array_equal(row[list(TRUTH)].to_numpy(float), res.theta)
     assert (row["cost"], row["n_iter"], row["status"]) == (res.cost, res.n_iter, res.status)
@@ -433,7 +439,8 @@ BAD_SETTINGS = [
     ({"runs": 0}, HansenError, r"`runs` must be >= 1, got 0"),
     ({"runs": True}, HansenError, r"`runs` must be an integer, got True"),
     ({"methods": ("hansen-exact", "foo")}, HansenError,
-     r"`methods` must be one of hansen-exact, hansen-paper, direct; got 'foo'"),
+     r"`methods` must be one of hansen-exact, hansen-paper, direct, direct-pem, direct-pem2, indirect, "
+     r"two-stage, projection; got 'foo'"),
     ({"methods": ()}, HansenError, r"`methods` needs at least one of hansen-exact"),
     ({"nominal": TF((2.0,), (1.0, 0.1))}, StabilityError,
      r"C = 1 does not stabilize P0 = 2 / \(z \+ 0\.1\)"),
