@@ -19,7 +19,7 @@ K = 4
 LEVELS = 3  # the page's default σ² levels: 5e-6, 5e-5, 5e-4
 METHODS = ("hansen-exact", "direct")  # the page's default estimators
 PARAMS = ("a", "b", "w")
-RUNS_HEADER = "method,sigma2,snr_db,run,seed,a,b,w,cost,n_iter,status,success"
+RUNS_HEADER = "method,sigma2,snr_db,run,seed,controller,a,b,w,cost,n_iter,status,success"
 BOX_TRACES = ".js-plotly-plot .boxlayer .trace"
 
 
@@ -108,14 +108,19 @@ def test_compare_methods_shows_white_and_coloured_noise_side_by_side(page, strea
         boxes = _boxes(charts.nth(i))
         assert len(boxes) == len(PARAMS) * len(METHODS) and all(n == K for n in boxes), (i, boxes)
 
+    # the two panels' bias tables, then every method side by side (issue 25)
     tables = page.locator(DATAFRAME_SELECTOR)
-    assert tables.count() == 2
+    assert tables.count() == 3
     for i in range(2):
         rows = dataframe_rows(tables.nth(i))
         assert [r["parameter"] for r in rows] == list(PARAMS), rows
         for r in rows:
             assert all(math.isfinite(float(r[m])) for m in ("Hansen (exact ψ)", "direct method")), r
     assert page.get_by_text("largest |bias|").count() == 2
+    side_by_side = dataframe_rows(tables.nth(2))
+    assert len(side_by_side) == 2 * len(METHODS) * len(PARAMS), side_by_side
+    assert {r["noise"] for r in side_by_side} == {"white noise", "coloured noise (ρ = 0.9)"}
+    assert page.get_by_role("heading", name="Every method, side by side").count() == 1
 
     page.screenshot(path=str(tmp_path / "compare.png"))
     assert_no_streamlit_exception(page)
