@@ -107,8 +107,10 @@ def test_compare_stop_keeps_the_finished_part_and_says_what_did_not_run(page, st
     k = int(re.search(rf"stopped after (\d+) of {LONG_K} realizations", white[0]).group(1))
     assert 0 < k < LONG_K, white
     assert any("coloured noise: not run" in n for n in notes), notes
-    rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR))  # the white-noise bias table only
-    assert page.locator(DATAFRAME_SELECTOR).count() == 1 and [r["parameter"] for r in rows] == ["a", "b", "w"]
+    # the white-noise bias table, and every method side by side with the white-noise rows only
+    rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR).first)
+    assert page.locator(DATAFRAME_SELECTOR).count() == 2 and [r["parameter"] for r in rows] == ["a", "b", "w"]
+    assert {r["noise"] for r in dataframe_rows(page.locator(DATAFRAME_SELECTOR).nth(1))} == {"white noise"}
     page.screenshot(path=str(tmp_path / "compare_stopped.png"))
 
     fill_number(page, "realizations K", 2, expect_query={"cmp_runs": "2"})
