@@ -11,6 +11,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
+from hansen_core.data import DataSet
+
 from hansen_core import (BootstrapResult, ExperimentSettings, NoiseModel, Plant, bootstrap, estimate_noise,
                          gauss_newton, make_problem, simulate)
 from hansen_core.bootstrap import MAX_RESAMPLES, MIN_CONVERGED_SHARE
@@ -312,9 +314,11 @@ def test_bootstrap_refuses_bad_arguments(small_problem, kwargs, message):
 
 
 def test_bootstrap_refuses_a_problem_that_cannot_resimulate_its_loop(small_problem):
-    # The direct method without the controller that ran the loop cannot re-run it.
+    # The direct method without the controller that ran the loop cannot re-run it (measured
+    # data: a simulated experiment would lend its own controller).
     problem, result = small_problem
-    direct = make_problem(problem.data, "direct")
+    d = problem.data
+    direct = make_problem(DataSet(r1=d.r1, r2=d.r2, u=d.u, y=d.y), "direct")
     assert not direct.can_resample
     with pytest.raises(ValueError, match=r"needs the controller that ran it; this problem has none"):
         bootstrap(direct, result, 2)
