@@ -114,8 +114,9 @@ def test_resampled_is_none_when_the_loop_diverges(paper_data, paper_factors):
 @pytest.mark.parametrize("case", ["direct-without-controller", "every-loop-diverges"])
 def test_linear_response_is_none_when_the_loop_cannot_be_resimulated(case, paper_factors):
     data = simulate(ExperimentSettings(sigma2=PAPER_SIGMA2, seed=7))
-    if case == "direct-without-controller":
-        problem, theta = make_problem(data, "direct"), TRUTH
+    if case == "direct-without-controller":  # measured data: no controller is known
+        measured = DataSet(r1=data.r1, r2=data.r2, u=data.u, y=data.y)
+        problem, theta = make_problem(measured, "direct"), TRUTH
         assert not problem.can_resample
     else:
         problem, theta = make_problem(data, factors=paper_factors), np.array([-2.0, 0.5, 0.1])
