@@ -21,9 +21,11 @@ from helpers import (DATAFRAME_SELECTOR, PLOTLY_SELECTOR, PROGRESS_SELECTOR, ass
 from tools.browser import REPO_ROOT, start_streamlit, stop_streamlit
 from tools.processes import LOKY_WORKER, alive, children
 
-#: Realizations per level of the long study: 3 levels × 2 estimators × 600: several seconds on two
-#: cores, long enough for the other session to do its work meanwhile.
-LONG_K = 600
+#: Realizations per level of the long study: 3 levels × 2 estimators × 400, long enough for the
+#: other session to do its work meanwhile (600 until the sample loop carried a controller's
+#: nonlinearity, issue 22, which made a residual with ψ about 1.4 times slower and the study
+#: outlast the 180 s the test gives it to finish).
+LONG_K = 400
 #: The other session's work must be drawn within this while the study runs (the bug: never).
 OTHER_SESSION_MS = 40_000
 
