@@ -31,11 +31,10 @@ import numpy as np
 from . import _validate
 from .controller import Controller, as_controller
 from .data import DataSet, as_dataset
-from .experiment import closed_loop
 from .loop import GRADIENTS, LureLoop
 from .lti import TransferFunction
 from .model import ModelStructure
-from .problems import LoopRadius, Residual, _check_filter, _checked
+from .problems import LoopRadius, Residual, _check_filter, _checked, resimulated
 
 __all__ = ["IndirectProblem"]
 
@@ -129,12 +128,10 @@ class IndirectProblem:
         """This problem on the loop [P(θ), C] re-simulated with the measured references and
         the output noise ``v``; None if it diverges. The model loop is the same (it depends on
         r1, r2 only), so only y is new."""
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.control_law,
-                                self.structure, np.asarray(theta, dtype=float))
-        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+        data = resimulated(self.data, self.control_law, self.structure, theta, v)
+        if data is None:
             return None
-        clone = IndirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.control_law,
-                                self.structure, self.gradient, self.data_filter)
+        clone = IndirectProblem(data, self.control_law, self.structure, self.gradient, self.data_filter)
         clone.estimator = self.estimator
         return clone
 

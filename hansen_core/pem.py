@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 
 from .data import DataSet
-from .experiment import closed_loop
 from .model import ModelStructure
 from .problems import DirectProblem, Residual, _checked
 
@@ -195,22 +194,6 @@ class PemProblem(DirectProblem):
             jac = _lfilter(np.concatenate([[1.0], d]), np.concatenate([[1.0], c]), dy, axis=-1).T
         return _checked(eps, jac)
 
-    def resampled(self, theta: np.ndarray, v: np.ndarray) -> "PemProblem | None":
-        if self.control_law is None:
-            return None
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.control_law,
-                                self.structure, np.asarray(theta, dtype=float))
-        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
-            return None
-        clone = type(self)(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure, self.gradient,
-                           self.data_filter, self.control_law, self.noise_order)
-        clone.estimator = self.estimator
-        return clone
-
-    def with_gradient(self, gradient: str) -> "PemProblem":
-        if gradient == self.gradient:
-            return self
-        clone = type(self)(self.data, self.structure, gradient, self.data_filter, self.control_law,
-                           self.noise_order)
-        clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
-        return clone
+    def _like(self, data: DataSet, gradient: str) -> "PemProblem":
+        """The same problem, its noise order included, on ``data`` with ``gradient``."""
+        return type(self)(data, self.structure, gradient, self.data_filter, self.control_law, self.noise_order)

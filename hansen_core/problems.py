@@ -25,7 +25,7 @@ from .loop import GRADIENTS, LureLoop
 from .model import ModelStructure
 from .youla import ALPHA_TITLE, ALPHA_TITLE_NONLINEAR, HansenPredictor, alpha_beta, beta_signal
 
-__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "LoopRadius", "EXACT_FIT", "is_exact_fit"]
+__all__ = ["Residual", "Problem", "HansenProblem", "DirectProblem", "LoopRadius", "resimulated", "EXACT_FIT", "is_exact_fit"]
 
 #: V_N at most this fraction of ``criterion_scale()`` (V_N of predicting nothing) is an
 #: exact fit, to working precision: ε is below 1e-8 of the fitted signal (RMS), as far as a
@@ -228,12 +228,11 @@ class HansenProblem:
         and the predictor are shared; only β (4.2) is new. None if the loop diverges."""
         if self._controller is None:
             self._controller = (*self.factors.controller.aligned(), self.factors.control_law)
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float),
-                                self._controller, self.structure, np.asarray(theta, dtype=float))
-        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+        data = resimulated(self.data, self._controller, self.structure, theta, v)
+        if data is None:
             return None
         clone = copy.copy(self)
-        clone.data = DataSet._trusted(self.data.r1, self.data.r2, u, y)
+        clone.data = data
         if self.factors.controller_nonlinearity is None:
             clone.beta = beta_signal(clone.data, self.factors)
         else:  # α depends on the measured y too (section 4.2): a new α and predictor
@@ -271,6 +270,17 @@ class HansenProblem:
         if reason:
             return reason
         return self._loop_radius.infeasibility(theta)
+
+
+def resimulated(data: DataSet, control_law: Any, structure: ModelStructure, theta: np.ndarray,
+                v: np.ndarray) -> DataSet | None:
+    """The loop [P(θ), C] (Figure 1.1) re-run with the measured references of ``data`` and the
+    output noise ``v``: the new data set, or None when the loop diverges."""
+    u, y, out = closed_loop(data.r1, data.r2, np.asarray(v, dtype=float), control_law, structure,
+                            np.asarray(theta, dtype=float))
+    if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+        return None
+    return DataSet._trusted(data.r1, data.r2, u, y)
 
 
 class LoopRadius:
@@ -362,17 +372,20 @@ class DirectProblem:
         eps = self.data.y - y_hat
         return y_hat, eps if self.data_filter is None else self.data_filter.filter(eps)
 
+    def _like(self, data: DataSet, gradient: str) -> "DirectProblem":
+        """The same problem (model, filter L, controller, and a subclass's own options) on
+        ``data`` with ``gradient``: what :meth:`resampled` and :meth:`with_gradient` build."""
+        return DirectProblem(data, self.structure, gradient, self.data_filter, self.control_law)
+
     def resampled(self, theta: np.ndarray, v: np.ndarray) -> "DirectProblem | None":
         """This problem on data re-simulated from P(θ) in the loop with the known controller
         (see :meth:`HansenProblem.resampled`); None without a controller or if it diverges."""
-        if self.controller is None:
+        if self.control_law is None:
             return None
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.control_law,
-                                self.structure, np.asarray(theta, dtype=float))
-        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
+        data = resimulated(self.data, self.control_law, self.structure, theta, v)
+        if data is None:
             return None
-        clone = DirectProblem(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure,
-                              self.gradient, self.data_filter, self.control_law)
+        clone = self._like(data, self.gradient)
         clone.estimator = self.estimator
         return clone
 
@@ -382,7 +395,7 @@ class DirectProblem:
         gradient = _validate.choice("gradient", gradient, GRADIENTS)
         if gradient == self.gradient:
             return self
-        clone = DirectProblem(self.data, self.structure, gradient, self.data_filter, self.control_law)
+        clone = self._like(self.data, gradient)
         clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
         return clone
 

@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 from .data import DataSet, as_dataset
-from .experiment import closed_loop
 from .model import ModelStructure
 from .problems import DirectProblem
 
@@ -185,26 +184,9 @@ class TwoStageProblem(DirectProblem):
         """û, the input of the fitted map (the second stage's input)."""
         return self.first.u_hat
 
-    def resampled(self, theta: np.ndarray, v: np.ndarray) -> "TwoStageProblem | None":
-        """Both stages on the loop [P(θ), C] re-simulated with the output noise ``v`` (None
-        without the controller, or if the loop diverges)."""
-        if self.control_law is None:
-            return None
-        u, y, out = closed_loop(self.data.r1, self.data.r2, np.asarray(v, dtype=float), self.control_law,
-                                self.structure, np.asarray(theta, dtype=float))
-        if out.diverged_at is not None or not (np.isfinite(u).all() and np.isfinite(y).all()):
-            return None
-        clone = type(self)(DataSet._trusted(self.data.r1, self.data.r2, u, y), self.structure, self.gradient,
-                           self.data_filter, self.control_law, self.order)
-        clone.estimator = self.estimator
-        return clone
-
-    def with_gradient(self, gradient: str) -> "TwoStageProblem":
-        if gradient == self.gradient:
-            return self
-        clone = type(self)(self.data, self.structure, gradient, self.data_filter, self.control_law, self.order)
-        clone.estimator = None if self.estimator is None else self.estimator.with_gradient(gradient)
-        return clone
+    def _like(self, data: DataSet, gradient: str) -> "TwoStageProblem":
+        """The same problem, its first-stage order included, on ``data`` with ``gradient``."""
+        return type(self)(data, self.structure, gradient, self.data_filter, self.control_law, self.order)
 
 
 class ProjectionProblem(TwoStageProblem):
