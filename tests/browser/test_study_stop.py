@@ -42,12 +42,12 @@ def _stop_once_running(page) -> float:
     return time.monotonic() - start
 
 
-def _table_when(page, ready, timeout_s: float = 120.0) -> list[dict[str, str]]:
-    """The rows of the page's first table once ``ready(rows)`` holds: the table of the study
+def _table_when(page, ready, timeout_s: float = 120.0, nth: int = 0) -> list[dict[str, str]]:
+    """The rows of the page's ``nth`` table once ``ready(rows)`` holds: the table of the study
     before stays on the page, stale, while the next one runs."""
     deadline = time.monotonic() + timeout_s
     while True:
-        rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR).first, timeout_ms=int(timeout_s * 1000))
+        rows = dataframe_rows(page.locator(DATAFRAME_SELECTOR).nth(nth), timeout_ms=int(timeout_s * 1000))
         if ready(rows):
             return rows
         assert time.monotonic() < deadline, f"the table did not become the expected one: {rows}"
@@ -115,7 +115,12 @@ def test_compare_stop_keeps_the_finished_part_and_says_what_did_not_run(page, st
 
     fill_number(page, "realizations K", 2, expect_query={"cmp_runs": "2"})
     main_button(page, "Compare").click()
-    wait_for_app_idle(page, 120_000, expect_selector=f"{DATAFRAME_SELECTOR} >> nth=1")
+    # the stopped comparison's two tables stay on the page, stale, until the whole new one is
+    # there: both bias tables, then every method side by side with both noises
+    page.locator(DATAFRAME_SELECTOR).nth(2).wait_for(state="visible", timeout=120_000)
+    _table_when(page, lambda rows: {r.get("noise", "").split(" (")[0] for r in rows}
+                == {"white noise", "coloured noise"}, nth=2)
+    wait_for_app_idle(page, 120_000)
     assert page.locator(WARNING, has_text="stopped").count() == 0
     assert_no_streamlit_exception(page)
     assert page.errors == []
