@@ -23,7 +23,7 @@ import streamlit as st
 from hansen_core import (CoprimeFactors, Coprimeness, ExperimentData, IdentificationResult, alpha_beta,
                          differential_coprimeness, fit, simulate)
 
-from .settings import ExperimentSpec, FactorSpec, IdentSpec, spec_key
+from .settings import ExperimentSpec, FactorSpec, IdentSpec, checked, spec_key
 
 
 @dataclass(frozen=True)
@@ -75,8 +75,8 @@ def _frozen(*objects: Any) -> None:
 
 
 def _prepared(experiment: ExperimentSpec, factors: FactorSpec) -> Prepared:
-    f = factors.factors(experiment.control_law())
-    data = simulate(experiment.settings())
+    settings, f = checked(experiment, factors)
+    data = simulate(settings)
     alpha, beta = alpha_beta(data, f)
     coprime = differential_coprimeness(f, data) if f.controller_nonlinearity is not None else None
     prepared = Prepared(data, f, alpha, beta, data.snr_db, (experiment, factors), coprime)

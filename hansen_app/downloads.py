@@ -20,17 +20,28 @@ it has gone by the click.
 
 from __future__ import annotations
 
+import json
 from functools import partial
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from hansen_core import DataSet, write_data_csv
+from hansen_core.io import safe_cells
 
 if TYPE_CHECKING:
     from .compute import Prepared
+    from .runs import StoredRun
 
-__all__ = ["data_csv", "experiment_csv"]
+__all__ = ["data_csv", "experiment_csv", "run_json"]
+
+
+def run_json(saved: "StoredRun") -> str:
+    """The "Settings and result JSON" of a finished run: the settings it was computed with
+    (:attr:`~hansen_app.runs.StoredRun.settings`, not the page's of the moment) and its
+    result; text cells that a spreadsheet would take for a formula are quoted."""
+    return json.dumps(safe_cells({"settings": saved.settings, "result": saved.result.to_json_dict()}),
+                      indent=2, allow_nan=False, default=float)
 
 
 def data_csv(data: DataSet, alpha: np.ndarray | None = None,

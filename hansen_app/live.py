@@ -7,7 +7,6 @@ interrupted runs, and the result panel.
 
 from __future__ import annotations
 
-import json
 import time
 from typing import Any, Callable, Mapping
 
@@ -17,11 +16,10 @@ import streamlit as st
 
 from hansen_core import (GaussNewtonRun, HansenError, IdentificationResult, bootstrap, fit, hat,
                          result_from_history, write_history_csv)
-from hansen_core.io import safe_cells
 from hansen_core.multistart import stopped_starts
 from hansen_core.summary import parameter_table, shows_bias
 
-from . import compute, display, figures, kept, safe, state, validation_view
+from . import compute, display, downloads, figures, kept, safe, state, validation_view
 from .runs import StoredRun
 from .settings import NONLINEARITY_LABEL, ORDER_LABEL, ORDERS, IdentSpec, Settings, spec_key
 
@@ -69,9 +67,12 @@ def running(samples: int) -> bool:
     return state.group("view").pause > 0 or work >= LIVE_WORK
 
 
-def controls(samples: int, step_store: str | None = None) -> tuple[float, bool]:
+def controls(samples: int, step_store: str | None = None, blocked: str | None = None) -> tuple[float, bool]:
     """Model, θ[0] and Gauss–Newton options bound to the settings, then the run's row of
     buttons; returns (pause, run clicked). ``samples``: the length of the data the run fits.
+    ``blocked``: why there is nothing to fit (the experiment's settings are invalid); Run and
+    Next iteration are then off, with that reason, so that a run never fits other data than
+    the settings on screen.
 
     The options fold into an expander in projector mode and while a run is live
     (:func:`running`), so that the live chart is on the screen (at 1280×720 it would start
@@ -82,7 +83,7 @@ def controls(samples: int, step_store: str | None = None) -> tuple[float, bool]:
     title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * live_now)
     with display.inputs(title, fold=live_now):
         _options()
-    return _run_row(step_store)
+    return _run_row(step_store, blocked)
 
 
 def _options() -> None:
@@ -136,18 +137,21 @@ def _options() -> None:
             state.text(st, "L denominator", "ident", "l_den")
 
 
-def _run_row(step_store: str | None) -> tuple[float, bool]:
+def _run_row(step_store: str | None, blocked: str | None = None) -> tuple[float, bool]:
     """Run, the step-mode buttons, Stop and the pause, in one row that wraps on a phone
     (a horizontal container, not columns, which would stack them one per line)."""
+    off = f"off: {blocked}" if blocked else None
     with st.container(horizontal=True, vertical_alignment="bottom", gap="small", key="run_row"):
-        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:")
+        run = st.button("Run", type="primary", key="run", icon=":material/play_arrow:",
+                        disabled=blocked is not None, help=off)
         if step_store is not None:
             walked = st.session_state.get(step_store + STEPS)
             done = bool(walked and walked.result is not None
                         and walked.ident_key == spec_key(state.group("ident")))
             st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:",
-                      disabled=done, help="one Gauss–Newton step (5.9) from the current point "
-                                          "(θ[0] at first), drawn on the cost surface")
+                      disabled=done or blocked is not None,
+                      help=off or "one Gauss–Newton step (5.9) from the current point "
+                                  "(θ[0] at first), drawn on the cost surface")
             st.button("Reset steps", key=STEP_RESET, icon=":material/restart_alt:",
                       disabled=not walked, help="back to θ[0]", on_click=st.session_state.pop,
                       args=(step_store + STEPS, None))
@@ -155,7 +159,9 @@ def _run_row(step_store: str | None) -> tuple[float, bool]:
                   help="stops the live run and keeps the iterations done so far")
         pause = state.slider(st, "pause per iteration (s)", "view", "pause", 0.0, 1.0, 0.05, width=240,
                              help="slows the live chart down so a class can follow the iterations")
-    return pause, run
+    if blocked:
+        st.caption(f"Run is off: {blocked}.")
+    return pause, run and blocked is None
 
 
 #: What an interrupted run says: stopped by the Stop button, or cut short otherwise.
@@ -210,11 +216,13 @@ def restore(store: str) -> None:
 
 
 def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause: float,
-        *, keep: bool = False, **meta: Any) -> None:
+        *, computed_with: Mapping[str, Any], keep: bool = False, **meta: Any) -> None:
     """Gauss–Newton with the convergence chart redrawn after every iteration (at most
     every :data:`REDRAW_S` seconds when there is no pause). With ``keep`` the finished run
     is also kept on the server and the URL points to it, so that a reload shows it again
-    (:func:`restore`); only for data the settings determine, not for an upload."""
+    (:func:`restore`); only for data the settings determine, not for an upload.
+    ``computed_with``: the settings of ``problem``'s data and of ``ident``, which the run's
+    export states (:attr:`StoredRun.settings`)."""
     live_key = store + "_live"
     try:
         options = ident.options()
@@ -222,7 +230,8 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         records: list = []
         finished: list = []
         live = StoredRun(names, options["fixed"], dict(truth), spec_key(ident), dict(meta), records,
-                         starts=ident.starts, finished=finished)
+                         starts=ident.starts, finished=finished,
+                         settings={**computed_with, **ident.to_dict()})
         st.session_state[live_key] = live
         progress = st.progress(0.0, text="starting …")
         chart = st.empty()
@@ -406,8 +415,9 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     result: IdentificationResult = saved.result
     same_data = saved.matches(current)
     if not saved.matches(current, spec_key(settings.ident)):
-        st.info("The settings changed since this run; the results below are from the earlier "
-                "settings. Press **Run** to update them.", icon=":material/history:")
+        st.info("The settings changed since this run: the results below, and the settings their "
+                "JSON export states, are the earlier ones. Run again to update them.",
+                icon=":material/history:")
     STATUS_BOX.get(result.status, st.warning)(
         f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
         f"V_N = {result.cost:.3e}.",
@@ -440,12 +450,10 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
     d1.download_button("Iteration history CSV", lambda: write_history_csv(result), file_name="hansen_history.csv",
                        mime="text/csv", on_click="ignore", key=f"dl_history_{store}",
                        icon=":material/download:")
-    d3.download_button("Settings and result JSON", lambda: json.dumps(safe_cells(  # no formula cells
-        {"settings": {**settings.experiment.to_dict(), **settings.factors.to_dict(),
-                      **settings.ident.to_dict(), "pause": settings.view.pause},
-         "result": result.to_json_dict()}), indent=2, allow_nan=False, default=float),
-        file_name="hansen_run.json", mime="application/json", on_click="ignore", key=f"dl_run_{store}",
-        icon=":material/download:")
+    # the settings the run was computed with, not the page's of the moment
+    d3.download_button("Settings and result JSON", lambda: downloads.run_json(saved),
+                       file_name="hansen_run.json", mime="application/json", on_click="ignore",
+                       key=f"dl_run_{store}", icon=":material/download:")
     if extra_downloads is not None:
         with d2:
             extra_downloads(saved)

@@ -45,6 +45,10 @@ class StoredRun:
         A live multi-start: the number of starts, and the list each finished start is
         appended to (:func:`hansen_core.multistart.stopped_starts` makes a result of it
         when the run is cut short).
+    settings : dict
+        The settings the run was computed with, as its JSON export states them (the
+        experiment or the uploaded file, the factors, the identification options) — not
+        the page's settings of the moment, which may have changed since.
     """
 
     names: tuple[str, ...]
@@ -59,6 +63,7 @@ class StoredRun:
     state: RunState | None = None
     starts: int = 1
     finished: list = field(default_factory=list)
+    settings: dict[str, Any] = field(default_factory=dict)
 
     def matches(self, current: Mapping[str, Any], ident_key: str | None = None) -> bool:
         """Whether the run was made on the data ``current`` describes (every key agrees)

@@ -766,6 +766,24 @@ class Settings:
         """The factors of the experiment's controller (:meth:`FactorSpec.factors`)."""
         return self.factors.factors(self.experiment.control_law())
 
+    def checked(self) -> tuple[ExperimentSettings, CoprimeFactors]:
+        """:func:`checked` of this experiment and these factors."""
+        return checked(self.experiment, self.factors)
+
+
+def checked(experiment: ExperimentSpec, factors: FactorSpec) -> tuple[ExperimentSettings, CoprimeFactors]:
+    """The one check of an experiment and its factors, which every page and the sidebar use:
+    the core's experiment settings (C must stabilise the plant), then the factors (C must
+    stabilise P0, the Bezout identity). A mistake such as a controller that stabilises
+    neither gets one message, the first of these to fail, wherever it is shown.
+
+    Raises
+    ------
+    HansenError
+        The first check that fails, naming the parameter.
+    """
+    return experiment.settings(), factors.factors(experiment.control_law())
+
 
 def spec_key(*specs: _Spec) -> str:
     """A canonical JSON text of settings groups: a cache and comparison key, and an export."""

@@ -11,7 +11,7 @@ from .state import settings
 def summary() -> None:
     s = settings()
     try:
-        experiment = s.experiment.settings()
+        experiment, _ = s.checked()  # the pages' check: the same message for the same mistake
         plant = experiment.plant.structure.describe(experiment.plant.theta)
         theta0 = ", ".join(f"{v:g}" for v in s.ident.theta0())
         lines = [f"**Plant** P = {plant}", f"**Controller** C = {experiment.control_law}",

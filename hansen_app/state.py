@@ -17,12 +17,14 @@ from typing import Any, Callable, Sequence
 import streamlit as st
 
 from . import kept
-from .settings import MAX_TEXT, Settings
+from .settings import MAX_TEXT, Settings, spec_key
 
 SETTINGS = "_settings"
 URL_PROBLEMS = "_url_problems"
 #: The token of the session's last finished run in :mod:`hansen_app.kept` (or None).
 RESULT_TOKEN = "_result_token"
+#: :func:`_computed_key` of the settings that run was computed with.
+RESULT_KEY = "_result_key"
 
 
 def init() -> Settings:
@@ -35,7 +37,13 @@ def init() -> Settings:
         st.session_state[URL_PROBLEMS] = problems
         token = params.get(kept.URL_PARAM)
         st.session_state[RESULT_TOKEN] = token if isinstance(token, str) and 0 < len(token) <= 64 else None
+        st.session_state[RESULT_KEY] = _computed_key(st.session_state[SETTINGS])
     return st.session_state[SETTINGS]
+
+
+def _computed_key(s: Settings) -> str:
+    """What a kept run depends on: the experiment, the factors and the identification."""
+    return spec_key(s.experiment, s.factors, s.ident)
 
 
 def result_token() -> str | None:
@@ -45,8 +53,10 @@ def result_token() -> str | None:
 
 
 def set_result_token(token: str | None) -> None:
-    """Point the URL at a kept run (None: at none); written by :func:`sync_url`."""
+    """Point the URL at a kept run (None: at none), computed with the current settings;
+    written by :func:`sync_url` while the settings are still those."""
     st.session_state[RESULT_TOKEN] = token
+    st.session_state[RESULT_KEY] = _computed_key(settings())
 
 
 def settings() -> Settings:
@@ -221,9 +231,12 @@ def reset(names: Sequence[str]) -> None:
 
 def sync_url() -> None:
     """Write the settings' non-default values, and the token of the last finished run,
-    into the URL (only when they changed)."""
+    into the URL (only when they changed). The token goes with the settings the run was
+    computed with only: a link never pairs a result with settings it was not computed with
+    (after a change the page still shows the run, as from earlier settings; changed back,
+    the link has it again)."""
     wanted = settings().to_query()
-    if result_token():
+    if result_token() and st.session_state.get(RESULT_KEY) == _computed_key(settings()):
         wanted[kept.URL_PARAM] = result_token()
     if st.query_params.to_dict() != wanted:
         st.query_params.from_dict(wanted)

@@ -12,7 +12,7 @@ STORE = "_ident_result"
 
 st.title("Identification")
 settings = state.settings()
-prepared, _, _ = prepared_or_last_good(settings)  # the data a run fits (the last valid one's)
+prepared, invalid, _ = prepared_or_last_good(settings)  # while invalid, the last valid one's
 samples = prepared.data.n if prepared is not None else 0
 if not live.running(samples):  # while a run is live its chart takes this room (a 1280×720 projector)
     st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
@@ -46,7 +46,10 @@ if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
 
-pause, run = live.controls(samples, step_store=STORE)
+# a run fits the experiment on screen or none: not the last valid one behind an error
+blocked = ("the experiment's settings are invalid (the error above); fix them on the Experiment page"
+           if invalid is not None else None)
+pause, run = live.controls(samples, step_store=STORE, blocked=blocked)
 live.recover(STORE)
 live.restore(STORE)
 settings = state.settings()  # with the controls' changes
@@ -58,7 +61,9 @@ except HansenError as exc:
     st.error(safe.message(exc), icon=":material/error:")
 truth = prepared.data.settings.plant.true_theta(settings.ident.structure())
 if run and prob is not None:
-    live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key)
+    experiment, factors = prepared.specs  # the settings on screen (Run is off while they are invalid)
+    live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key,
+             computed_with={**experiment.to_dict(), **factors.to_dict()})
 current = {"exp_key": experiment_key(settings.experiment, settings.factors)}
 steps = live.steps(STORE, prob, settings.ident, truth, exp_key=prepared.key)
 fitting = live.matching_result(STORE, settings, current)
@@ -80,7 +85,9 @@ def data_download(saved):
     get = weakly(prepared)  # neither `prob` nor `prepared` is held by the buttons
     st.download_button("Data CSV (with α, β)", downloads.experiment_csv(get),
                        file_name="hansen_data.csv", mime="text/csv", on_click="ignore",
-                       key="dl_data_ident", icon=":material/download:")
+                       key="dl_data_ident", icon=":material/download:", disabled=invalid is not None,
+                       help="off while the experiment's settings are invalid: it would export the "
+                            "last valid one's data" if invalid is not None else None)
     # the report needs the problem the run was fitted on: the same data and identification settings
     same = saved.matches({"exp_key": prepared.key}, spec_key(settings.ident))
     recipe = report_view.problem_recipe(settings.ident, get)

@@ -53,12 +53,14 @@ with c2:
     if state.group("factors").mode == "explicit":
         st.caption("The Experiment page holds explicit factors N_l, D_l, U_l, V_l; they are used.")
 
+rejected = False  # the uploader's file was not loaded: the page says which file it still uses
 if upload is not None:
     raw = upload.getvalue()
     digest = hashlib.sha256(raw).hexdigest()
     too_large = size_problem(upload.name, len(raw))
     if too_large:
         st.error(too_large, icon=":material/error:")
+        rejected = True
     elif st.session_state.get(DATA, {}).get("key") != (digest, layout):
         try:
             data = read_data_csv(raw, reference=layout)
@@ -66,6 +68,7 @@ if upload is not None:
         except HansenError as exc:
             st.error(f"{safe.code_span(upload.name)}: {safe.message(str(exc).removeprefix('data: '))}",
                      icon=":material/error:")
+            rejected = True
 
 loaded = st.session_state.get(DATA)
 if loaded is None:
@@ -74,7 +77,12 @@ if loaded is None:
     st.stop()
 
 data = loaded["data"]
-st.markdown(f"{safe.code_span(loaded['name'])}: {data.n} samples")
+if rejected:
+    st.warning(f"{safe.code_span(upload.name)} was not loaded. The page still uses "
+               f"{safe.code_span(loaded['name'])} ({data.n} samples): Run fits that file, and the "
+               "results below are its own.", icon=":material/warning:")
+else:
+    st.markdown(f"{safe.code_span(loaded['name'])}: {data.n} samples")
 p1, p2 = st.columns([0.35, 0.65])
 with p1:
     st.dataframe(pd.DataFrame({"r1": data.r1, "r2": data.r2, "u": data.u, "y": data.y}).head(200),
@@ -101,7 +109,12 @@ except HansenError as exc:
     prob = None
     st.error(safe.message(exc), icon=":material/error:")
 if run and prob is not None:
-    live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key)
+    experiment = settings.experiment  # of the Experiment page, only the controller ran these data
+    live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key,
+             computed_with={"data_file": loaded["name"], "data_sha256": loaded["key"][0],
+                            "columns": loaded["key"][1], "samples": data.n, "c_num": experiment.c_num,
+                            "c_den": experiment.c_den, "c_nl": experiment.c_nl,
+                            "c_nl_par": experiment.c_nl_par, **settings.factors.to_dict()})
 
 
 def data_download(saved):
