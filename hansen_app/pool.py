@@ -25,6 +25,12 @@ A worker dies with the server:
 When a worker dies mid-study, loky marks the pool broken and every pending future
 raises :class:`~concurrent.futures.process.BrokenProcessPool` (loky's
 ``TerminatedWorkerError`` names the exit code) at once; the caller replaces the pool.
+
+A class shares one server (issue 24): the workers run at a lower scheduling priority
+(:data:`WORKER_NICE`), so a student's identification in the server process goes first
+whenever studies keep every core busy; and a worker with no work for
+:data:`IDLE_TIMEOUT_S` seconds exits (loky's ``timeout``), so that an idle server holds no
+workers' memory — the next study starts them again.
 """
 
 from __future__ import annotations
@@ -39,10 +45,15 @@ from loky.backend import get_context
 
 from hansen_core import warm_up
 
-__all__ = ["start_pool", "init_worker", "WATCHDOG_PERIOD_S"]
+__all__ = ["start_pool", "init_worker", "WATCHDOG_PERIOD_S", "WORKER_NICE", "IDLE_TIMEOUT_S"]
 
 #: Seconds between two checks of a worker that its parent (the server) is still alive.
 WATCHDOG_PERIOD_S = 0.25
+#: How much nicer than the server a worker is (``os.nice``): under Linux's scheduler a
+#: process at nice 10 gets about 1/10 of the CPU time of one at nice 0 when both want it.
+WORKER_NICE = 10
+#: Seconds a worker waits for work before it exits.
+IDLE_TIMEOUT_S = 120
 
 
 def _exit_when_orphaned(parent: int, period: float) -> None:
@@ -51,8 +62,9 @@ def _exit_when_orphaned(parent: int, period: float) -> None:
     os._exit(1)  # the server is gone: nobody will read a result
 
 
-def init_worker(parent: int, period: float = WATCHDOG_PERIOD_S) -> None:
-    """Initializer of every worker: start the parent watchdog, then load the kernel.
+def init_worker(parent: int, period: float = WATCHDOG_PERIOD_S, nice: int = WORKER_NICE) -> None:
+    """Initializer of every worker: lower its priority, start the parent watchdog, then
+    load the kernel.
 
     Parameters
     ----------
@@ -60,21 +72,26 @@ def init_worker(parent: int, period: float = WATCHDOG_PERIOD_S) -> None:
         PID of the process that created the pool (the server).
     period : float
         Seconds between two looks at ``os.getppid()``.
+    nice : int
+        Added to the worker's niceness (:data:`WORKER_NICE`).
     """
     if os.getppid() != parent:  # the server died while this worker started
         os._exit(1)
+    if nice:
+        os.nice(nice)
     threading.Thread(target=_exit_when_orphaned, args=(parent, period), daemon=True,
                      name="hansen-parent-watchdog").start()
     warm_up()  # numba's compiled kernel, from its on-disk cache
 
 
-def start_pool(max_workers: int | None = None) -> Executor:
-    """A started pool of ``max_workers`` workers (default: one per core).
+def start_pool(max_workers: int | None = None, idle_timeout: float = IDLE_TIMEOUT_S) -> Executor:
+    """A started pool of ``max_workers`` workers (default: one per core), each of which
+    exits after ``idle_timeout`` seconds without work (loky starts it again for the next).
 
     Its workers are launched here and the first one has run :func:`init_worker` when
     this returns, so a first study does not wait for the interpreter start-up.
     """
     ex = ProcessPoolExecutor(max_workers=max_workers or os.cpu_count() or 1, context=get_context("loky"),
-                             initializer=init_worker, initargs=(os.getpid(),))
+                             initializer=init_worker, initargs=(os.getpid(),), timeout=idle_timeout)
     ex.submit(int).result()
     return ex

@@ -35,7 +35,8 @@ from hansen_core.study import study_result
 
 from .pool import start_pool
 
-__all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "pool", "run_studies",
+__all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "pool", "retire_pool",
+           "run_studies",
            "stopped", "partial_result", "stop_note", "level_labels", "summary_table", "SUMMARY_FORMAT",
            "bias_table", "largest_bias"]
 
@@ -65,16 +66,37 @@ def _shut_down(executor: Executor) -> None:
     executor.shutdown(wait=False, kill_workers=True)
 
 
-@st.cache_resource(show_spinner="Starting worker processes …", validate=_usable, on_release=_shut_down)
+_pool_lock = threading.Lock()
+_pool: list[Executor] = []  # the server's pool, once started
+
+
 def pool() -> Executor:
     """One process pool per server, shared by all sessions (:func:`hansen_app.pool.start_pool`:
     its workers hold none of the server's sockets and die with it).
+
+    It is held by this module, not by ``st.cache_resource``: any browser can ask the server
+    to clear Streamlit's caches (the "Clear cache" menu item), and a cached pool was then
+    shut down with ``kill_workers=True`` under the other sessions' running studies, which
+    showed loky's ShutdownExecutorError. Nothing a client sends reaches this pool.
 
     A pool that lost a worker is retired by :func:`run_studies`; the next call starts a
     new one. Only that pool is retired, so a session whose study ran on an older broken
     pool never retires the new pool of another session.
     """
-    return start_pool()
+    with _pool_lock:
+        if not _pool or not _usable(_pool[0]):
+            if _pool:
+                _shut_down(_pool.pop())
+            with st.spinner("Starting worker processes …"):
+                _pool.append(start_pool())
+        return _pool[0]
+
+
+def retire_pool() -> None:
+    """Shut the server's pool down (tests; a server's pool otherwise lives as long as it)."""
+    with _pool_lock:
+        while _pool:
+            _shut_down(_pool.pop())
 
 
 class _Recording(Executor):

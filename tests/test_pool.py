@@ -25,7 +25,7 @@ import streamlit as st
 from streamlit.testing.v1 import AppTest
 
 from hansen_app import studies
-from hansen_app.pool import WATCHDOG_PERIOD_S, start_pool
+from hansen_app.pool import WATCHDOG_PERIOD_S, WORKER_NICE, start_pool
 from hansen_core import StudySettings, run_study
 from tools.processes import LOKY_WORKER, alive, children
 
@@ -176,7 +176,7 @@ def app_with_pools(monkeypatch):
     """The app under AppTest, its shared pool a fresh one whose first instance has lost a
     worker (killed right after its start); later instances are healthy."""
     st.cache_data.clear()
-    studies.pool.clear()
+    studies.retire_pool()
     started = []
 
     def start(max_workers=None):
@@ -193,7 +193,7 @@ def app_with_pools(monkeypatch):
     try:
         yield at, started
     finally:
-        studies.pool.clear()
+        studies.retire_pool()
         for ex in started:
             ex.shutdown(wait=True, kill_workers=True)
         st.cache_data.clear()
@@ -214,3 +214,52 @@ def test_a_dead_worker_is_reported_on_the_page_and_the_next_run_gets_a_new_pool(
     assert not at.exception and not at.error
     assert len(started) == 2
     assert len(at.session_state["_mc_result"].runs) == 4 * 3 * 2
+
+
+# ---------------------------------------------------------------- a class on one server (issue 24)
+
+
+def test_workers_run_at_a_lower_priority_than_the_server(pool):
+    executor, _ = pool
+    mine = os.nice(0)
+    assert {executor.submit(os.nice, 0).result(timeout=60) for _ in range(4)} == {mine + WORKER_NICE}
+
+
+def test_idle_workers_exit_and_the_next_task_starts_them_again():
+    before = set(_workers(os.getpid()))
+    ex = start_pool(2, idle_timeout=1.0)
+    try:
+        _wait_until(lambda: len(set(_workers(os.getpid())) - before) == 2, 30)
+        _wait_until(lambda: not set(_workers(os.getpid())) - before, 30)  # idle: gone
+        assert ex.submit(int, "7").result(timeout=60) == 7
+    finally:
+        ex.shutdown(wait=True, kill_workers=True)
+
+
+def test_a_cache_clear_by_any_client_leaves_the_pool_and_a_running_study_alone():
+    """Streamlit's "Clear cache" (any browser can send it) clears st.cache_resource: the pool
+    must not live there, or the other sessions' studies die with loky's ShutdownExecutorError."""
+    studies.retire_pool()
+    shared = studies.pool()
+    outcome: dict[str, object] = {}
+    started = threading.Event()
+
+    def study():
+        try:
+            outcome["result"] = run_study(StudySettings(sigma2=(5e-6,), runs=24, methods=("hansen-exact",)),
+                                          shared, progress=lambda done, total: started.set(), chunksize=1)
+        except BaseException as exc:  # noqa: BLE001 - the test inspects it
+            outcome["error"] = exc
+
+    runner = threading.Thread(target=study, daemon=True)
+    try:
+        runner.start()
+        assert started.wait(60), "the study did not start"
+        st.cache_resource.clear()
+        st.cache_data.clear()
+        runner.join(120)
+        assert "error" not in outcome, outcome
+        assert len(outcome["result"].runs) == 24  # one row per realization
+        assert studies.pool() is shared
+    finally:
+        studies.retire_pool()
