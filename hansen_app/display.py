@@ -183,15 +183,18 @@ def run_estimate(n: int, runs: int = 1) -> float | None:
     return n * runs * seconds_per_sample()
 
 
-def study_size(settings) -> str:
+def study_size(settings, refused=()) -> str:
     """What a Monte Carlo study of ``settings`` runs: "K realizations × L levels × M
-    estimators = T identifications of N samples", and its duration when it is long."""
+    estimators = T identifications of N samples", and its duration when it is long. The
+    estimators ``refused`` (they cannot identify this plant) are not run, so not counted."""
     study = settings.study
     try:
         levels = len(study.levels())
     except HansenError:
         return "Fix the noise levels first."
-    methods, n = len(study.methods), settings.experiment.n
+    methods, n = len([m for m in study.methods if m not in refused]), settings.experiment.n
+    if not methods:
+        return "None of the chosen estimators can identify this plant."
     twice = study.linear_too and settings.experiment.c_nl != "none"  # also with the linear C
     total = study.runs * levels * methods * (2 if twice else 1)
     text = (f"{study.runs} realizations × {levels} level{'s' * (levels != 1)} × {methods} "

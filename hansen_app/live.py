@@ -150,8 +150,8 @@ def _run_row(step_store: str | None, blocked: str | None = None) -> tuple[float,
                         and walked.ident_key == spec_key(state.group("ident")))
             st.button("Next iteration", key=STEP_NEXT, icon=":material/skip_next:",
                       disabled=done or blocked is not None,
-                      help=off or "one Gauss–Newton step (5.9) from the current point "
-                                  "(θ[0] at first), drawn on the cost surface")
+                      help=off if off else "one Gauss–Newton step (5.9) from the current point "
+                                           "(θ[0] at first), drawn on the cost surface")
             st.button("Reset steps", key=STEP_RESET, icon=":material/restart_alt:",
                       disabled=not walked, help="back to θ[0]", on_click=st.session_state.pop,
                       args=(step_store + STEPS, None))

@@ -48,8 +48,10 @@ _broken: weakref.WeakSet = weakref.WeakSet()
 #: Stop cannot cancel (running, or already queued by loky) keep the pool busy only briefly.
 CHUNK_REALIZATIONS = 4
 #: Seconds the Stop button's callback waits for the stopped run to let go of its studies
-#: (a chunk's time; more only with a very long N, and then it takes what was finished then).
-STOP_WAIT_S = 5.0
+#: (the chunks under way finish in that time at the paper's N); then it takes what was
+#: finished by then, so that a Stop is answered within a second whatever N (issue 24).
+#: A chunk still running when it gives up ends in its worker and is not shown.
+STOP_WAIT_S = 0.5
 
 
 class StudyInterrupted(HansenError):
@@ -305,9 +307,9 @@ def summary_table(summary: pd.DataFrame) -> pd.DataFrame:
     """The study summary with readable names, in the order a reader scans it."""
     out = summary.assign(method=summary["method"].map(METHOD_LABELS))
     out = out.rename(columns={"sigma2": "σ²", "snr_db": "SNR (dB)", "param": "parameter",
-                              "n_converged": "converged", "n_failed": "failed"})
+                              "n_converged": "converged", "n_failed": "no estimate"})
     return out[["method", "σ²", "SNR (dB)", "parameter", "true", "mean", "bias", "std", "rmse", "n",
-                "converged", "failed"]]
+                "converged", "no estimate"]]
 
 
 SUMMARY_FORMAT = {"σ²": "%.1e", "SNR (dB)": "%.1f", "true": "%.4f", "mean": "%.4f",

@@ -90,10 +90,12 @@ TERMINATION_MESSAGES = {
 }
 #: What to try, per status that is not a success.
 ADVICE = {
-    "stalled": "try another θ0 or several starts (--starts), or a smaller step γ",
-    "inadequate": "try several starts (--starts) to look for a lower minimum, or another model "
+    # worded for every interface: "starts" is the option's name in the library (starts=K),
+    # on the command line (--starts K) and on the dashboard's Identification page
+    "stalled": "try another θ0 or several starts, or a smaller step γ",
+    "inadequate": "try several starts to look for a lower minimum, or another model "
                   "structure; the validation shows which test fails",
-    "local_minimum": "use several starts (--starts K, identify(..., starts=K)), which keep the lowest",
+    "local_minimum": "use several starts (the option starts = K), which keep the lowest",
     "diverged": "θ is at the edge of the model set: try another θ0",
     "max_iterations": "raise the iteration limit, or start closer",
     "not_identifiable": "",

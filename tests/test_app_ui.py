@@ -169,6 +169,15 @@ def test_monte_carlo_hint_counts_the_study_of_the_settings():
     assert "5 realizations × 2 levels × 1 estimator = 10 identifications of N = 2000 samples" in info, info
 
 
+def test_monte_carlo_hint_counts_only_the_estimators_it_runs():
+    # the servo: an open-loop unstable plant, which the direct method cannot identify
+    at = _page("monte_carlo", a="-1", c_num="0.8", p0_num="0.4", p0_den="1, -1", mc_runs="5",
+               mc_sigma2="1e-5, 1e-4", mc_methods="hansen-exact,direct")
+    info = " ".join(i.value for i in at.info)
+    assert "is left out" in info
+    assert "5 realizations × 2 levels × 1 estimator = 10 identifications" in info, info
+
+
 def test_monte_carlo_explains_why_the_direct_method_wins_with_white_noise():
     at = _page("monte_carlo", mc_runs="2", mc_sigma2="5e-5")
     at.button(key="mc_run").click().run()

@@ -106,6 +106,8 @@ OURS = {
     ("hansen_app/live.py", "result.interval_note"): "optimizer.assess_uncertainty's notes",
     ("hansen_app/live.py", "warning"): "the result's warnings: diagnostics' texts and numbers",
     ("hansen_app/live.py", "boot.note"): "the bootstrap's note: numbers",
+    ("hansen_app/live.py", "blocked"): "why Run is off: the pages' constant (views/identification.py)",
+    ("hansen_app/live.py", "off"): "why Run is off: the pages' constant (views/identification.py)",
     ("hansen_app/live.py", "boot.noise.describe(…)"): "the noise model: numbers",
     ("hansen_app/display.py", "check.label"): "the checks' labels",
     ("hansen_app/diagrams.py", "svg"): "our prerendered diagrams (unsafe_allow_html)",

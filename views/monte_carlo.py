@@ -97,7 +97,7 @@ note = st.session_state.get(STOPPED_NOTE)
 if note:
     st.warning(note, icon=":material/stop_circle:")
 if result is None:
-    st.info(f"Choose the levels and press **Run study**. {study_size(settings)}", icon=":material/info:")
+    st.info(f"Choose the levels and press **Run study**. {study_size(settings, refused)}", icon=":material/info:")
     st.stop()
 
 runs_df = result.runs.assign(level=level_labels(result.runs))
@@ -112,8 +112,10 @@ st.dataframe(table, hide_index=True, key="mc_summary", row_height=ROW_PX,  # eve
              column_config={c: st.column_config.NumberColumn(format=f) for c, f in SUMMARY_FORMAT.items()})
 failed = int((~result.runs["success"]).sum())
 if failed:
-    st.caption(f"{failed} of {len(result.runs)} runs did not meet the convergence test (their last "
-               "estimate is still counted; the status column of the runs CSV says why).")
+    st.caption(f"{failed} of {len(result.runs)} runs (every level and estimator together) did not converge: "
+               "the column *converged* counts those that did, per row; the others' last estimate is "
+               "still in the bias and spread (the status column of the runs CSV says why each stopped), "
+               "and *no estimate* counts the runs that ended without one.")
 linear = st.session_state.get(RESULT_LINEAR)
 if linear is not None:
     law = result.settings.base.control_law
