@@ -43,8 +43,9 @@ class Lesson:
     next_label: str = "Go to the Experiment page"
 
     def apply(self, current: Settings) -> Settings:
-        """The lesson's settings, with the display options of ``current`` kept."""
-        return replace(self.settings, view=current.view)
+        """The lesson's settings, with the display options of ``current`` kept and the
+        lesson named in them (the URL's ``lesson=``)."""
+        return replace(self.settings, view=replace(current.view, lesson=self.key))
 
 
 #: A position servo with gear backlash: u drives a motor whose angle integrates its speed,

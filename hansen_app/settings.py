@@ -729,10 +729,13 @@ class ViewSpec(_Spec):
     ``pause``: seconds between two iterations of the live chart (one session's, never put
     into a shared link). ``projector``: larger fonts and thicker lines, the inputs collapsed
     (URL ``projector=1``, so a link opens the dashboard ready for the back row).
+    ``lesson``: the key of the lesson last loaded (URL ``lesson=servo``), so that a shared
+    link opens the Overview on it; "" for none. A key no lesson has is ignored there.
     """
 
     pause: float = setting(0.15, "pause", lo=0.0, hi=1.0, shared=False)
     projector: bool = setting(False, "projector")
+    lesson: str = setting("", "lesson")
 
 
 @dataclass(frozen=True)

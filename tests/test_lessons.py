@@ -97,7 +97,7 @@ def test_every_lesson_builds_valid_settings_and_points_to_a_page(key):
 def test_loading_a_lesson_keeps_the_sessions_display_options():
     current = Settings(view=ViewSpec(pause=0.0))
     loaded = SERVO.apply(current)
-    assert loaded.view == current.view
+    assert loaded.view == replace(current.view, lesson="servo")  # and the lesson named, for the link
     assert replace(loaded, view=SERVO.settings.view) == SERVO.settings
 
 
@@ -489,3 +489,17 @@ def test_the_local_minima_lesson_one_start_is_trapped_and_sixteen_find_the_truth
     failed = re.search(r"(\d+) could not be run", _status_line(at))  # ψ overflows at a start
     assert minima["starts"].sum() + (int(failed.group(1)) if failed else 0) == 16
     assert len(minima) > 2 and minima["status"].iloc[0] == "converged"
+
+
+def test_the_shared_link_of_a_loaded_lesson_opens_on_that_lesson():
+    at = _loaded("servo")
+    link = dict(at.query_params)
+    assert link["lesson"] == "servo"
+    fresh = AppTest.from_file(APP, default_timeout=60)
+    for k, v in link.items():
+        fresh.query_params[k] = v
+    fresh.run()
+    assert not fresh.exception
+    assert fresh.selectbox(key="lesson_pick").value == "servo"
+    assert any(s.value.startswith(f"Loaded: {LESSONS['servo'].title}") for s in fresh.success)
+    assert fresh.session_state["_settings"] == LESSONS["servo"].apply(Settings())

@@ -9,8 +9,6 @@ from hansen_app.lessons import LESSONS
 from hansen_app.settings import ExperimentSpec, FactorSpec, IdentSpec
 from hansen_app.widgets import explain
 
-LOADED = "_lesson_loaded"
-
 st.title("Closed-loop identification with the Hansen scheme")
 st.markdown("""
 A nonlinear plant — a **backlash followed by first-order dynamics** — runs under feedback.
@@ -58,17 +56,19 @@ st.caption("Each lesson loads a prepared experiment into every page — the plan
 
 
 def _load(key: str) -> None:
-    state.load(LESSONS[key].apply(state.settings()))
-    st.session_state[LOADED] = key
+    state.load(LESSONS[key].apply(state.settings()))  # the lesson's key goes into the URL
 
 
+loaded = state.group("view").lesson  # the lesson loaded here, or by the shared link that opened the page
+if "lesson_pick" not in st.session_state and loaded in LESSONS:
+    st.session_state["lesson_pick"] = loaded
 pick = st.selectbox("lesson", list(LESSONS), format_func=lambda k: LESSONS[k].title, key="lesson_pick")
 lesson = LESSONS[pick]
 with st.container(border=True):
     st.markdown(lesson.story)
     st.button("Load this lesson", type="primary", key="load_lesson", on_click=_load, args=(pick,),
               icon=":material/school:")
-    if st.session_state.get(LOADED) == pick:
+    if loaded == pick:
         if state.settings() == lesson.apply(state.settings()):
             st.success(f"Loaded: {lesson.title}. Every page now uses its settings.", icon=":material/check:")
             st.page_link(lesson.next_page, label=lesson.next_label, icon=":material/arrow_forward:")
