@@ -102,6 +102,9 @@ html { font-size: 125%; }
 [data-testid="stMarkdownContainer"] p, [data-testid="stMarkdownContainer"] li,
 [data-testid="stWidgetLabel"] p, [data-testid="stCaptionContainer"] { font-size: 1.1rem; }
 [data-testid="stMetricValue"] { font-size: 2.4rem; }
+/* a metric's value is Markdown: the paragraph rule above must not shrink it (22 px, against
+   36 px in normal mode, before) */
+[data-testid="stMetricValue"] [data-testid="stMarkdownContainer"] p { font-size: inherit; }
 /* larger text must wrap where Streamlit would cut it with an ellipsis */
 [data-testid="stMetricLabel"], [data-testid="stMetricLabel"] *, [data-testid="stMetricValue"],
 [data-testid="stMetricValue"] *, button[data-testid^="stBaseButton"] div {

@@ -276,6 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--iterations", type=_count("--iterations"), default=50, help="most Gauss–Newton steps")
     g.add_argument("--jobs", type=_count("--jobs"), default=0,
                    help="worker processes; 0 = all cores (default), 1 = serial in this process")
+    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the realizations on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs the "
+                        "package distributed here and hansen_core on its workers); replaces --jobs. "
+                        "The same seeds give the same table as the local pool")
     g.add_argument("--json", action="store_true",
                    help='print {"summary": [{"method", "sigma2", "param", "mean", "std", "bias", "rmse"}, ...]}')
     g.add_argument("--out", metavar="FILE.csv", help="write one row per run (settings, seed, estimates, status)")
@@ -309,9 +313,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
     jobs = args.jobs
     if jobs < 0:
         raise HansenError(f"`--jobs` must be >= 0, got {jobs}")
-    executor = ThreadPoolExecutor(1) if jobs == 1 else ProcessPoolExecutor(jobs or None)
-    with executor:
-        result = run_study(settings, executor)
+    if args.scheduler is not None:
+        result = _on_cluster(settings, args.scheduler)
+    else:
+        executor = ThreadPoolExecutor(1) if jobs == 1 else ProcessPoolExecutor(jobs or None)
+        with executor:
+            result = run_study(settings, executor)
     if args.out:
         _write(safe_cells(result.runs).to_csv(index=False, float_format="%.17g"), args.out)
     if args.json:
@@ -324,6 +331,27 @@ def _cmd_study(args: argparse.Namespace) -> int:
     elif not args.out:
         sys.stdout.write(result.summary.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
     return 0
+
+
+#: Seconds to wait for a Dask scheduler to answer before the study is refused.
+SCHEDULER_TIMEOUT_S = 10
+
+
+def _on_cluster(settings: StudySettings, address: str):
+    """The study on the Dask cluster whose scheduler is at ``address``: its executor
+    (``Client.get_executor()``, a :class:`concurrent.futures.Executor`) takes the chunks the
+    local pool would take, so the rows and the table are the same."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise HansenError("`--scheduler` needs the package distributed (pip install distributed)") from None
+    try:
+        client = Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise HansenError(f"`--scheduler`: no Dask scheduler answers at {address!r} within "
+                          f"{SCHEDULER_TIMEOUT_S} s ({type(exc).__name__})") from None
+    with client:
+        return run_study(settings, client.get_executor())
 
 
 def _write(text: str, path: str | None) -> None:

@@ -398,3 +398,40 @@ def test_an_unstable_plant_from_another_program_is_identified_and_says_so(tmp_pa
     theta = np.array([obj["theta"][k] for k in "abw"])
     tol = 1e-8 if sigma2 == 0 else 5e-3
     assert np.abs(theta - [-1.0, 0.5, 0.1]).max() < tol, theta
+
+
+# ---------------------------------------------------------------- study on a Dask cluster (issue 24)
+
+STUDY_ARGV = ["study", "--runs", "6", "--sigma2", "5e-6", "5e-5", "--methods", "hansen-exact", "direct"]
+
+
+def test_study_on_a_dask_cluster_prints_the_table_of_the_local_pool(capsys):
+    distributed = pytest.importorskip("distributed", reason="dask[distributed] is a dev dependency")
+    local = _run(STUDY_ARGV + ["--jobs", "1"], capsys)
+    with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
+                                  dashboard_address="127.0.0.1:0") as cluster:
+        on_cluster = _run(STUDY_ARGV + ["--scheduler", cluster.scheduler_address], capsys)
+    assert local[0] == on_cluster[0] == 0, (local[2], on_cluster[2])
+    assert on_cluster[1] == local[1] and len(local[1].splitlines()) == 1 + 2 * 2 * 3  # header + rows
+
+
+def test_study_with_no_scheduler_at_the_address_exits_2_with_one_line(capsys, monkeypatch):
+    pytest.importorskip("distributed", reason="dask[distributed] is a dev dependency")
+    from hansen_core import cli
+    monkeypatch.setattr(cli, "SCHEDULER_TIMEOUT_S", 1)
+    with socket_free_port() as port:
+        _assert_one_error_line(*_run(STUDY_ARGV + ["--scheduler", f"tcp://127.0.0.1:{port}"], capsys),
+                               r"--scheduler.*no Dask scheduler answers at 'tcp://127\.0\.0\.1:\d+'")
+
+
+def socket_free_port():
+    """A context giving a port on 127.0.0.1 that nothing listens on (bound, not listening)."""
+    import contextlib
+    import socket
+
+    @contextlib.contextmanager
+    def held():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            yield s.getsockname()[1]
+    return held()

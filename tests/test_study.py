@@ -226,7 +226,7 @@ class _ReverseCompletionExecutor(ThreadPoolExecutor):
 def dask_client():
     distributed = pytest.importorskip("distributed", reason="dask[distributed] is a dev dependency")
     cluster = distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
-                                       dashboard_address=None)
+                                       dashboard_address="127.0.0.1:0")  # not 8787 on every interface
     client = distributed.Client(cluster)
     try:
         yield client

@@ -248,3 +248,26 @@ def test_the_checks_find_planted_defects(browser, planted_server):
         assert "overlaps" in "\n".join(page.evaluate(OVERLAP_JS))
     finally:
         context.close()
+
+
+#: The font size of the text a metric's value shows (its innermost element with text).
+METRIC_VALUE_PX_JS = """() => {
+  const value = document.querySelector('[data-testid="stMetricValue"]');
+  let inner = value;
+  for (const e of value.querySelectorAll('*')) if (e.textContent.trim()) inner = e;
+  return parseFloat(getComputedStyle(inner).fontSize);
+}"""
+
+
+def test_projector_mode_shows_metric_values_at_least_as_large_as_normal_mode(browser, streamlit_server):
+    sizes = {}
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
+    try:
+        page = context.new_page()
+        for name in ("experiment", "experiment_projector"):
+            _open(page, streamlit_server, name)
+            sizes[name] = page.evaluate(METRIC_VALUE_PX_JS)
+    finally:
+        context.close()
+    assert sizes["experiment"] >= 30, sizes  # Streamlit's 2.25rem
+    assert sizes["experiment_projector"] >= sizes["experiment"], sizes
