@@ -26,6 +26,8 @@ from tools.processes import LOKY_WORKER, alive, children
 #: nonlinearity, issue 22, which made a residual with ψ about 1.4 times slower and the study
 #: outlast the 180 s the test gives it to finish).
 LONG_K = 400
+#: The long study must end within this (it took 180 s and more on a shared, loaded machine).
+STUDY_END_MS = 600_000
 #: The other session's work must be drawn within this while the study runs (the bug: never).
 OTHER_SESSION_MS = 40_000
 
@@ -68,8 +70,9 @@ def test_a_session_keeps_working_while_another_runs_a_study(server, other_sessio
     assert runner.locator(PROGRESS_SELECTOR).is_visible(), "the study ended before the student's work"
     assert_no_streamlit_exception(student)
 
-    # and the study finishes with its boxes and table
-    wait_for_app_idle(runner, 180_000, expect_selector=DATAFRAME_SELECTOR)
+    # and the study finishes with its boxes and table (its length is the machine's: LONG_K must
+    # outlast the student's work on a fast one, and a loaded one takes minutes more for it)
+    wait_for_app_idle(runner, STUDY_END_MS, expect_selector=DATAFRAME_SELECTOR)
     assert runner.locator(PLOTLY_SELECTOR).count() == 1
     assert runner.locator(PROGRESS_SELECTOR).count() == 0
     runner.screenshot(path=str(tmp_path / "study.png"))
