@@ -92,3 +92,25 @@ def test_several_starts_find_the_truth_from_the_poor_start_and_list_the_minima()
     failed = re.search(r"(\d+) could not be run", result.message)  # ψ overflows at a start
     assert minima["starts"].sum() + (int(failed.group(1)) if failed else 0) == 8
     assert minima["status"].iloc[0] == "converged"
+
+
+def test_the_validation_is_computed_once_per_run_and_kept_as_drawn(monkeypatch):
+    """At N = 10⁶ validate() takes about a second: switching tabs must not pay it again, and a
+    new run must not show the old run's validation."""
+    from hansen_app import validation_view
+    calls = []
+    real = validation_view.validate
+    monkeypatch.setattr(validation_view, "validate", lambda *a: calls.append(1) or real(*a))
+    at = _run({"sigma2": "5e-06"})
+    assert len(calls) == 1  # as the run ended
+    for tab in ("Validation", "β and ε", "Validation"):
+        at.session_state[live.tab_key("_ident_result")] = tab
+        at.run()
+    assert not at.exception and len(calls) == 1
+    first = at.get("plotly_chart")[0].proto.spec
+    at.run()
+    assert at.get("plotly_chart")[0].proto.spec == first  # drawing it again changes nothing
+    at.button(key="run").click().run()  # a new run: validated anew
+    at.session_state[live.tab_key("_ident_result")] = "Validation"
+    at.run()
+    assert len(calls) == 2
