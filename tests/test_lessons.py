@@ -439,7 +439,7 @@ def test_the_nonlinear_controller_lesson_the_noise_in_alpha_adds_to_the_bias():
 
 def test_the_closed_loop_methods_lesson_two_stage_fails_on_the_nonlinear_plant():
     at = _on_its_page("closed-loop-methods")
-    at.button(key="cmp_run").click().run()
+    at.button(key="cmp_run").click().run(timeout=300)  # 2 noises × 6 methods × K: about a minute
     assert not at.exception and not at.error
     (table,) = [d.value for d in at.dataframe if "bias / s.e." in d.value.columns]
     assert (table["SNR (dB)"].round() == 14).all()

@@ -23,8 +23,9 @@ from helpers import (ALERT_CONTENT, DATAFRAME_SELECTOR, PROGRESS_SELECTOR, asser
 #: a minute or more on two cores, so it cannot end by itself before the Stop.
 LONG_K = 600
 LEVELS = 3  # the page's default σ² levels
-#: From the click on Stop to the partial result on the page (the bug: no way to stop at all).
-STOP_S = 15.0
+#: From the click on Stop to the partial result on the page (the bug: no way to stop at all;
+#: then 14.6 s with chunks that ran to their end; 2.1 s and 4.3 s measured with a 0.5 s wait).
+STOP_S = 10.0
 #: The progress bar shows a finished realization.
 SOME_DONE_JS = """() => Array.from(document.querySelectorAll('[data-testid="stProgress"]'))
                   .some(e => / [1-9]\\d* of \\d+ realizations/.test(e.innerText))"""
@@ -61,6 +62,7 @@ def test_monte_carlo_stop_keeps_the_finished_realizations_and_the_next_study_run
     fill_number(page, "realizations K per level", LONG_K, expect_query={"mc_runs": str(LONG_K)})
     main_button(page, "Run study").click()
     took = _stop_once_running(page)
+    print(f"Stop -> partial result: {took:.2f} s")
     assert took < STOP_S, f"the study took {took:.1f} s to stop"
     assert page.locator(PROGRESS_SELECTOR).count() == 0 and main_button(page, "Stop").count() == 0
 
@@ -99,6 +101,7 @@ def test_compare_stop_keeps_the_finished_part_and_says_what_did_not_run(page, st
     fill_number(page, "realizations K", LONG_K, expect_query={"cmp_runs": str(LONG_K)})
     main_button(page, "Compare").click()
     took = _stop_once_running(page)  # during the white-noise study, the first of the two
+    print(f"Stop -> partial result: {took:.2f} s")
     assert took < STOP_S, f"the comparison took {took:.1f} s to stop"
 
     notes = page.locator(WARNING).all_inner_texts()
