@@ -62,11 +62,12 @@ STATUS_MESSAGES = {
                   "the fitted map, so this is a local minimum of V_N or the model structure is wrong",
     "local_minimum": "local minimum: Gauss–Newton converged, but from a start near θ̂ it reaches a "
                      "markedly lower V_N",
-    "stalled": "stalled: V_N stopped falling before the optimality tests were met",
+    "stalled": "stalled: V_N no longer fell before the optimality tests were met",
     "not_identifiable": "not identifiable",
     "diverged": "diverged: every step along the Gauss–Newton direction leaves the model set or "
                 "makes the model loop diverge",
-    "max_iterations": "stopped: the iteration limit was reached before convergence",
+    # not "stopped": that word is the user's Stop alone, in every interface
+    "max_iterations": "iteration limit: the most iterations allowed were taken before convergence",
     "stopped": "stopped by the user",
 }
 #: A remaining Gauss–Newton step no larger than this many standard errors (in every

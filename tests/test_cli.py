@@ -353,7 +353,7 @@ def test_identify_text_report(capsys, argv):
         assert float(cost["cost"]) > 1e-7 and np.all(np.abs(errors) > 1e-5)
     else:
         # one Gauss–Newton step from θ0 = (0.1, 0.4, 0) is not yet at the truth
-        assert status["message"].startswith("stopped: ") and int(status["n_iter"]) == 1
+        assert status["message"].startswith("iteration limit: ") and int(status["n_iter"]) == 1
         assert np.all(np.abs(errors) > 1e-3)
 
 
