@@ -1,5 +1,8 @@
 """Finished runs kept on the server so that a reload, or the link of a result, shows it again.
 
+The Identification page keeps its runs here (URL ``result=…``), the Monte Carlo and Compare
+pages their studies (``mc_result=…``, ``cmp_result=…``; :func:`hansen_app.state.keep_study`).
+
 Streamlit's session state ends with the browser tab's connection: a reload starts a new
 session and would lose a run. When a run ends, the page stores it here under a random
 token and puts the token in the URL (``result=…``, next to the settings); a session that
@@ -17,7 +20,7 @@ import pickle
 import secrets
 import threading
 from collections import OrderedDict
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from .runs import StoredRun
@@ -33,9 +36,9 @@ _lock = threading.Lock()
 _runs: OrderedDict[str, tuple[int, bytes]] = OrderedDict()
 
 
-def put(run: "StoredRun") -> str | None:
-    """Keep ``run`` (a page's :class:`~hansen_app.runs.StoredRun`); return its token, or
-    None when the run alone is larger than the store."""
+def put(run: "StoredRun | Any") -> str | None:
+    """Keep ``run`` (a page's :class:`~hansen_app.runs.StoredRun`, or a study's results);
+    return its token, or None when it alone is larger than the store."""
     blob = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
     if len(blob) > MAX_BYTES:
         return None
@@ -49,7 +52,7 @@ def put(run: "StoredRun") -> str | None:
     return token
 
 
-def get(token: str) -> "StoredRun | None":
+def get(token: str) -> "StoredRun | Any | None":
     """The run kept under ``token`` (a fresh copy), or None when it is not (or no longer) kept."""
     with _lock:
         entry = _runs.get(token)

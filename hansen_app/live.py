@@ -262,13 +262,14 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         result = fit(None, problem=problem, theta0=ident.theta0(), starts=ident.starts,
                      callback=show if ident.starts == 1 else None, progress=each, finished=finished,
                      **options).result
-        progress.progress(1.0, text="validating the estimate …")
-        validation_view.prepare(problem, result, store)  # its tab then opens at once
         st.session_state.pop(live_key, None)
         st.session_state[store] = live.ended(result, records if ident.starts == 1 else result.history)
         st.session_state[tab_key(store)] = SECTIONS[0]  # a new result opens on its estimate
         if keep:
             state.set_result_token(kept.put(st.session_state[store]))
+        # after the result is kept (a click now cuts short only this): its tab then opens at once
+        progress.progress(1.0, text="validating the estimate …")
+        validation_view.prepare(problem, result, store)
         progress.empty()
         chart.empty()
     except HansenError as exc:

@@ -38,7 +38,50 @@ def init() -> Settings:
         token = params.get(kept.URL_PARAM)
         st.session_state[RESULT_TOKEN] = token if isinstance(token, str) and 0 < len(token) <= 64 else None
         st.session_state[RESULT_KEY] = _computed_key(st.session_state[SETTINGS])
+        st.session_state[STUDY_TOKENS] = {  # param: [token, key of the settings, restored yet]
+            param: [token, _study_key(st.session_state[SETTINGS], param), False]
+            for param in KEPT_STUDIES if isinstance(token := params.get(param), str) and 0 < len(token) <= 64}
     return st.session_state[SETTINGS]
+
+
+#: The studies a page keeps on the server for a reload or a link, by URL parameter: the
+#: settings groups their result depends on (the Monte Carlo and Compare pages).
+KEPT_STUDIES = {"mc_result": ("experiment", "factors", "ident", "study"),
+                "cmp_result": ("experiment", "factors", "ident", "compare")}
+STUDY_TOKENS = "_study_tokens"
+
+
+def _study_key(s: Settings, param: str) -> str:
+    return spec_key(*(getattr(s, name) for name in KEPT_STUDIES[param]))
+
+
+def keep_study(param: str, value: Any) -> None:
+    """Keep a page's finished (or stopped) study ``value`` on the server (:mod:`hansen_app.kept`)
+    and point the URL parameter ``param`` (of :data:`KEPT_STUDIES`) at it while the settings
+    it was computed with — the current ones — stay."""
+    token = kept.put(value)
+    tokens = st.session_state.setdefault(STUDY_TOKENS, {})
+    if token is None:
+        tokens.pop(param, None)
+    else:
+        tokens[param] = [token, _study_key(settings(), param), True]
+
+
+def restore_study(param: str) -> Any:
+    """The study the URL's ``param`` points to, once per session (a reload, a shared link);
+    None when there is none, when it was restored already, or when the server no longer
+    keeps it (then the page says so)."""
+    entry = st.session_state.get(STUDY_TOKENS, {}).get(param)
+    if entry is None or entry[2]:
+        return None
+    entry[2] = True
+    value = kept.get(entry[0])
+    if value is None:
+        st.info("The study this link pointed to is no longer kept on this server (it keeps the latest "
+                "results, and a restart forgets them): run it again.", icon=":material/history:")
+        st.session_state[STUDY_TOKENS].pop(param, None)
+        sync_url()  # the URL no longer names it
+    return value
 
 
 def _computed_key(s: Settings) -> str:
@@ -238,5 +281,8 @@ def sync_url() -> None:
     wanted = settings().to_query()
     if result_token() and st.session_state.get(RESULT_KEY) == _computed_key(settings()):
         wanted[kept.URL_PARAM] = result_token()
+    for param, (token, key, _) in st.session_state.get(STUDY_TOKENS, {}).items():
+        if key == _study_key(settings(), param):
+            wanted[param] = token
     if st.query_params.to_dict() != wanted:
         st.query_params.from_dict(wanted)

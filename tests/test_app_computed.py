@@ -111,3 +111,42 @@ def test_your_data_export_states_the_file_not_the_experiment_page():
     assert exported["data_file"] == "mine.csv" and exported["samples"] == 2000
     assert len(exported["data_sha256"]) == 64 and exported["c_num"] == "1"
     assert "a" not in exported and "sigma2" not in exported  # the simulated plant did not make these data
+
+
+# ---------------------------------------------------------------- studies kept for a reload (item 6)
+
+def _fresh(link: dict[str, str], page: str) -> AppTest:
+    at = AppTest.from_file(APP, default_timeout=90)
+    for k, v in link.items():
+        at.query_params[k] = v
+    at.run()
+    return at.switch_page(page).run()
+
+
+@pytest.mark.parametrize(("page", "param", "button", "store", "query"), [
+    ("views/monte_carlo.py", "mc_result", "mc_run", "_mc_result", {"mc_runs": "2", "mc_sigma2": "5e-5"}),
+    ("views/compare.py", "cmp_result", "cmp_run", "_compare_result", {"cmp_runs": "2"}),
+], ids=["monte-carlo", "compare"])
+def test_a_study_survives_a_reload_and_its_link_only_with_its_settings(page, param, button, store, query):
+    at = _fresh(query, page)
+    at.button(key=button).click().run()
+    assert not at.exception and not at.error
+    link = dict(at.query_params)
+    assert param in link
+    shown = at.dataframe[0].value
+
+    again = _fresh(link, page)  # a reload: a new session on the same URL
+    assert not again.exception
+    assert store in again.session_state
+    assert again.dataframe[0].value.equals(shown)  # the same numbers, without pressing the button
+
+    at.switch_page("views/experiment.py").run()
+    at.number_input(key="w_seed").set_value(7).run()  # other data: the link no longer names the study
+    assert param not in at.query_params
+
+
+def test_a_study_the_server_no_longer_keeps_is_said():
+    at = _fresh({"mc_result": "no-such-token"}, "views/monte_carlo.py")
+    assert not at.exception
+    assert any("no longer kept on this server" in i.value for i in at.info)
+    assert "mc_result" not in at.query_params

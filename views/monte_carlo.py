@@ -71,12 +71,22 @@ refused = refusals_of(settings, settings.study.methods)
 if refused:
     st.info(refusal_note(refused, settings.study.methods), icon=":material/info:")
 
+def _keep() -> None:
+    """Keep the study shown for a reload or the page's link (:func:`hansen_app.state.keep_study`)."""
+    state.keep_study("mc_result", {k: st.session_state.get(k) for k in (RESULT, RESULT_LINEAR, STOPPED_NOTE)})
+
+
+restored = state.restore_study("mc_result")  # a reload or a shared link of a study
+if restored is not None and RESULT not in st.session_state:
+    st.session_state.update(restored)
+
 ended = stopped("mc_stop")  # this run is the one the Stop button asked for: keep what was finished
 if ended is not None:
     st.session_state[RESULT] = ended.results.get(LABEL)
     st.session_state[RESULT_LINEAR] = ended.results.get(LABEL_LINEAR)
     st.session_state[STOPPED_NOTE] = " ".join(n for n in (ended.notes.get(LABEL), ended.notes.get(LABEL_LINEAR))
                                               if n) or None  # none if it had just finished
+    _keep()
 if go:
     try:
         base, factors = settings.experiment.settings(), settings.coprime_factors()
@@ -89,6 +99,7 @@ if go:
             st.session_state[RESULT] = done[LABEL]
             st.session_state[RESULT_LINEAR] = done.get(LABEL_LINEAR)
             st.session_state.pop(STOPPED_NOTE, None)
+            _keep()
     except HansenError as exc:
         st.error(safe.message(exc), icon=":material/error:")
 
