@@ -49,8 +49,10 @@ _broken: weakref.WeakSet = weakref.WeakSet()
 CHUNK_REALIZATIONS = 4
 #: Seconds the Stop button's callback waits for the stopped run to let go of its studies
 #: (the chunks under way finish in that time at the paper's N); then it takes what was
-#: finished by then, so that a Stop is answered within a second whatever N (issue 24).
-#: A chunk still running when it gives up ends in its worker and is not shown.
+#: finished by then, so that the wait does not grow with N (issue 24). A chunk still running
+#: when it gives up ends in its worker and is not shown. The whole Stop, click to partial
+#: result in Chromium, measured 2.1 s (Monte Carlo) and 4.3 s (Compare); beyond this wait it
+#: is the page's rerun and the drawing of what was kept.
 STOP_WAIT_S = 0.5
 
 
