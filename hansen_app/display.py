@@ -110,6 +110,8 @@ html { font-size: 125%; }
 [data-testid="stMetricValue"] *, button[data-testid^="stBaseButton"] div {
     white-space: normal !important; overflow: visible !important; text-overflow: clip !important; }
 h1 { font-size: 2.4rem !important; }
+/* the header (3.75rem, of the larger rem) covers what starts above it */
+[data-testid="stMainBlockContainer"] { padding-top: 3.9rem; }
 </style>"""
 
 

@@ -22,6 +22,7 @@ from hansen_core.summary import parameter_table, shows_bias
 from . import compute, display, downloads, figures, kept, safe, state, validation_view
 from .runs import StoredRun
 from .settings import NONLINEARITY_LABEL, ORDER_LABEL, ORDERS, IdentSpec, Settings, spec_key
+from .widgets import explain
 
 TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12)
 FTOLS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
@@ -67,21 +68,36 @@ def running(samples: int) -> bool:
     return state.group("view").pause > 0 or work >= LIVE_WORK
 
 
-def controls(samples: int, step_store: str | None = None, blocked: str | None = None) -> tuple[float, bool]:
+def watching(store: str, settings: Settings, current: Mapping[str, Any]) -> bool:
+    """Whether the page shows what a class watches: a run (Run pressed now: live, or its
+    result at the end of this script run), step mode (its steps kept, or "Next iteration"
+    pressed now), or the run of ``store`` made with these settings and data (``current`` as
+    in :func:`show_result`). Such a page is laid out for a 1280×720 projector: the options
+    folded (:func:`controls` with ``fold``), no title or prose above the run."""
+    return (bool(st.session_state.get("run")) or stepping(store)
+            or matching_result(store, settings, current) is not None)
+
+
+def controls(samples: int, step_store: str | None = None, blocked: str | None = None, *,
+             fold: bool = False, about: tuple[str, str] | None = None) -> tuple[float, bool]:
     """Model, θ[0] and Gauss–Newton options bound to the settings, then the run's row of
     buttons; returns (pause, run clicked). ``samples``: the length of the data the run fits.
     ``blocked``: why there is nothing to fit (the experiment's settings are invalid); Run and
     Next iteration are then off, with that reason, so that a run never fits other data than
     the settings on screen.
 
-    The options fold into an expander in projector mode and while a run is live
-    (:func:`running`), so that the live chart is on the screen (at 1280×720 it would start
-    below the fold). With ``step_store`` (the store of :func:`steps`) the row also has the
+    The options fold into an expander in projector mode, while a run is live
+    (:func:`running`) and with ``fold`` (:func:`watching`), so that the live chart, or the
+    result, is on the screen (at 1280×720 it would start below the fold); ``about`` (the
+    page's caption and its "What am I looking at?") is then drawn inside. With ``step_store`` (the store of :func:`steps`) the row also has the
     step-mode buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
-    live_now = running(samples)
-    title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * live_now)
-    with display.inputs(title, fold=live_now):
+    folded = running(samples) or fold
+    title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * folded)
+    with display.inputs(title, fold=folded):
+        if about is not None and folded:
+            st.caption(about[0])
+            explain(about[1])
         _options()
     return _run_row(step_store, blocked)
 
@@ -247,7 +263,8 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
             if pause or now - drawn[0] >= REDRAW_S:
                 frame = _frame(records, names)
                 display.chart(figures.convergence(frame, names, truth,
-                                                  iterations=max(10, record.iteration + 1)),
+                                                  iterations=max(10, record.iteration + 1),
+                                                  height=LIVE_HEIGHT[display.projector_on()]),
                               chart, key=f"live_{run_id}_{record.iteration}")
                 drawn[0] = now
             if pause:
@@ -277,13 +294,24 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         st.error(safe.message(exc), icon=":material/error:")
 
 
+#: The live chart's height (px) in normal mode and in projector mode (before projector mode's
+#: enlargement by a quarter): the whole of it on a 1280×720 screen under the run's buttons
+#: and progress bar (tests/browser/test_live_view.py).
+LIVE_HEIGHT = {False: 400, True: 310}
+
+
 def _frame(records, names: tuple[str, ...]) -> pd.DataFrame:
     """Iteration records as the convergence chart takes them: iteration, θ, cost."""
     return pd.DataFrame([{"iteration": r.iteration, **dict(zip(names, r.theta)), "cost": r.cost}
                          for r in records])
 
 
-def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
+def stepping(store: str) -> bool:
+    """Whether the page is in step mode: steps kept, or "Next iteration" pressed now."""
+    return bool(st.session_state.get(STEP_NEXT)) or st.session_state.get(store + STEPS) is not None
+
+
+def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], *, where=None,
           **meta: Any) -> dict[str, Any] | None:
     """Step mode: one Gauss–Newton step (5.9) per click of "Next iteration", shown with its
     status (:func:`steps_chart` draws the steps so far); "Reset steps" goes back to θ[0].
@@ -291,8 +319,8 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
     Each click takes the next iterate of a :class:`hansen_core.GaussNewtonRun`, resumed
     from its kept state: the same iterates as a whole Run. When the run ends (converged,
     stalled, diverged, not identifiable, the iteration limit) step mode ends with its result. Steps of other settings (``ident`` or ``meta``,
-    e.g. the experiment key) are dropped. Returns the steps (``records``, ``note``,
-    ``result`` once ended) or None.
+    e.g. the experiment key) are dropped. The status is drawn in ``where`` (a container;
+    default: here). Returns the steps (``records``, ``note``, ``result`` once ended) or None.
     """
     key = store + STEPS
     walked = st.session_state.get(key)
@@ -310,7 +338,8 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float],
             if walked.result is not None:
                 st.rerun()  # this step ended step mode: redraw the controls with Next disabled
     if walked is not None:
-        _step_status(walked, ident.iterations)
+        with where if where is not None else st.container():
+            _step_status(walked, ident.iterations)
     return walked
 
 
@@ -421,12 +450,15 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
         st.info("The settings changed since this run: the results below, and the settings their "
                 "JSON export states, are the earlier ones. Run again to update them.",
                 icon=":material/history:")
-    STATUS_BOX.get(result.status, st.warning)(
-        f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
-        f"V_N = {result.cost:.3e}.",
-        icon=":material/check_circle:" if result.success else ":material/warning:")
-    for warning in result.warnings:
-        st.warning(warning, icon=":material/warning:")
+
+    def status() -> None:  # in every tab, where it is read with what the tab shows
+        STATUS_BOX.get(result.status, st.warning)(
+            f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
+            f"V_N = {result.cost:.3e}.",
+            icon=":material/check_circle:" if result.success else ":material/warning:")
+        for warning in result.warnings:
+            st.warning(warning, icon=":material/warning:")
+
     fits = same_data and problem is not None and problem.structure.param_names == result.param_names
     labels = [s for s in SECTIONS if s != "Cost surface" or after_estimate is not None]
     if st.session_state.get(tab_key(store)) not in labels:
@@ -436,8 +468,10 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
             continue
         with tab:
             if label == "Convergence and estimate":
-                _estimate_section(store, result, saved.truth, problem if fits else None)
-            elif label == "Cost surface":
+                _estimate_section(store, result, saved.truth, problem if fits else None, status)
+                continue
+            status()
+            if label == "Cost surface":
                 after_estimate()
             elif not fits:
                 st.info("β(θ̂) and the validation are drawn for the data the run used; run again "
@@ -469,27 +503,32 @@ BOOTSTRAP_RESAMPLES = 200
 
 
 def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[str, float],
-                      problem=None) -> None:
-    """The convergence chart (Figure 6.1), the estimate table with what its intervals are
-    worth, the bootstrap on demand, and the starts' end points."""
-    display.chart(figures.convergence(result.to_frame(), result.param_names, truth),
-                  key=f"fig_convergence_{store}")
-    # The table takes the page's width, so that its interval column never scrolls away.
-    st.markdown("**Estimate**")
-    st.dataframe(estimate_table(result, truth), hide_index=True, key=f"result_table_{store}",
-                 column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
-                                "true": st.column_config.NumberColumn(format="%.4f"),
-                                "error": st.column_config.NumberColumn(format="%.2e")})
-    if result.interval_note:
-        st.warning(f"Intervals: {result.interval_note}.", icon=":material/info:")
-    biased = np.isfinite(np.asarray(result.bias, dtype=float)).any() if np.size(result.bias) else False
-    st.caption("± std. error from the sandwich covariance (a Newey–West middle, for the coloured ε of "
-               "the scheme; the bread is V_N's curvature over ± one std. error) pooled with the spread "
-               "of the identified loop re-simulated"
-               + (", and the scheme's bias at this noise level (section 4.2 b) estimated the same way; "
-                  "the 95 % interval is θ̂ − bias ± 1.96 σ̂, cut at ŵ ≥ 0" if biased else
-                  "; the 95 % interval is θ̂ ± 1.96 σ̂, cut at ŵ ≥ 0")
-               + ". Calibrated on eight loops at 16–34 dB (benchmarks/honesty.py).")
+                      problem=None, status: Callable[[], None] = lambda: None) -> None:
+    """The convergence chart (Figure 6.1) beside the run's ``status`` and the estimate table
+    with what its intervals are worth, then the bootstrap on demand and the starts' end points."""
+    # Side by side (stacked on a phone): at 1280×720 the chart and the table are both on the
+    # screen after a run, where one under the other the table started below it (issue 23).
+    chart, table = st.columns([0.4, 0.6], gap="small")
+    with chart:
+        display.chart(figures.convergence(result.to_frame(), result.param_names, truth, stacked=True),
+                      key=f"fig_convergence_{store}")
+    with table:
+        status()
+        st.markdown("**Estimate**")
+        st.dataframe(estimate_table(result, truth), hide_index=True, key=f"result_table_{store}",
+                     column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
+                                    "true": st.column_config.NumberColumn(format="%.4f"),
+                                    "error": st.column_config.NumberColumn(format="%.2e")})
+        if result.interval_note:
+            st.warning(f"Intervals: {result.interval_note}.", icon=":material/info:")
+        biased = np.isfinite(np.asarray(result.bias, dtype=float)).any() if np.size(result.bias) else False
+        st.caption("± std. error from the sandwich covariance (a Newey–West middle, for the coloured ε of "
+                   "the scheme; the bread is V_N's curvature over ± one std. error) pooled with the spread "
+                   "of the identified loop re-simulated"
+                   + (", and the scheme's bias at this noise level (section 4.2 b) estimated the same way; "
+                      "the 95 % interval is θ̂ − bias ± 1.96 σ̂, cut at ŵ ≥ 0" if biased else
+                      "; the 95 % interval is θ̂ ± 1.96 σ̂, cut at ŵ ≥ 0")
+                   + ". Calibrated on eight loops at 16–34 dB (benchmarks/honesty.py).")
     if problem is not None and result.success:
         _bootstrap(store, result, problem)
     if result.minima:

@@ -79,11 +79,13 @@ def _selectbox(label: str, key: str, options: Sequence[str], default: str, **kwa
 
 
 def controls(names: Sequence[str], default: tuple[str, str], *, estimate_label: str,
-             has_truth: bool) -> SurfaceControls:
-    """The row of widgets over the surface: the pair (``default`` at first), the grid, the
-    range and the point the other parameters are held at (θ̂, called ``estimate_label``, or
-    the truth when there is one)."""
-    c0, c1, c2, c3, c4 = st.columns([1, 1, 1.3, 1.3, 1.3], gap="small")
+             has_truth: bool, stacked: bool = False) -> SurfaceControls:
+    """The row of widgets over the surface (``stacked``: one under the other, for a narrow
+    column): the pair (``default`` at first), the grid, the range and the point the other
+    parameters are held at (θ̂, called ``estimate_label``, or the truth when there is one)."""
+    c0 = c1 = c2 = c3 = c4 = st.container()
+    if not stacked:
+        c0, c1, c2, c3, c4 = st.columns([1, 1, 1.3, 1.3, 1.3], gap="small")
     with c0:
         x = _selectbox("x axis", "surface_x", names, default[0])
     with c1:
@@ -106,23 +108,35 @@ def controls(names: Sequence[str], default: tuple[str, str], *, estimate_label: 
     return SurfaceControls(x, y, wanted, span, on, bases[on])
 
 
+#: The surface's height (px) beside step mode's status, so that "Next iteration" and the
+#: surface it moves on are on a 1280×720 screen together (also in projector mode, which
+#: enlarges it by a quarter).
+BESIDE_HEIGHT = 400
+
+
 def section(problem, problem_key: str, *, result: IdentificationResult | None = None,
             steps: Sequence = (), truth: Mapping[str, float] | None = None,
-            fixed: Sequence[str] = ()) -> CostSurface | None:
+            fixed: Sequence[str] = (), beside=None) -> CostSurface | None:
     """The "Cost surface" section: pair, grid, range and the figure for ``problem``.
 
     ``result`` is the run drawn (:func:`hansen_core.figures.surface_scene`), ``steps`` the
     iteration records of step mode; the grid is centred on θ̂ (the last step without a run)
-    or on the truth, as chosen.
+    or on the truth, as chosen. With ``beside`` (a narrow column next to the figure's, as in
+    step mode) the figure is drawn :data:`BESIDE_HEIGHT` high where the section is, and its
+    widgets, folded, and its caption in ``beside``.
     """
-    st.subheader("Cost surface")
+    if beside is None:
+        st.subheader("Cost surface")
     structure = problem.structure
     names = structure.param_names
     scene = surface_scene(names, result=result, steps=steps, truth=truth)
     if scene is None:
         return None
-    chosen = controls(names, default_pair(names, fixed), has_truth=scene.truth is not None,
-                      estimate_label="θ̂" if result is not None else "the last step")
+    with (beside.expander("Cost surface: axes, grid and range", icon=":material/tune:")
+          if beside is not None else st.container()):
+        chosen = controls(names, default_pair(names, fixed), has_truth=scene.truth is not None,
+                          estimate_label="θ̂" if result is not None else "the last step",
+                          stacked=beside is not None)
     scene = scene.with_directions(_directions(problem, problem_key, tuple(map(float, scene.start)), tuple(fixed)))
     base = scene.estimate if chosen.on == "estimate" else scene.truth
     pair = (chosen.x, chosen.y)
@@ -130,7 +144,9 @@ def section(problem, problem_key: str, *, result: IdentificationResult | None = 
                             span=chosen.span, base=base)
     surface = _surface(problem, problem_key, tuple(map(float, base)), pair, grid_size(chosen.wanted, problem.data.n),
                        bounds)
-    display.chart(cost_surface_figure(surface, scene), key="fig_surface")
-    st.caption(surface_caption(surface, scene, held_at=chosen.held_at, wanted=chosen.wanted,
+    figure = (cost_surface_figure(surface, scene) if beside is None
+              else cost_surface_figure(surface, scene, height=BESIDE_HEIGHT))
+    display.chart(figure, key="fig_surface")
+    (beside or st).caption(surface_caption(surface, scene, held_at=chosen.held_at, wanted=chosen.wanted,
                                n_samples=problem.data.n, nl_index=structure.nl_index))
     return surface

@@ -90,7 +90,7 @@ def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
         if getattr(trace, "line", None) is not None:
             trace.line.width = (trace.line.width or 2) * scale
         marker = getattr(trace, "marker", None)
-        if marker is not None and not isinstance(marker.size, (tuple, list)):
+        if marker is not None and "size" in marker and not isinstance(marker.size, (tuple, list)):
             marker.size = (marker.size or 6) * (1 + (scale - 1) / 2)
     return out
 
@@ -197,8 +197,12 @@ def nonlinearity_plot(u: np.ndarray, p: np.ndarray, w: float | None, samples: in
 
 def convergence(history: pd.DataFrame, param_names: Sequence[str],
                 truth: Mapping[str, float] | None = None, title: str | None = None,
-                iterations: int | None = None) -> go.Figure:
-    """Parameter estimates against the iteration (Figure 6.1) and V_N on a log axis.
+                iterations: int | None = None, stacked: bool = False,
+                height: int | None = None) -> go.Figure:
+    """Parameter estimates against the iteration (Figure 6.1) and V_N on a log axis, side
+    by side, or with ``stacked`` V_N under the estimates on one iteration axis (for a
+    column half the page wide, beside the estimate table); ``height`` in pixels (default
+    400, stacked 310).
 
     True values, when known, are dashed horizontal lines in the parameter's colour.
 
@@ -211,7 +215,7 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     """
     names = tuple(param_names)
     known = tuple((n, float(truth[n])) for n in names if truth and n in truth)
-    frame = _convergence_frame(names, known, title)
+    frame = _convergence_frame(names, known, title, stacked)
     it = history["iteration"].to_numpy()
     cost = np.maximum(history["cost"].to_numpy(dtype=float), 1e-300)
     # The frame is shared (and cached): what changes is written into new dicts, never into it;
@@ -219,9 +223,12 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     ys = [history[n].to_numpy(dtype=float) for n in names] + [cost]
     data = [{**trace, "x": it, "y": y} for trace, y in zip(frame["data"], ys)]
     layout = dict(frame["layout"])
+    if height is not None:
+        layout["height"] = height
     decades = _decades(cost)
     layout["yaxis2"] = {**layout["yaxis2"],
-                        "dtick": max(1, int(np.ceil(decades / 6))) if decades > 1.5 else "D2"}
+                        "dtick": max(1, int(np.ceil(decades / (3 if stacked else 6))))
+                        if decades > 1.5 else "D2"}
     last = int(it.max()) if it.size else 0
     span = max(iterations or 0, last, 6)
     for axis in ("xaxis", "xaxis2"):
@@ -234,12 +241,18 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
 
 @lru_cache(maxsize=64)
 def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], ...],
-                       title: str | None) -> dict:
+                       title: str | None, stacked: bool = False) -> dict:
     """:func:`convergence`'s figure without its numbers, built and validated by plotly:
     one trace per parameter and one of V_N, empty, with their styles; the truth lines; the
     axes. A plain dict, shared: callers copy it."""
-    fig = make_subplots(rows=1, cols=2, column_widths=[0.62, 0.38], horizontal_spacing=0.1,
-                        subplot_titles=("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)"))
+    titles = ("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)")
+    if stacked:
+        fig = make_subplots(rows=2, cols=1, row_heights=[0.62, 0.38], vertical_spacing=0.12,
+                            shared_xaxes=True, subplot_titles=titles)
+    else:
+        fig = make_subplots(rows=1, cols=2, column_widths=[0.62, 0.38], horizontal_spacing=0.1,
+                            subplot_titles=titles)
+    second = dict(row=2, col=1) if stacked else dict(row=1, col=2)
     known = dict(truth)
     for i, name in enumerate(names):
         dash, color = _style(name, i)
@@ -250,11 +263,14 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
                           row=1, col=1, annotation_text=f"{name} = {known[name]:g}",
                           annotation_position="top left", annotation_font_size=10)
     fig.add_trace(go.Scatter(x=[], y=[], name="V<sub>N</sub>", mode="lines+markers",
-                             line=dict(color=_NEUTRAL, width=1.5)), 1, 2)
-    fig.update_yaxes(type="log", exponentformat="power", dtick="D2", row=1, col=2)
-    fig.update_xaxes(title_text="iteration i", range=[-0.3, 6.3], tick0=0, dtick=1)
+                             line=dict(color=_NEUTRAL, width=1.5)), **second)
+    fig.update_yaxes(type="log", exponentformat="power", dtick="D2", **second)
+    fig.update_xaxes(range=[-0.3, 6.3], tick0=0, dtick=1)
+    fig.update_xaxes(title_text="iteration i", **(second if stacked else {}))
     fig.update_yaxes(title_text="estimate", row=1, col=1)
-    _layout(fig, 400, title)
+    _layout(fig, 310 if stacked else 400, title)
+    if stacked:  # the legend clear of the iteration axis's title, below the lower panel
+        fig.update_layout(legend_y=-0.24, margin_b=90)
     fig.update_layout(hovermode="x")
     return go.Figure(fig.to_dict()).to_dict()  # as plotly validates a figure: no empty fields
 

@@ -35,14 +35,19 @@ def _labels(at: AppTest) -> list[str]:
     return [e.label for e in at.expander]
 
 
-def test_a_run_over_before_anything_live_is_drawn_does_not_fold_the_options():
+def test_a_run_and_its_result_fold_the_options_and_the_prose():
+    """Issue 23: what the room watches, a run and its result, starts under the run's buttons
+    (at 1280×720 the result's chart and table are then on the screen); the page's title and
+    caption are not drawn above it, the caption is inside the folded options."""
     # the paper's example without a pause: 2000 samples, 7 iterations, a few ms
     at = _ident({})
+    assert at.title and at.title[0].value == "Identification"
     at.slider(key="w_pause").set_value(0.0).run()  # a session's setting, not a link's
     at.button(key="run").click().run()
     assert not at.exception and at.session_state[STORE].result.success
-    assert not any("folded" in label for label in _labels(at))
-    assert at.caption and "Fit θ of the model" in at.caption[0].value  # the page kept its caption
+    assert any("folded: open to change them" in label for label in _labels(at))
+    assert not at.title
+    assert at.caption and "Fit θ of the model" in at.caption[0].value  # inside the folded options
 
 
 def test_a_long_run_without_a_pause_folds_the_options(monkeypatch):
@@ -54,7 +59,7 @@ def test_a_long_run_without_a_pause_folds_the_options(monkeypatch):
     assert any("folded: open to change them" in label for label in _labels(at))
 
 
-def test_the_options_fold_while_the_run_is_live_and_unfold_after():
+def test_the_options_fold_while_the_run_is_live_and_unfold_when_a_setting_changes():
     at = _ident({})  # the default pause, 0.15 s per iteration
     assert not any("folded" in label for label in _labels(at))
     at.button(key="run").click().run()
@@ -63,8 +68,11 @@ def test_the_options_fold_while_the_run_is_live_and_unfold_after():
     # the options inside the folded expander still hold the session's values
     assert at.number_input(key="w_theta0_a").value == pytest.approx(0.1)  # the paper's θ[0] (6.12)
     assert at.session_state[STORE].result.success
-    at.run()  # the next rerun (any click) draws the options unfolded again
+    at.run()  # the next rerun (opening a result tab, say) keeps the layout
+    assert any("folded: open to change them" in label for label in _labels(at))
+    at.number_input(key="w_theta0_a").set_value(0.15).run()  # the result is no longer this page's
     assert not any("folded" in label for label in _labels(at))
+    assert at.title and at.title[0].value == "Identification"
 
 
 def _interrupted(at: AppTest, *, stop: bool) -> str:

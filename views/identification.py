@@ -9,15 +9,9 @@ from hansen_app.widgets import explain, prepared_or_last_good
 from hansen_core import HansenError
 
 STORE = "_ident_result"
-
-st.title("Identification")
-settings = state.settings()
-prepared, invalid, _ = prepared_or_last_good(settings)  # while invalid, the last valid one's
-samples = prepared.data.n if prepared is not None else 0
-if not live.running(samples):  # while a run is live its chart takes this room (a 1280×720 projector)
-    st.caption("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
-               "the current experiment by Gauss–Newton (5.7)–(5.10).")
-    explain("""
+CAPTION = ("Fit θ of the model P(θ) — by default b̂/(z + â) ∘ backlash(ŵ) (6.10) — to the α, β of "
+           "the current experiment by Gauss–Newton (5.7)–(5.10).")
+EXPLAIN = """
 **The predictor.** For a candidate θ the model loop z = V_l⁻¹(α − U_l P(θ) z) (5.4) is run
 sample by sample and gives β(θ) = D_l P(θ) z − N_l z (5.3). At the true θ and without noise,
 β(θ) = β exactly.
@@ -40,8 +34,21 @@ the estimate settle with a residual ε that the model cannot explain.
 **The cost surface** shows V_N (5.7) over two parameters, the others held at θ̂ or at the truth,
 with the Gauss–Newton path projected on it. **Next iteration** takes one step at a time from
 θ[0] and draws it there; **Reset steps** goes back to θ[0].
-    """)
+"""
 
+settings = state.settings()
+prepared, invalid, _ = prepared_or_last_good(settings)  # while invalid, the last valid one's
+samples = prepared.data.n if prepared is not None else 0
+live.recover(STORE)  # before the controls: a run stopped or cut short is a result to watch
+live.restore(STORE)
+current = {"exp_key": experiment_key(settings.experiment, settings.factors)}
+# What the room watches (a run live, its result, step mode) is laid out for a 1280×720
+# projector: no title or prose above it, the options folded (issue 23).
+watching = live.watching(STORE, settings, current)
+if not watching:
+    st.title("Identification")
+    st.caption(CAPTION)
+    explain(EXPLAIN)
 if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
@@ -49,9 +56,8 @@ if prepared is None:
 # a run fits the experiment on screen or none: not the last valid one behind an error
 blocked = ("the experiment's settings are invalid (the error above); fix them on the Experiment page"
            if invalid is not None else None)
-pause, run = live.controls(samples, step_store=STORE, blocked=blocked)
-live.recover(STORE)
-live.restore(STORE)
+pause, run = live.controls(samples, step_store=STORE, blocked=blocked, fold=watching,
+                           about=None if not watching else (CAPTION, EXPLAIN))
 settings = state.settings()  # with the controls' changes
 
 try:  # one problem for the run and the result plots; a bad data filter L is reported here
@@ -64,20 +70,22 @@ if run and prob is not None:
     experiment, factors = prepared.specs  # the settings on screen (Run is off while they are invalid)
     live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key,
              computed_with={**experiment.to_dict(), **factors.to_dict()})
-current = {"exp_key": experiment_key(settings.experiment, settings.factors)}
-steps = live.steps(STORE, prob, settings.ident, truth, exp_key=prepared.key)
+# step mode: the surface the steps move on beside their status, both under the buttons
+surface_at, beside = st.columns([0.62, 0.38], gap="small") if live.stepping(STORE) else (None, None)
+steps = live.steps(STORE, prob, settings.ident, truth, where=beside, exp_key=prepared.key)
 fitting = live.matching_result(STORE, settings, current)
 problem_key = current["exp_key"] + spec_key(settings.ident)
 
 
-def cost_surface():
+def cost_surface(beside=None):
     surface_view.section(prob, problem_key, result=fitting, steps=steps.records if steps else (),
-                         truth=truth, fixed=settings.ident.fixed())
+                         truth=truth, fixed=settings.ident.fixed(), beside=beside)
 
 
-if steps is not None:  # the surface right below the step's status, then the chart of the steps
+if steps is not None:  # the surface beside the step's status, then the chart of the steps
     if prob is not None:
-        cost_surface()
+        with surface_at:
+            cost_surface(beside)
     live.steps_chart(steps)
 
 

@@ -111,11 +111,14 @@ _TRACKER_JS = """() => {
 }"""
 
 
-def new_session_page(browser, viewport: dict | None = None, timeout_ms: int = 30_000):
+def new_session_page(browser, viewport: dict | None = None, timeout_ms: int = 30_000,
+                     color_scheme: str = "light"):
     """A page in a fresh browser context (a separate Streamlit session), like the ``page``
-    fixture: downloads accepted, page and console errors collected in ``page.errors``.
+    fixture: downloads accepted, page and console errors collected in ``page.errors``;
+    ``color_scheme`` "dark" gives the dashboard its dark theme (it follows the system's).
     Close it with ``page.context.close()``."""
-    context = browser.new_context(viewport=viewport or DEFAULT_VIEWPORT, accept_downloads=True)
+    context = browser.new_context(viewport=viewport or DEFAULT_VIEWPORT, accept_downloads=True,
+                                  color_scheme=color_scheme)
     pg = context.new_page()
     pg.set_default_timeout(timeout_ms)
     errors: list[str] = []

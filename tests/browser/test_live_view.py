@@ -1,7 +1,13 @@
-"""The live run is what a class watches (issue 14): while it runs, its chart and its Stop
-button are on the screen at 1440×900, 1280×720 (a projector) and 390×844 (a phone), not
-below the fold; the finished run survives a reload of the page; and a run left mid-way is
-not reported as stopped by the user.
+"""The live run is what a class watches (issues 14 and 23): while it runs, the *whole* live
+chart (axes and legend included), its Stop button and the progress bar are on the screen at
+1440×900, 1280×720 (a projector, light and dark, normal and projector mode) and 390×844 (a
+phone); after a run the final chart and the estimate table are on the screen without
+scrolling; opening a result tab keeps the layout; step mode shows "Next iteration" and the
+cost surface it moves on together. The finished run survives a reload of the page, and a run
+left mid-way is not reported as stopped by the user.
+
+The measure, the share of an element's box inside the viewport, is shown to fail on a page
+whose element ends below the fold (``test_the_measure_sees_a_chart_cut_at_the_fold``).
 """
 
 from __future__ import annotations
@@ -12,16 +18,26 @@ from helpers import (assert_no_streamlit_exception, new_session_page, page_error
                      wait_for_app_idle)
 
 SIZES = {"1440x900": (1440, 900), "1280x720": (1280, 720), "390x844": (390, 844)}
-#: The live test's cases: each size, and the projector's 1280×720 in projector mode.
-CASES = {**{size: (wh, "") for size, wh in SIZES.items()}, "1280x720-projector": ((1280, 720), "?projector=1")}
+#: The live test's cases: each size, and the projector's 1280×720 in projector mode, light
+#: and dark (size, query, colour scheme).
+CASES = {**{size: (wh, "", "light") for size, wh in SIZES.items()},
+         "1280x720-dark": ((1280, 720), "", "dark"),
+         "1280x720-projector": ((1280, 720), "?projector=1", "light"),
+         "1280x720-projector-dark": ((1280, 720), "?projector=1", "dark")}
+#: A projector's screen in each mode and theme: what the room sees after a run.
+ROOM = {k: v for k, v in CASES.items() if k.startswith("1280x720")}
 PAUSE = "pause per iteration (s)"
 LIVE_CHART = '[data-testid="stPlotlyChart"]'
-#: Share of an element's height that must be inside the viewport.
-MIN_VISIBLE = 0.6
+TABLE = '[data-testid="stDataFrame"]'
+#: Share of an element's box that must be inside the viewport: all of it (a pixel of
+#: rounding aside).
+MIN_VISIBLE = 0.995
 
 _VISIBLE_SHARE_JS = """el => { const r = el.getBoundingClientRect();
   const top = Math.max(0, r.top), bottom = Math.min(window.innerHeight, r.bottom);
-  return r.height > 0 ? Math.max(0, bottom - top) / r.height : 0; }"""
+  const left = Math.max(0, r.left), right = Math.min(window.innerWidth, r.right);
+  return r.height > 0 && r.width > 0
+    ? Math.max(0, bottom - top) * Math.max(0, right - left) / (r.height * r.width) : 0; }"""
 
 
 def _share_on_screen(page, selector: str, tries: int = 10) -> float:
@@ -38,6 +54,18 @@ def _share_on_screen(page, selector: str, tries: int = 10) -> float:
     return best
 
 
+def _room_page(browser, size: str):
+    (width, height), query, scheme = CASES[size]
+    page = new_session_page(browser, viewport={"width": width, "height": height}, timeout_ms=60_000,
+                            color_scheme=scheme)
+    return page, query
+
+
+def _off_screen(page, selectors: dict[str, str]) -> dict[str, float]:
+    shares = {name: _share_on_screen(page, css) for name, css in selectors.items()}
+    return {k: round(v, 2) for k, v in shares.items() if v < MIN_VISIBLE}
+
+
 def _start_live_run(page, base: str, query: str = "") -> None:
     page.goto(f"{base}/identification{query}")
     wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
@@ -51,22 +79,101 @@ def _start_live_run(page, base: str, query: str = "") -> None:
 @pytest.mark.parametrize("size", CASES)
 def test_the_live_chart_and_stop_are_on_screen_while_the_run_is_live(browser, streamlit_server, size,
                                                                        tmp_path):
-    (width, height), query = CASES[size]
-    page = new_session_page(browser, viewport={"width": width, "height": height}, timeout_ms=60_000)
+    page, query = _room_page(browser, size)
     try:
         _start_live_run(page, streamlit_server, query)
         assert page.locator('[data-testid="stProgress"]').is_visible(), "the run ended before the check"
-        shares = {"live chart": _share_on_screen(page, LIVE_CHART),
-                  "Stop": _share_on_screen(page, ".st-key-stop button"),
-                  "progress": _share_on_screen(page, '[data-testid="stProgress"]')}
+        low = _off_screen(page, {"live chart": LIVE_CHART, "Stop": ".st-key-stop button",
+                                 "progress": '[data-testid="stProgress"]'})
         page.screenshot(path=str(tmp_path / f"live_{size}.png"))
-        low = {k: round(v, 2) for k, v in shares.items() if v < MIN_VISIBLE}
-        assert not low, f"at {size} these are mostly off screen while live: {low} (screenshot in {tmp_path})"
+        assert not low, f"at {size} these are partly off screen while live: {low} (screenshot in {tmp_path})"
         wait_for_app_idle(page, 120_000)
         assert_no_streamlit_exception(page)
         assert not page_errors(page), page.errors
     finally:
         page.context.close()
+
+
+def _finished_run(page, base: str, query: str) -> None:
+    page.goto(f"{base}/identification{query}")
+    wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
+    set_slider_to_min(page, PAUSE)
+    page.locator(".st-key-run button").click()
+    page.locator(TABLE).first.wait_for(state="visible", timeout=60_000)
+    wait_for_app_idle(page, 60_000)
+
+
+def _top(page, css: str) -> float:
+    return page.locator(css).first.evaluate("el => el.getBoundingClientRect().top")
+
+
+@pytest.mark.parametrize("size", ROOM)
+def test_after_a_run_the_chart_and_the_estimate_table_are_on_screen(browser, streamlit_server, size, tmp_path):
+    """And opening another result tab keeps that layout: the tabs stay where they were, the
+    options stay folded, and the tab's content starts on the screen."""
+    page, query = _room_page(browser, size)
+    try:
+        _finished_run(page, streamlit_server, query)
+        low = _off_screen(page, {"final chart": LIVE_CHART, "estimate table": TABLE,
+                                 "status": '[data-testid="stAlertContentSuccess"]', "Run": ".st-key-run button"})
+        page.screenshot(path=str(tmp_path / f"result_{size}.png"))
+        assert not low, f"at {size} these are partly off screen after a run: {low} (screenshot in {tmp_path})"
+        tabs = _top(page, '[role="tablist"]')
+        page.get_by_role("tab", name="Validation").click()
+        verdict = page.locator('[role="tabpanel"] [data-testid="stAlert"]').first
+        verdict.wait_for(state="visible", timeout=60_000)
+        wait_for_app_idle(page, 60_000)
+        page.screenshot(path=str(tmp_path / f"validation_{size}.png"))
+        assert abs(_top(page, '[role="tablist"]') - tabs) <= 2, "opening a tab moved the tabs"
+        assert page.get_by_text("folded: open to change them").is_visible(), "opening a tab unfolded the options"
+        assert verdict.evaluate("el => el.getBoundingClientRect().bottom") < page.viewport_size["height"], \
+            "the tab's content starts below the screen"
+        assert_no_streamlit_exception(page)
+        assert not page_errors(page), page.errors
+    finally:
+        page.context.close()
+
+
+@pytest.mark.parametrize("size", ["1280x720", "1280x720-projector"])
+def test_step_mode_shows_next_iteration_and_the_surface_it_moves_on_together(browser, streamlit_server, size,
+                                                                              tmp_path):
+    page, query = _room_page(browser, size)
+    try:
+        page.goto(f"{streamlit_server}/identification{query}")
+        wait_for_app_idle(page, 90_000, expect_selector=".st-key-step_next button")
+        for step in (1, 2):
+            page.locator(".st-key-step_next button").first.click()
+            page.locator('[data-testid="stAlert"]', has_text=f"Step {step}:").first.wait_for(state="visible")
+            wait_for_app_idle(page, 60_000)
+        surface = page.locator(LIVE_CHART, has_text="over (")
+        surface.locator(".contourlayer path").first.wait_for(state="attached", timeout=60_000)
+        plot_area = surface.locator(".nsewdrag").first  # the surface's plot area, without its legend
+        page.screenshot(path=str(tmp_path / f"steps_{size}.png"))
+        wait_for_app_idle(page, 60_000)
+        shares = {"Next iteration": _share_on_screen(page, ".st-key-step_next button"),
+                  "the step's status": _share_on_screen(page, '[data-testid="stAlert"]'),
+                  "the surface's plot area": plot_area.evaluate(_VISIBLE_SHARE_JS)}
+        low = {k: round(v, 2) for k, v in shares.items() if v < MIN_VISIBLE}
+        assert not low, f"at {size} these are partly off screen in step mode: {low} (screenshot in {tmp_path})"
+        assert_no_streamlit_exception(page)
+    finally:
+        page.context.close()
+
+
+def test_the_measure_sees_a_chart_cut_at_the_fold(browser):
+    """The planted defect: a chart box that ends 40 px below a 720 px screen, and a button
+    beside the screen's right edge, are not "on screen"."""
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
+    page = context.new_page()
+    try:
+        page.set_content('<div data-testid="stPlotlyChart" style="position:absolute;top:360px;height:400px;'
+                         'width:800px"></div><div class="st-key-stop" style="position:absolute;top:10px;'
+                         'left:1250px"><button style="width:80px">Stop</button></div>')
+        assert _share_on_screen(page, LIVE_CHART, tries=1) == pytest.approx(0.9)
+        assert _share_on_screen(page, ".st-key-stop button", tries=1) < 0.5
+        assert _off_screen(page, {"live chart": LIVE_CHART}) == {"live chart": 0.9}
+    finally:
+        context.close()
 
 
 def test_a_finished_run_survives_a_reload(browser, streamlit_server):
