@@ -300,9 +300,10 @@ def run_studies(studies: Sequence[tuple[str, StudySettings]], stop_key: str) -> 
 
 
 def level_labels(runs: pd.DataFrame) -> list[str]:
-    """``5e-06<br>25 dB`` per row: short two-line labels for the x axis of the box plots."""
+    """``5e-06, 25 dB`` per row: the x labels of the box plots, on one line, so that plotly
+    turns them when they would run into each other (on a phone: three panels of three)."""
     snr = runs.groupby("sigma2")["snr_db"].transform("mean")
-    return [f"{s:.0e}<br>{d:.0f} dB" if s > 0 else "0<br>∞ dB" for s, d in zip(runs["sigma2"], snr)]
+    return [f"{s:.0e}, {d:.0f} dB" if s > 0 else "0, ∞ dB" for s, d in zip(runs["sigma2"], snr)]
 
 
 def summary_table(summary: pd.DataFrame) -> pd.DataFrame:

@@ -62,14 +62,21 @@ def _style(name: str, i: int) -> tuple[str, str]:
     return PARAM_STYLE.get(name, ("solid", _PALETTE[i % len(_PALETTE)]))
 
 
+#: The top margin (px) of a figure without a title: its subplot titles start below plotly's
+#: toolbar (26 px at the top right), which a touch screen shows all the time.
+TOP_MARGIN = 56
+
+
 def _layout(fig: go.Figure, height: int, title: str | None = None) -> go.Figure:
-    """Common frame: the legend below the plot, so it never covers a subplot title; small
-    values on an axis as powers of ten (5×10⁻⁶, not plotly's SI "5µ")."""
-    fig.update_layout(height=height, margin=dict(l=60, r=20, t=60 if title else 36, b=80),
+    """Common frame: the legend below the plot, so it never covers a subplot title; the
+    subplot titles below plotly's toolbar (:data:`TOP_MARGIN`); small values on an axis in
+    e-notation (5e−6, not plotly's SI "5µ", nor 5×10⁻⁶, whose exponent is drawn at 70 % of
+    the text size: 8 px, under the 12 px every chart text keeps)."""
+    fig.update_layout(height=height, margin=dict(l=60, r=20, t=TOP_MARGIN + 24 if title else TOP_MARGIN, b=80),
                       title=title, legend=dict(orientation="h", y=-0.16, yanchor="top", x=0),
                       hovermode="x unified")
-    fig.update_xaxes(exponentformat="power")
-    fig.update_yaxes(exponentformat="power")
+    fig.update_xaxes(exponentformat="e")
+    fig.update_yaxes(exponentformat="e")
     return fig
 
 
@@ -79,6 +86,8 @@ def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
     out = go.Figure(fig)
     font = (out.layout.font.size or 12) * scale
     out.update_layout(font_size=font, height=int((out.layout.height or 450) * (1 + (scale - 1) / 2)))
+    if out.layout.margin.t is not None:  # the larger titles still below the toolbar
+        out.layout.margin.t = out.layout.margin.t * scale
     if out.layout.title.text:
         out.layout.title.font.size = (out.layout.title.font.size or 17) * scale
     for ann in out.layout.annotations:
@@ -245,7 +254,7 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
     """:func:`convergence`'s figure without its numbers, built and validated by plotly:
     one trace per parameter and one of V_N, empty, with their styles; the truth lines; the
     axes. A plain dict, shared: callers copy it."""
-    titles = ("parameter estimates θ[i]", "criterion V<sub>N</sub>(θ[i])  (5.7)")
+    titles = ("parameter estimates θ[i]", "criterion V_N(θ[i])  (5.7)")
     if stacked:
         fig = make_subplots(rows=2, cols=1, row_heights=[0.62, 0.38], vertical_spacing=0.12,
                             shared_xaxes=True, subplot_titles=titles)
@@ -254,6 +263,10 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
                             subplot_titles=titles)
     second = dict(row=2, col=1) if stacked else dict(row=1, col=2)
     known = dict(truth)
+    # the truth lines' labels on alternate sides in the order of their values, so that two
+    # close values (a = 0.2, w = 0.1) do not put their labels on one another
+    ranked = sorted(known, key=known.get)
+    side = {n: ("top left", "top right")[k % 2] for k, n in enumerate(ranked)}
     for i, name in enumerate(names):
         dash, color = _style(name, i)
         fig.add_trace(go.Scatter(x=[], y=[], name=hat(name), mode="lines+markers",
@@ -261,10 +274,10 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
         if name in known:
             fig.add_hline(y=known[name], line=dict(dash="dash", color=color, width=1), opacity=0.6,
                           row=1, col=1, annotation_text=f"{name} = {known[name]:g}",
-                          annotation_position="top left", annotation_font_size=10)
-    fig.add_trace(go.Scatter(x=[], y=[], name="V<sub>N</sub>", mode="lines+markers",
+                          annotation_position=side[name], annotation_font_size=12)
+    fig.add_trace(go.Scatter(x=[], y=[], name="V_N", mode="lines+markers",
                              line=dict(color=_NEUTRAL, width=1.5)), **second)
-    fig.update_yaxes(type="log", exponentformat="power", dtick="D2", **second)
+    fig.update_yaxes(type="log", dtick="D2", **second)
     fig.update_xaxes(range=[-0.3, 6.3], tick0=0, dtick=1)
     fig.update_xaxes(title_text="iteration i", **(second if stacked else {}))
     fig.update_yaxes(title_text="estimate", row=1, col=1)
@@ -339,7 +352,6 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
             seen.add(method)
         if p in truth:
             fig.add_hline(y=truth[p], line=dict(dash="dash", color="#2ca02c", width=1.5), row=1, col=col)
-        fig.update_xaxes(tickangle=0, row=1, col=col)
         if y_ranges and p in y_ranges:
             fig.update_yaxes(range=list(y_ranges[p]), row=1, col=col)
     fig.update_xaxes(title_text="noise level σ² and SNR", row=1, col=(n + 1) // 2)
@@ -400,9 +412,10 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
     the verdict as a z-value against the joint band, and the measured ``y`` against the
     re-simulated output (its first ``max_points`` samples, opened on :data:`SHOWN_SAMPLES`)."""
     x = v.input_name
-    fig = make_subplots(rows=2, cols=2, horizontal_spacing=0.08, vertical_spacing=0.2, subplot_titles=(
-        "autocorrelation of ε", f"cross-correlation of ε with the past of {x}",
-        f"ε against {x}, {x}², {x}³: |z| (the verdict)", f"y, re-simulated: fit {v.fit_y:.0f} %"))
+    # two-line titles: on a phone's 390 px two one-line titles side by side ran into each other
+    fig = make_subplots(rows=2, cols=2, horizontal_spacing=0.08, vertical_spacing=0.3, subplot_titles=(
+        "autocorrelation<br>of ε", f"cross-correlation of ε<br>with the past of {x}",
+        f"ε against {x}, {x}², {x}³:<br>|z| (the verdict)", f"y, re-simulated:<br>fit {v.fit_y:.0f} %"))
     fig.add_bar(x=v.lags, y=v.autocorr, row=1, col=1, name="r_ε(τ)", marker_color="#4c78a8",
                 showlegend=False)
     bad = set(v.outside())
@@ -429,7 +442,7 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
     fig.update_xaxes(title_text="lag τ", row=2, col=1)
     fig.update_yaxes(title_text="|z|", rangemode="tozero", row=2, col=1)
     fig.update_xaxes(title_text="t", range=[0, min(SHOWN_SAMPLES, k)], row=2, col=2)
-    fig.update_layout(height=620, margin=dict(l=60, r=20, t=48, b=80), hovermode="closest",
+    fig.update_layout(height=620, margin=dict(l=60, r=20, t=TOP_MARGIN + 20, b=80), hovermode="closest",
                       legend=dict(orientation="h", y=-0.12, yanchor="top", x=0))
     return fig
 
@@ -636,7 +649,7 @@ def cost_surface_figure(s: CostSurface, scene: SurfaceScene, height: int = 560) 
     fig.add_trace(go.Contour(
         x=s.x.tolist(), y=s.y.tolist(), z=_log_cost(s), colorscale="Viridis", ncontours=28,
         connectgaps=False, line=dict(width=0.6), name="log₁₀ V_N", showscale=True,
-        colorbar=dict(title=dict(text="log₁₀ V<sub>N</sub>", side="right"), thickness=14),
+        colorbar=dict(title=dict(text="log₁₀ V_N", side="right"), thickness=14),
         hovertemplate=f"{hat(s.names[0])} = %{{x:.4g}}<br>{hat(s.names[1])} = %{{y:.4g}}"
                       "<br>log₁₀ V<sub>N</sub> = %{z:.2f}<extra></extra>"))
     blank = {"outside the model set": int(s.outside.sum()), "model loop diverges": int(s.diverged.sum())}
@@ -692,9 +705,11 @@ def cost_surface_figure(s: CostSurface, scene: SurfaceScene, height: int = 560) 
              showgrid=False, zeroline=False)
     others = ", ".join(f"{hat(n)} = {v:.4g}" for n, v in zip(names, s.theta) if n not in s.names)
     fig.update_layout(height=height, hovermode="closest",
-                      title=dict(text=f"V<sub>N</sub>(θ) (5.7) over ({hat(s.names[0])}, {hat(s.names[1])})"
-                                      + (f", {others}" if others else ""), font=dict(size=15)),
-                      margin=dict(l=60, r=20, t=56, b=40),
+                      title=dict(text=f"V_N(θ) (5.7) over ({hat(s.names[0])}, {hat(s.names[1])})"
+                                      + (f", {others}" if others else ""), font=dict(size=15),
+                                 # right above the plot, below the toolbar
+                                 y=1, yref="paper", yanchor="bottom", pad=dict(b=8)),
+                      margin=dict(l=60, r=20, t=TOP_MARGIN + 24, b=40),
                       legend=dict(orientation="h", y=-0.14, yanchor="top", x=0))
     return fig
 

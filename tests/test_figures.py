@@ -38,7 +38,7 @@ def test_the_fast_figure_is_what_plotly_validates_it_to(n, truth, title):
 def test_the_figure_holds_the_history_and_the_axes_follow_it():
     h = _history(7)
     fig = figures.convergence(h, NAMES, TRUTH)
-    assert [t.name for t in fig.data] == [hat(n) for n in NAMES] + ["V<sub>N</sub>"]
+    assert [t.name for t in fig.data] == [hat(n) for n in NAMES] + ["V_N"]
     for trace, col in zip(fig.data, ["a", "b", "w"]):
         np.testing.assert_array_equal(trace.x, h["iteration"])
         np.testing.assert_array_equal(trace.y, h[col])

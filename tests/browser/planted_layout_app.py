@@ -24,3 +24,13 @@ for col in (1, 2, 3):
     fig.add_trace(go.Scatter(x=[0, 1], y=[0, 1]), 1, col)
     fig.update_xaxes(title_text="noise level σ² and SNR of this study", row=1, col=col)  # overlapping
 st.plotly_chart(fig)
+# chart text (issue 23 item 3): a 9 px annotation, tick labels run together, a subplot title
+# under the toolbar (no top margin)
+small = make_subplots(rows=1, cols=2, subplot_titles=("left", "a title under plotly's toolbar"))
+small.add_trace(go.Bar(x=["a long category label", "another long category label", "a third long one"],
+                       y=[1, 2, 3]), 1, 1)
+small.add_trace(go.Scatter(x=[0, 1], y=[0, 1]), 1, 2)
+small.update_xaxes(tickangle=0, row=1, col=1)
+small.add_annotation(x=0.5, y=0.5, xref="x2", yref="y2", text="9 px", font=dict(size=9), showarrow=False)
+small.update_layout(margin=dict(t=18), width=700)
+st.plotly_chart(small, use_container_width=False)

@@ -48,6 +48,12 @@ PAGES = {
     "experiment_projector": ("experiment?projector=1", None, PLOTLY_SELECTOR),
     "identification_projector": ("identification?projector=1", None, "text=pause per iteration (s)"),
     "compare_projector": ("compare?cmp_runs=2&projector=1", "Compare", f"{PLOTLY_SELECTOR} >> nth=1"),
+    # a run's result, and each of its tabs (issue 23 item 3: every chart's text)
+    "identification_result": ("identification", "Run", '[data-testid="stDataFrame"]'),
+    "identification_prediction": ("identification", "Run", '[data-testid="stDataFrame"]', "β and ε"),
+    "identification_validation": ("identification", "Run", '[data-testid="stDataFrame"]', "Validation"),
+    "identification_surface": ("identification", "Run", '[data-testid="stDataFrame"]', "Cost surface"),
+    "identification_result_projector": ("identification?projector=1", "Run", '[data-testid="stDataFrame"]'),
 }
 MIN_DIAGRAM_TEXT_PX = 12.0
 
@@ -154,6 +160,44 @@ OVERLAP_JS = "() => {" + _ROOTS_JS + r"""
   return found;
 }"""
 
+#: Chart text a reader cannot read (issue 23 item 3): any text of a figure — tick labels and
+#: their exponents, annotations, legend, titles — below MIN_CHART_TEXT_PX as rendered (the
+#: computed font size of the innermost element holding it), tick labels of one axis that
+#: overlap each other, and the plotly toolbar over a title (on a touch screen it stays shown).
+CHART_TEXT_JS = "(least) => {" + _ROOTS_JS + r"""
+  const found = [];
+  const box = el => el.getBoundingClientRect();
+  const meets = (a, b) => Math.min(a.right, b.right) - Math.max(a.left, b.left) > 1
+                          && Math.min(a.bottom, b.bottom) - Math.max(a.top, b.top) > 1;
+  all('.js-plotly-plot').forEach((plot, n) => {
+    const small = new Set();
+    for (const t of plot.querySelectorAll('svg text, svg tspan')) {
+      const own = Array.from(t.childNodes).some(c => c.nodeType === 3 && c.textContent.trim());
+      const r = box(t);
+      if (!own || r.width === 0 || r.height === 0) continue;
+      const px = parseFloat(getComputedStyle(t).fontSize);
+      if (px < least - 0.05) small.add(`"${t.textContent.trim().slice(0, 30)}" ${px.toFixed(1)} px`);
+    }
+    if (small.size) found.push(`figure ${n + 1}: text under ${least} px: ${Array.from(small).slice(0, 6).join(', ')}`);
+    for (const axis of plot.querySelectorAll('.xaxislayer-above, .yaxislayer-above')) {
+      const ticks = Array.from(axis.querySelectorAll('.xtick text, .ytick text'))
+        .filter(t => t.textContent.trim() && box(t).width > 0);
+      for (let i = 1; i < ticks.length; i++) if (meets(box(ticks[i - 1]), box(ticks[i])))
+        found.push(`figure ${n + 1}: tick labels "${ticks[i - 1].textContent}" and "${ticks[i].textContent}" overlap`);
+    }
+    const bar = plot.querySelector('.modebar');
+    if (bar && box(bar).width > 0) {
+      for (const t of plot.querySelectorAll('.gtitle, .infolayer .annotation-text, .g-ytitle text, .g-y2title text')) {
+        const s = t.textContent.trim();
+        if (s && box(t).width > 0 && meets(box(bar), box(t)))
+          found.push(`figure ${n + 1}: the toolbar covers "${s.slice(0, 40)}"`);
+      }
+    }
+  });
+  return found;
+}"""
+MIN_CHART_TEXT_PX = 12.0
+
 #: The smallest text of each block diagram as drawn, in CSS px.
 DIAGRAM_TEXT_JS = """() => Array.from(document.querySelectorAll('[class*="st-key-diagram_"] svg')).map(svg =>
   Math.min(...Array.from(svg.querySelectorAll('text')).map(t => t.getBoundingClientRect().height)
@@ -183,15 +227,19 @@ def _click_until(page, button, ready: str) -> None:
 
 
 def _open(page, base_url: str, name: str) -> None:
-    path, button, ready = PAGES[name]
+    path, button, ready, *tab = PAGES[name]
     page.goto(f"{base_url}/{path}")
     wait_for_app_idle(page, 90_000, expect_selector='[data-testid="stSidebarNavLink"] >> nth=0')
     if button:
-        if "projector=1" in path:  # the inputs, the button among them, are folded
+        if "projector=1" in path and button != "Run":  # the inputs, the button among them, are folded
             page.locator("details summary", has_text="settings").click()
         _click_until(page, main_button(page, button), ready)
     else:
         page.wait_for_selector(ready, state="visible", timeout=60_000)
+    if tab:  # a result's tab: drawn when it is opened
+        page.get_by_role("tab", name=tab[0]).click()
+        page.locator(f'[role="tabpanel"] {PLOTLY_SELECTOR}').first.wait_for(state="visible", timeout=120_000)
+        wait_for_app_idle(page, 120_000)
     page.wait_for_timeout(600)  # plotly and the graphviz renderer lay out after the script run
 
 
@@ -207,7 +255,8 @@ def test_nothing_a_reader_needs_is_cut_or_overlaps(browser, streamlit_server, na
     try:
         _open(page, streamlit_server, name)
         assert_no_streamlit_exception(page)
-        problems = page.evaluate(CLIPPED_JS) + page.evaluate(MISALIGNED_JS) + page.evaluate(OVERLAP_JS)
+        problems = (page.evaluate(CLIPPED_JS) + page.evaluate(MISALIGNED_JS) + page.evaluate(OVERLAP_JS)
+                    + page.evaluate(CHART_TEXT_JS, MIN_CHART_TEXT_PX))
         if name.endswith("_projector"):
             assert page.evaluate("getComputedStyle(document.documentElement).fontSize") == "20px"
             assert page.locator("details summary", has_text="settings").count() == 1  # folded inputs
@@ -232,7 +281,8 @@ def planted_server(tmp_path_factory):
 
 def test_the_checks_find_planted_defects(browser, planted_server):
     # Each check above can fail: a cut metric, a broken word, a cut equation, cut pills,
-    # fields out of line and overlapping axis titles, all planted on one page.
+    # fields out of line, overlapping axis titles, chart text under 12 px, tick labels run
+    # together and a title under the toolbar, all planted on one page.
     context = browser.new_context(viewport={"width": 1280, "height": 720})
     page = context.new_page()
     try:
@@ -246,6 +296,11 @@ def test_the_checks_find_planted_defects(browser, planted_server):
         assert 'pills "estimators' in clipped, clipped
         assert "do not line up" in "\n".join(page.evaluate(MISALIGNED_JS))
         assert "overlaps" in "\n".join(page.evaluate(OVERLAP_JS))
+        chart_text = "\n".join(page.evaluate(CHART_TEXT_JS, MIN_CHART_TEXT_PX))
+        assert 'text under 12 px: "9 px" 9.0 px' in chart_text, chart_text
+        assert 'tick labels "a long category label" and "another long category label" overlap' in chart_text, \
+            chart_text
+        assert 'the toolbar covers "a title under plotly\'s toolbar"' in chart_text, chart_text
     finally:
         context.close()
 
