@@ -20,18 +20,17 @@ st.set_page_config(page_title="Hansen scheme · closed-loop identification", pag
                    layout="wide", initial_sidebar_state="collapsed" if projector_on() else "auto")
 page_style()
 
-PAGES = {
-    "Learn": [st.Page("views/overview.py", title="Overview", icon=":material/school:", default=True)],
-    "Identify": [
-        st.Page("views/experiment.py", title="Experiment", icon=":material/tune:"),
-        st.Page("views/identification.py", title="Identification", icon=":material/query_stats:"),
-        st.Page("views/your_data.py", title="Your data", icon=":material/upload_file:"),
-    ],
-    "Study": [
-        st.Page("views/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),
-        st.Page("views/compare.py", title="Compare methods", icon=":material/compare:"),
-    ],
-}
+# One flat list, in the order of a lesson (learn, identify, study): st.navigation's sections
+# put their headings inside the list, which screen readers and axe-core read as a broken list
+# ("list", "listitem": serious, on every page).
+PAGES = [
+    st.Page("views/overview.py", title="Overview", icon=":material/school:", default=True),
+    st.Page("views/experiment.py", title="Experiment", icon=":material/tune:"),
+    st.Page("views/identification.py", title="Identification", icon=":material/query_stats:"),
+    st.Page("views/your_data.py", title="Your data", icon=":material/upload_file:"),
+    st.Page("views/monte_carlo.py", title="Monte Carlo", icon=":material/scatter_plot:"),
+    st.Page("views/compare.py", title="Compare methods", icon=":material/compare:"),
+]
 page = st.navigation(PAGES)
 
 with st.sidebar:

@@ -119,6 +119,12 @@ h1 { font-size: 2.4rem !important; }
 #: live run's chart is on a 1280×720 projector's screen.
 PAGE_CSS = """<style>
 [data-testid="stMainBlockContainer"] { padding-top: 3rem; }
+/* Text contrast of at least 4.5 : 1 (WCAG 1.4.3; axe-core's color-contrast): Streamlit draws
+   captions in the text colour at opacity 0.6 (3.9 : 1 on the light theme; 0.72 gives 5.2 : 1),
+   and a slider's value in the primary red (3.9 : 1 on the dark theme). The theme follows the
+   reader's system (.streamlit/config.toml), and so does the slider's rule. */
+[data-testid="stCaptionContainer"] { opacity: 0.72; }
+@media (prefers-color-scheme: dark) { [data-testid="stSliderThumbValue"] p { color: #ee7782; } }
 </style>"""
 
 

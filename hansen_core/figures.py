@@ -50,7 +50,7 @@ SHOWN_SAMPLES = 300
 MAX_POINTS = 4000
 #: Figure 6.1's line styles: ŵ solid, â dashed, b̂ dotted; colours for the rest.
 PARAM_STYLE = {"a": ("dash", "#1f77b4"), "b": ("dot", "#d62728"), "w": ("solid", "#2ca02c")}
-_PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
+_PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#c7650a", "#8c564b", "#c2409a"]
 #: Neutral lines (V_N, the unit circle, zero lines): mid greys that read on the light and
 #: on the dark theme (the figures set no background or text colour: Streamlit's theme does).
 _NEUTRAL, _FAINT = "#7f7f7f", "rgba(128,128,128,0.35)"
@@ -122,7 +122,7 @@ def signals(t: np.ndarray, r: np.ndarray, u: np.ndarray, y: np.ndarray,
                         subplot_titles=("reference r and plant input u", "output y",
                                         "noise v = H e")[:rows])
     fig.add_trace(go.Scatter(x=t[sl], y=u[sl], name="u", line=dict(width=1.2, color="#1f77b4")), 1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=r[sl], name="r", line=dict(width=1, color="#ff7f0e", dash="dot")),
+    fig.add_trace(go.Scatter(x=t[sl], y=r[sl], name="r", line=dict(width=1, color="#c7650a", dash="dot")),
                   1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=y[sl], name="y", line=dict(width=1.2, color="#d62728")), 2, 1)
     if v is not None:
@@ -162,7 +162,7 @@ def fitted_map(t: np.ndarray, x: np.ndarray, y: np.ndarray, names: tuple[str, st
     β for the Hansen scheme, u and y for the direct method), one panel each."""
     sl = slice(0, min(len(t), max_points))
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, subplot_titles=titles)
-    fig.add_trace(go.Scatter(x=t[sl], y=x[sl], name=names[0], line=dict(width=1.2, color="#ff7f0e")), 1, 1)
+    fig.add_trace(go.Scatter(x=t[sl], y=x[sl], name=names[0], line=dict(width=1.2, color="#c7650a")), 1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=y[sl], name=names[1], line=dict(width=1.2, color="#8c564b")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
     _zoom_start(fig, t)
@@ -182,7 +182,7 @@ def nonlinearity_plot(u: np.ndarray, p: np.ndarray, w: float | None, samples: in
     fig = go.Figure()
     if w is None or k < 2:
         fig.add_trace(go.Scatter(x=u, y=p, mode="markers", name=f"p against u (first {k} samples)",
-                                 marker=dict(size=5, color="#1f77b4", opacity=0.7)))
+                                 marker=dict(size=5, color="#1f77b4")))
     else:
         step = np.diff(p, prepend=p[0])
         scale = max(float(np.max(np.abs(p))), 1e-300)
@@ -191,7 +191,7 @@ def nonlinearity_plot(u: np.ndarray, p: np.ndarray, w: float | None, samples: in
                                   (moving & (step < 0), "moving down", "#d62728"),
                                   (~moving, "stuck: p held", "#1f77b4")):
             fig.add_trace(go.Scatter(x=u[mask], y=p[mask], mode="markers", name=f"{name} ({mask.sum()})",
-                                     marker=dict(size=5, color=color, opacity=0.75)))
+                                     marker=dict(size=5, color=color)))
         edge = np.array([float(np.min(u)), float(np.max(u))])
         fig.add_trace(go.Scatter(x=edge, y=edge - w / 2, name="p = u − w/2", mode="lines",
                                  line=dict(dash="dash", color="#2ca02c", width=1.2)))
@@ -272,7 +272,7 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
         fig.add_trace(go.Scatter(x=[], y=[], name=hat(name), mode="lines+markers",
                                  line=dict(dash=dash, color=color, width=2), marker=dict(size=5)), 1, 1)
         if name in known:
-            fig.add_hline(y=known[name], line=dict(dash="dash", color=color, width=1), opacity=0.6,
+            fig.add_hline(y=known[name], line=dict(dash="dash", color=color, width=1),
                           row=1, col=1, annotation_text=f"{name} = {known[name]:g}",
                           annotation_position=side[name], annotation_font_size=12)
     fig.add_trace(go.Scatter(x=[], y=[], name="V_N", mode="lines+markers",
@@ -301,14 +301,14 @@ def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.nd
                         subplot_titles=("β (measured) and β(θ̂) (model)", "prediction error ε"))
     fig.add_trace(go.Scatter(x=t[sl], y=beta[sl], name="β", line=dict(width=1.5, color="#8c564b")), 1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=beta_hat[sl], name="β(θ̂)",
-                             line=dict(width=1.2, color="#17becf", dash="dot")), 1, 1)
+                             line=dict(width=1.2, color="#138d9a", dash="dot")), 1, 1)
     fig.add_trace(go.Scatter(x=t[sl], y=eps[sl], name="ε", line=dict(width=1, color="#7f7f7f")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
     _zoom_start(fig, t)
     return _layout(fig, 470)
 
 
-_METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#ff7f0e", "direct": "#d62728"}
+_METHOD_COLOR = {"hansen-exact": "#1f77b4", "hansen-paper": "#c7650a", "direct": "#d62728"}
 
 
 def shared_ranges(frames: Sequence[pd.DataFrame], truth: Mapping[str, float],
@@ -346,7 +346,7 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
         for method, g in runs.groupby("method", sort=False):
             fig.add_trace(go.Box(x=g[group], y=g[p], name=METHOD_LABELS.get(method, method),
                                  legendgroup=method, showlegend=method not in seen, boxpoints="all",
-                                 jitter=0.4, pointpos=0, marker=dict(size=4, opacity=0.6),
+                                 jitter=0.4, pointpos=0, marker=dict(size=4),
                                  line=dict(width=1.2), fillcolor="rgba(0,0,0,0)",
                                  marker_color=_METHOD_COLOR.get(method)), 1, col)
             seen.add(method)
@@ -378,7 +378,7 @@ def pole_map(open_loop: np.ndarray, closed_loop: np.ndarray, height: int = 400) 
             (closed_loop, "loop with C, closed loop (○)", "circle-open", "#1f77b4", 14)):
         poles = np.asarray(poles, dtype=complex)
         fig.add_trace(go.Scatter(x=poles.real, y=poles.imag, mode="markers", name=name,
-                                 marker=dict(symbol=symbol, size=size, color=color, line=dict(width=2.5)),
+                                 marker=dict(symbol=symbol, size=size, color=color, line=dict(width=2.5, color=color)),
                                  hovertemplate="z = %{x:.4g} %{y:+.4g}j<extra>" + name + "</extra>"))
     every = np.concatenate([np.asarray(open_loop, complex), np.asarray(closed_loop, complex), [0j]])
     reach = max(1.25, 1.1 * float(np.max(np.abs(np.concatenate([every.real, every.imag])))))
@@ -426,7 +426,7 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
     _band(fig, v.cross_lags, v.crosscorr_band, 1, 2, name="99 % band per lag", color="#888", dash="dash")
     _band(fig, v.cross_lags, v.joint_band, 1, 2, name="joint 99 % band", color="#e45756", dash="dot")
     dep = v.dependence
-    colors = {"linear": "#4c78a8", "quadratic": "#f58518", "cubic": "#54a24b"}
+    colors = {"linear": "#4c78a8", "quadratic": "#c7650a", "cubic": "#54a24b"}
     for i, test in enumerate(dep.tests):
         fig.add_scatter(x=dep.lags, y=np.abs(dep.correlation[i]) / dep.sigma[i], row=2, col=1,
                         mode="lines+markers", name=f"{test} test", marker=dict(size=4),
@@ -435,8 +435,8 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
           dash="dot", legend=True)
     k = min(y.size, max_points)
     t = np.arange(k)
-    fig.add_scatter(x=t, y=y[:k], row=2, col=2, name="y measured", line=dict(color="#9d9d9d", width=1))
-    fig.add_scatter(x=t, y=v.y_sim[:k], row=2, col=2, name="re-simulated", line=dict(color="#f58518", width=1.5))
+    fig.add_scatter(x=t, y=y[:k], row=2, col=2, name="y measured", line=dict(color="#888888", width=1))
+    fig.add_scatter(x=t, y=v.y_sim[:k], row=2, col=2, name="re-simulated", line=dict(color="#c7650a", width=1.5))
     fig.update_xaxes(title_text="lag τ", row=1, col=1)
     fig.update_xaxes(title_text="lag τ", row=1, col=2)
     fig.update_xaxes(title_text="lag τ", row=2, col=1)

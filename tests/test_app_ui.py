@@ -124,10 +124,12 @@ def test_backlash_plot_draws_markers_by_state_not_a_line_through_white_noise(rng
     np.testing.assert_allclose(np.asarray(up.y), np.asarray(up.x) - w / 2, atol=1e-12)  # on p = u − w/2
 
 
-def test_small_values_get_powers_of_ten_not_si_prefixes():
+def test_small_values_get_e_notation_not_si_prefixes():
+    """5e−6, not plotly's SI "5µ", nor 5×10⁻⁶ with its exponent at 70 % of the text size
+    (under the 12 px every chart text keeps: tests/browser/test_layout.py)."""
     t = np.arange(400.0)
     fig = figures.prediction(t, t * 1e-6, t * 1e-6, t * 1e-7)
-    assert fig.layout.yaxis2.exponentformat == "power"
+    assert fig.layout.yaxis2.exponentformat == "e"
 
 
 def test_study_boxes_write_the_x_title_once_and_take_shared_ranges():

@@ -171,3 +171,140 @@ def test_standalone_changes_only_the_template():
     assert page.layout.template == pio.templates["plotly_white"]
     page.layout.template = fig.layout.template
     assert pio.to_json(page) == pio.to_json(fig)
+
+
+# ---------------------------------------------------------------- contrast (issue 23 item 4)
+
+#: The page backgrounds the figures are drawn on: Streamlit's light and dark themes (the
+#: dashboard's figures take theme="streamlit", which sets no other background).
+BACKGROUNDS = {"light": "#ffffff", "dark": "#0e1117"}
+MIN_MARK_CONTRAST = 3.0   # WCAG 2.1, 1.4.11: graphical objects a reader must see
+MIN_TEXT_CONTRAST = 4.5   # WCAG 2.1, 1.4.3: text
+
+
+def _rgb(color: str) -> tuple[np.ndarray, float]:
+    """An "#rgb", "#rrggbb" or "rgba(r, g, b, a)" colour as RGB in [0, 1] and its alpha."""
+    color = color.strip()
+    if color.startswith("#"):
+        h = color[1:]
+        h = "".join(c * 2 for c in h) if len(h) == 3 else h
+        return np.array([int(h[i:i + 2], 16) for i in (0, 2, 4)]) / 255.0, 1.0
+    parts = [float(x) for x in color[color.index("(") + 1:-1].split(",")]
+    return np.array(parts[:3]) / 255.0, parts[3] if len(parts) > 3 else 1.0
+
+
+def _luminance(rgb: np.ndarray) -> float:
+    lin = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return float(lin @ [0.2126, 0.7152, 0.0722])
+
+
+def contrast(color: str, background: str, opacity: float = 1.0) -> float:
+    """The WCAG contrast ratio of ``color`` (drawn with ``opacity``, blended over the
+    background as the browser blends it) against ``background``."""
+    fg, alpha = _rgb(color)
+    bg, _ = _rgb(background)
+    seen = alpha * opacity * fg + (1 - alpha * opacity) * bg
+    hi, lo = sorted((_luminance(seen), _luminance(bg)), reverse=True)
+    return (hi + 0.05) / (lo + 0.05)
+
+
+def test_contrast_is_the_wcag_ratio():
+    assert contrast("#000000", "#ffffff") == pytest.approx(21.0)
+    assert contrast("#777777", "#ffffff") == pytest.approx(4.48, abs=0.01)
+    assert contrast("#ffffff", "#ffffff") == pytest.approx(1.0)
+    assert contrast("#000000", "#ffffff", opacity=0.0) == pytest.approx(1.0)  # invisible is no contrast
+
+
+def _marks(fig: go.Figure):
+    """(what, colour, opacity) of every mark a reader must see: each trace's line and
+    markers (a marker's outline where its symbol is an outline, as "x-thin" and "…-open"
+    are), the figure's shapes (truth lines), and the colour of any annotation text."""
+    for trace in fig.data:
+        name = f"trace {trace.name!r}"
+        opacity = trace.opacity if trace.opacity is not None else 1.0
+        line = getattr(trace, "line", None)
+        mode = getattr(trace, "mode", None) or ""
+        drawn_as_line = "lines" in mode or (not mode and trace.type == "scatter")  # plotly's default: lines
+        if line is not None and line.color is not None and (drawn_as_line or trace.type == "box"):
+            yield f"{name} line", line.color, opacity
+        marker = getattr(trace, "marker", None)
+        if marker is None or ("markers" not in mode and trace.type not in ("bar", "box")):
+            continue
+        symbol = str(marker.symbol or "") if "symbol" in marker else ""
+        m_opacity = opacity * (marker.opacity if "opacity" in marker and isinstance(marker.opacity, float) else 1.0)
+        outline = symbol.endswith("-open") or symbol.endswith("-thin")
+        color = (marker.line.color if outline else marker.color) if "line" in marker or not outline else None
+        if outline and color is None:
+            yield f"{name} marker outline", "(theme default)", m_opacity
+            continue
+        for c in (color if isinstance(color, (list, tuple)) else [color]):
+            if isinstance(c, str):
+                yield f"{name} marker", c, m_opacity
+    for shape in fig.layout.shapes:
+        if shape.line is not None and shape.line.color is not None:
+            yield "shape line", shape.line.color, shape.opacity if shape.opacity is not None else 1.0
+    for ann in fig.layout.annotations:
+        if ann.font is not None and ann.font.color is not None:
+            yield f"annotation {ann.text!r} text", ann.font.color, 1.0
+
+
+def _lesson_figures():
+    """The figures the lessons point at, built from small data: Figure 6.1, the signals and
+    α, β of the Experiment page, the pole map (the servo lesson's plant pole), the backlash
+    plot, β against β(θ̂) and ε, the validation, and the Monte Carlo / Compare box plots.
+    Not the cost surface: its marks are drawn on its own colour scale, not on the theme."""
+    from hansen_core import ExperimentSettings, coprime_factors, make_problem, simulate, validate
+    from hansen_core import gauss_newton, ModelStructure
+
+    t = np.arange(50)
+    s = np.sin(t / 5)
+    runs = pd.DataFrame({"level": ["5e-06, 34 dB"] * 6 + ["5e-04, 14 dB"] * 6,
+                         "method": (["hansen-exact"] * 2 + ["hansen-paper"] * 2 + ["direct"] * 2) * 2,
+                         **{n: TRUTH[n] + 0.01 * np.arange(12) for n in NAMES}})
+    data = simulate(ExperimentSettings(n=600, sigma2=5e-5))
+    problem = make_problem(data, "hansen-exact", factors=coprime_factors())
+    result = gauss_newton(problem, ModelStructure(1, 1, "backlash").default_theta0())
+    yield "convergence", figures.convergence(_history(7), NAMES, TRUTH)
+    yield "convergence, stacked", figures.convergence(_history(7), NAMES, TRUTH, stacked=True)
+    seven = ("a1", "a2", "a3", "b1", "b2", "b3", "w")  # a 3rd-order model: every colour of the palette
+    wide = pd.DataFrame({"iteration": [0, 1], **{n: [0.1, 0.2] for n in seven}, "cost": [1.0, 0.1]})
+    yield "convergence, 3rd order", figures.convergence(wide, seven, {n: 0.2 for n in seven})
+    yield "signals", figures.signals(t, s, s, s, s)
+    yield "alpha_beta", figures.alpha_beta(t, s, s)
+    yield "fitted_map", figures.fitted_map(t, s, s, ("x", "y"), ("x", "y"))
+    yield "nonlinearity", figures.nonlinearity_plot(np.sin(np.arange(300) / 7), np.sin(np.arange(300) / 7), 0.1)
+    yield "prediction", figures.prediction(t, s, s, s)
+    yield "pole map", figures.pole_map(np.array([-0.2]), np.array([0.3 + 0.2j, 0.3 - 0.2j]))
+    yield "study boxes", figures.study_boxes(runs, TRUTH, NAMES)
+    yield "validation", figures.validation_figure(validate(problem, result), data.y)
+
+
+@pytest.mark.parametrize("theme", BACKGROUNDS)
+def test_every_mark_a_lesson_points_at_stands_out_from_the_theme(theme):
+    """At least 3 : 1 against the page (text 4.5 : 1) in the light and in the dark theme; a
+    marker outline must have its own colour (the theme's default line was 1.86 : 1 in dark)."""
+    background = BACKGROUNDS[theme]
+    low = []
+    for name, fig in _lesson_figures():
+        for what, color, opacity in _marks(fig):
+            if color == "(theme default)":
+                low.append(f"{name}: {what} has no colour of its own")
+                continue
+            least = MIN_TEXT_CONTRAST if what.endswith("text") else MIN_MARK_CONTRAST
+            ratio = contrast(color, background, opacity)
+            if ratio < least:
+                low.append(f"{name}: {what} {color} (opacity {opacity:g}) {ratio:.2f} : 1")
+    assert not low, f"on the {theme} theme ({background}):\n" + "\n".join(sorted(set(low)))
+
+
+def test_the_contrast_check_finds_a_faint_mark():
+    """Its planted defect: plotly's orange dotted trace on white, a truth line at 0.35
+    opacity on the dark theme, and an outline symbol without a colour."""
+    fig = go.Figure([go.Scatter(x=[0, 1], y=[0, 1], mode="lines", line=dict(color="#ff7f0e")),
+                     go.Scatter(x=[0], y=[0], mode="markers", marker=dict(symbol="x-thin", color="#d62728"))])
+    fig.add_hline(y=0.5, line=dict(color="#2ca02c"), opacity=0.35)
+    marks = list(_marks(fig))
+    assert contrast(marks[0][1], BACKGROUNDS["light"]) < MIN_MARK_CONTRAST
+    assert ("trace None marker outline", "(theme default)", 1.0) in marks
+    shape = [m for m in marks if m[0] == "shape line"][0]
+    assert contrast(shape[1], BACKGROUNDS["dark"], shape[2]) < MIN_MARK_CONTRAST

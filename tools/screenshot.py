@@ -13,7 +13,10 @@ the browser tests use too) and drives headless Debian chromium through each scen
 * ``surface`` (1400 px): the same run's "Cost surface" tab, with the Gauss–Newton path;
 * ``projector`` (1280×720, dark theme, projector mode): what the back row of a lecture
   sees after Run;
-* ``overview-phone`` (390×844): the Overview on a phone, Figure 1.1 readable.
+* ``overview-phone`` (390×844): the Overview on a phone, Figure 1.1 readable;
+* ``lesson-KEY`` (1280×720, light theme, projector mode), one per lesson: the lesson loaded
+  on the Overview, its page opened and its button (Run, Run study, Compare) pressed — the
+  screen the room sees when the lecturer talks about it.
 
 Each scene fails (exit code 1, one line) when its run does not converge or the page shows
 an error.
@@ -101,12 +104,67 @@ def overview_phone(page, base_url: str) -> dict | None:
     return None
 
 
+#: A lesson's page → the button that computes what the lesson's text points at (None: the
+#: page draws it as it opens) and what shows the result.
+_LESSON_ACTION = {
+    "experiment": (None, '[data-testid="stPlotlyChart"]'),
+    "identification": ("Run", '[data-testid="stDataFrame"]'),
+    "monte_carlo": ("Run study", '[data-testid="stPlotlyChart"]'),
+    "compare": ("Compare", '[data-testid="stPlotlyChart"] >> nth=1'),
+}
+
+
+def _lesson(key: str):
+    """The scene of one lesson as a lecturer gives it on a projector: loaded on the Overview
+    in projector mode, then its page, its button pressed, the screen after the result."""
+    from hansen_app.lessons import LESSONS
+
+    lesson = LESSONS[key]
+
+    def scene(page, base_url: str) -> dict | None:
+        page.goto(f"{base_url}/?projector=1")
+        wait_for_app_idle(page, 90_000, expect_selector=".st-key-load_lesson button")
+        page.locator(".st-key-lesson_pick input").click()
+        page.keyboard.type(lesson.title[:24])  # the select box filters its options as one types
+        page.keyboard.press("Enter")
+        wait_for_app_idle(page)
+        page.locator(".st-key-load_lesson button").click()
+        wait_for_app_idle(page, 60_000, expect_selector="text=Every page now uses its settings")
+        query = page.url.split("?", 1)[1] if "?" in page.url else ""
+        slug = Path(lesson.next_page).stem
+        page.goto(f"{base_url}/{slug}?{query}")
+        button, ready = _LESSON_ACTION[slug]
+        wait_for_app_idle(page, 90_000, expect_selector='[data-testid="stSidebarNavLink"] >> nth=0')
+        if button is not None:
+            if slug != "identification":  # projector mode folds the study's inputs, its button among them
+                page.locator("details summary", has_text="settings").first.click()
+            page.locator('[data-testid="stMain"]').get_by_role("button", name=button, exact=True).click()
+        wait_for_app_idle(page, 600_000, expect_selector=ready)
+        page.locator(".js-plotly-plot .main-svg").first.wait_for(state="attached")
+        page.wait_for_timeout(1000)  # plotly lays out after the script run
+        if slug != "identification":  # its result is laid out for the screen; elsewhere, the first figure
+            page.locator('[data-testid="stPlotlyChart"]').first.scroll_into_view_if_needed()
+            page.wait_for_timeout(400)
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        page.mouse.move(2, 2)
+        return None  # the screen as the class sees it
+
+    return scene
+
+
+def _lesson_scenes() -> dict:
+    from hansen_app.lessons import LESSONS
+
+    return {f"lesson-{key}": (_lesson(key), (1280, 720), "light") for key in LESSONS}
+
+
 #: name → (function, viewport, colour scheme).
 SCENES = {
     "identification": (identification, (1400, LAYOUT_HEIGHT), "light"),
     "surface": (surface, (1400, LAYOUT_HEIGHT), "light"),
     "projector": (projector, (1280, 720), "dark"),
     "overview-phone": (overview_phone, (390, 844), "light"),
+    **_lesson_scenes(),
 }
 
 
