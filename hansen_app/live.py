@@ -89,7 +89,8 @@ def controls(samples: int, step_store: str | None = None, blocked: str | None = 
     The options fold into an expander in projector mode, while a run is live
     (:func:`running`) and with ``fold`` (:func:`watching`), so that the live chart, or the
     result, is on the screen (at 1280×720 it would start below the fold); ``about`` (the
-    page's caption and its "What am I looking at?") is then drawn inside. With ``step_store`` (the store of :func:`steps`) the row also has the
+    page's caption and its "What am I looking at?") is then drawn inside. With
+    ``step_store`` (the store of :func:`steps`) the row also has the
     step-mode buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
     folded = running(samples) or fold
