@@ -1,7 +1,7 @@
 """Finished runs kept on the server so that a reload, or the link of a result, shows it again.
 
 The Identification page keeps its runs here (URL ``result=…``), the Monte Carlo and Compare
-pages their studies (``mc_result=…``, ``cmp_result=…``; :func:`hansen_app.state.keep_study`).
+pages their studies (``mc_result=…``, ``cmp_result=…``; :func:`hansen_app.state.keep`, one mechanism for all three).
 
 Streamlit's session state ends with the browser tab's connection: a reload starts a new
 session and would lose a run. When a run ends, the page stores it here under a random

@@ -88,15 +88,16 @@ def controls(samples: int, step_store: str | None = None, blocked: str | None = 
 
     The options fold into an expander in projector mode, while a run is live
     (:func:`running`) and with ``fold`` (:func:`watching`), so that the live chart, or the
-    result, is on the screen (at 1280×720 it would start below the fold); ``about`` (the
-    page's caption and its "What am I looking at?") is then drawn inside. With
+    result, is on the screen (at 1280×720 it would start below the fold); with ``fold``,
+    ``about`` (the page's caption and its "What am I looking at?", which the page then
+    leaves out) is drawn inside. With
     ``step_store`` (the store of :func:`steps`) the row also has the
     step-mode buttons "Next iteration" (key ``step_next``) and "Reset steps" (``step_reset``).
     """
     folded = running(samples) or fold
     title = "Model, θ[0] and Gauss–Newton settings" + (" — folded: open to change them" * folded)
     with display.inputs(title, fold=folded):
-        if about is not None and folded:
+        if about is not None and fold:  # the page left them out: what it watches comes first
             st.caption(about[0])
             explain(about[1])
         _options()
@@ -219,16 +220,10 @@ REDRAW_S = 0.25
 def restore(store: str) -> None:
     """A new session (a reload, or a shared link) whose URL names a kept run shows it
     (:mod:`hansen_app.kept`); a token the server no longer holds is said and dropped."""
-    token = state.result_token()
-    if token is None or store in st.session_state:
+    if store in st.session_state:
         return
-    saved = kept.get(token)
-    if saved is None:
-        st.info("The run this link pointed to is no longer kept on this server (it keeps the "
-                "latest runs, and a restart forgets them): press **Run** to compute it again.",
-                icon=":material/history:")
-        state.set_result_token(None)
-    else:
+    saved = state.restore(kept.URL_PARAM)
+    if saved is not None:
         st.session_state[store] = saved
 
 
@@ -284,7 +279,7 @@ def run(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], pause
         st.session_state[store] = live.ended(result, records if ident.starts == 1 else result.history)
         st.session_state[tab_key(store)] = SECTIONS[0]  # a new result opens on its estimate
         if keep:
-            state.set_result_token(kept.put(st.session_state[store]))
+            state.keep(kept.URL_PARAM, st.session_state[store])
         # after the result is kept (a click now cuts short only this): its tab then opens at once
         progress.progress(1.0, text="validating the estimate …")
         validation_view.prepare(problem, result, store)

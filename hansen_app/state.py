@@ -21,10 +21,6 @@ from .settings import MAX_TEXT, Settings, spec_key
 
 SETTINGS = "_settings"
 URL_PROBLEMS = "_url_problems"
-#: The token of the session's last finished run in :mod:`hansen_app.kept` (or None).
-RESULT_TOKEN = "_result_token"
-#: :func:`_computed_key` of the settings that run was computed with.
-RESULT_KEY = "_result_key"
 
 
 def init() -> Settings:
@@ -35,71 +31,59 @@ def init() -> Settings:
         params = st.query_params.to_dict()
         st.session_state[SETTINGS] = Settings.from_query(params, problems)
         st.session_state[URL_PROBLEMS] = problems
-        token = params.get(kept.URL_PARAM)
-        st.session_state[RESULT_TOKEN] = token if isinstance(token, str) and 0 < len(token) <= 64 else None
-        st.session_state[RESULT_KEY] = _computed_key(st.session_state[SETTINGS])
-        st.session_state[STUDY_TOKENS] = {  # param: [token, key of the settings, restored yet]
-            param: [token, _study_key(st.session_state[SETTINGS], param), False]
-            for param in KEPT_STUDIES if isinstance(token := params.get(param), str) and 0 < len(token) <= 64}
+        st.session_state[KEPT_TOKENS] = {  # param: [token, key of the settings, restored yet]
+            param: [token, _kept_key(st.session_state[SETTINGS], param), False]
+            for param in KEPT if isinstance(token := params.get(param), str) and 0 < len(token) <= 64}
     return st.session_state[SETTINGS]
 
 
-#: The studies a page keeps on the server for a reload or a link, by URL parameter: the
-#: settings groups their result depends on (the Monte Carlo and Compare pages).
-KEPT_STUDIES = {"mc_result": ("experiment", "factors", "ident", "study"),
-                "cmp_result": ("experiment", "factors", "ident", "compare")}
-STUDY_TOKENS = "_study_tokens"
+#: What the pages keep on the server for a reload or a link (:mod:`hansen_app.kept`), by URL
+#: parameter: the settings groups the result depends on. The Identification page's run
+#: (``result=…``), the Monte Carlo page's study and the Compare page's comparison.
+KEPT = {kept.URL_PARAM: ("experiment", "factors", "ident"),
+        "mc_result": ("experiment", "factors", "ident", "study"),
+        "cmp_result": ("experiment", "factors", "ident", "compare")}
+#: What a page says when the result its link names is no longer kept.
+_GONE = {kept.URL_PARAM: "The run this link pointed to is no longer kept on this server (it keeps the "
+                         "latest runs, and a restart forgets them): press **Run** to compute it again."}
+_GONE_STUDY = ("The study this link pointed to is no longer kept on this server (it keeps the latest "
+               "results, and a restart forgets them): run it again.")
+#: The session's tokens: param → [token, :func:`_kept_key` of the settings it was computed
+#: with, whether it was restored yet].
+KEPT_TOKENS = "_kept_tokens"
 
 
-def _study_key(s: Settings, param: str) -> str:
-    return spec_key(*(getattr(s, name) for name in KEPT_STUDIES[param]))
+def _kept_key(s: Settings, param: str) -> str:
+    return spec_key(*(getattr(s, name) for name in KEPT[param]))
 
 
-def keep_study(param: str, value: Any) -> None:
-    """Keep a page's finished (or stopped) study ``value`` on the server (:mod:`hansen_app.kept`)
-    and point the URL parameter ``param`` (of :data:`KEPT_STUDIES`) at it while the settings
-    it was computed with — the current ones — stay."""
+def keep(param: str, value: Any) -> None:
+    """Keep a page's finished (or stopped) run or study ``value`` on the server
+    (:mod:`hansen_app.kept`) and point the URL parameter ``param`` (of :data:`KEPT`) at it
+    while the settings it was computed with — the current ones — stay (:func:`sync_url`)."""
     token = kept.put(value)
-    tokens = st.session_state.setdefault(STUDY_TOKENS, {})
+    tokens = st.session_state.setdefault(KEPT_TOKENS, {})
     if token is None:
         tokens.pop(param, None)
     else:
-        tokens[param] = [token, _study_key(settings(), param), True]
+        tokens[param] = [token, _kept_key(settings(), param), True]
 
 
-def restore_study(param: str) -> Any:
-    """The study the URL's ``param`` points to, once per session (a reload, a shared link);
+def restore(param: str) -> Any:
+    """The result the URL's ``param`` points to, once per session (a reload, a shared link);
     None when there is none, when it was restored already, or when the server no longer
-    keeps it (then the page says so)."""
-    entry = st.session_state.get(STUDY_TOKENS, {}).get(param)
+    keeps it (then the page says so, and the URL drops it)."""
+    init()
+    entry = st.session_state.get(KEPT_TOKENS, {}).get(param)
     if entry is None or entry[2]:
         return None
     entry[2] = True
     value = kept.get(entry[0])
     if value is None:
-        st.info("The study this link pointed to is no longer kept on this server (it keeps the latest "
-                "results, and a restart forgets them): run it again.", icon=":material/history:")
-        st.session_state[STUDY_TOKENS].pop(param, None)
+        st.info(_GONE.get(param, _GONE_STUDY), icon=":material/history:")
+        st.session_state[KEPT_TOKENS].pop(param, None)
         sync_url()  # the URL no longer names it
     return value
-
-
-def _computed_key(s: Settings) -> str:
-    """What a kept run depends on: the experiment, the factors and the identification."""
-    return spec_key(s.experiment, s.factors, s.ident)
-
-
-def result_token() -> str | None:
-    """The token of the run the URL points to (:mod:`hansen_app.kept`), or None."""
-    init()
-    return st.session_state.get(RESULT_TOKEN)
-
-
-def set_result_token(token: str | None) -> None:
-    """Point the URL at a kept run (None: at none), computed with the current settings;
-    written by :func:`sync_url` while the settings are still those."""
-    st.session_state[RESULT_TOKEN] = token
-    st.session_state[RESULT_KEY] = _computed_key(settings())
 
 
 def settings() -> Settings:
@@ -279,10 +263,8 @@ def sync_url() -> None:
     (after a change the page still shows the run, as from earlier settings; changed back,
     the link has it again)."""
     wanted = settings().to_query()
-    if result_token() and st.session_state.get(RESULT_KEY) == _computed_key(settings()):
-        wanted[kept.URL_PARAM] = result_token()
-    for param, (token, key, _) in st.session_state.get(STUDY_TOKENS, {}).items():
-        if key == _study_key(settings(), param):
+    for param, (token, key, _) in st.session_state.get(KEPT_TOKENS, {}).items():
+        if key == _kept_key(settings(), param):
             wanted[param] = token
     if st.query_params.to_dict() != wanted:
         st.query_params.from_dict(wanted)

@@ -114,6 +114,7 @@ OURS = {
     ("hansen_app/state.py", "refused"): "_commit_number's message: our label and numbers",
     ("hansen_app/widgets.py", "markdown"): "explain(): every caller passes a constant",
     ("hansen_app/live.py", "about[0]"): "the page's own caption (views/identification.py CAPTION), a constant",
+    ("hansen_app/state.py", "_GONE.get(…)"): "the pages' own constant messages for a result no longer kept",
     ("hansen_app/validation_view.py", "drawn.verdict"): "the validation verdict (Validation.summary)",
     ("hansen_app/validation_view.py", "drawn.caption"): "the verdict's lines and figures.validation_caption: numbers",
     ("hansen_app/surface_view.py", "surface_caption(…)"): "figures.surface_caption: numbers and names",

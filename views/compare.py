@@ -101,7 +101,7 @@ else:
 if refused:
     st.info(refusal_note(refused, methods), icon=":material/info:")
 
-restored = state.restore_study("cmp_result")  # a reload or a shared link of a comparison
+restored = state.restore("cmp_result")  # a reload or a shared link of a comparison
 if restored is not None and RESULT not in st.session_state:
     st.session_state[RESULT] = restored
 
@@ -110,7 +110,7 @@ if ended is not None:
     st.session_state[RESULT] = {key: ended.results.get(label) for key, label in NOISES} | {
         "rho": settings.compare.rho, "plant": settings.compare.plant,
         "notes": {key: ended.notes[label] for key, label in NOISES if label in ended.notes}}
-    state.keep_study("cmp_result", st.session_state[RESULT])  # for a reload or the page's link
+    state.keep("cmp_result", st.session_state[RESULT])  # for a reload or the page's link
 if go:
     try:
         studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
@@ -121,7 +121,7 @@ if go:
         results = run_studies(runnable, "cmp_stop")
         st.session_state[RESULT] = {key: results[label] for key, label in NOISES} | {
             "rho": settings.compare.rho, "plant": settings.compare.plant, "notes": {}}
-        state.keep_study("cmp_result", st.session_state[RESULT])
+        state.keep("cmp_result", st.session_state[RESULT])
     except HansenError as exc:
         st.error(safe.message(exc), icon=":material/error:")
 

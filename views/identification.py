@@ -57,7 +57,7 @@ if prepared is None:
 blocked = ("the experiment's settings are invalid (the error above); fix them on the Experiment page"
            if invalid is not None else None)
 pause, run = live.controls(samples, step_store=STORE, blocked=blocked, fold=watching,
-                           about=None if not watching else (CAPTION, EXPLAIN))
+                           about=(CAPTION, EXPLAIN))
 settings = state.settings()  # with the controls' changes
 
 try:  # one problem for the run and the result plots; a bad data filter L is reported here

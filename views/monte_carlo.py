@@ -72,11 +72,11 @@ if refused:
     st.info(refusal_note(refused, settings.study.methods), icon=":material/info:")
 
 def _keep() -> None:
-    """Keep the study shown for a reload or the page's link (:func:`hansen_app.state.keep_study`)."""
-    state.keep_study("mc_result", {k: st.session_state.get(k) for k in (RESULT, RESULT_LINEAR, STOPPED_NOTE)})
+    """Keep the study shown for a reload or the page's link (:func:`hansen_app.state.keep`)."""
+    state.keep("mc_result", {k: st.session_state.get(k) for k in (RESULT, RESULT_LINEAR, STOPPED_NOTE)})
 
 
-restored = state.restore_study("mc_result")  # a reload or a shared link of a study
+restored = state.restore("mc_result")  # a reload or a shared link of a study
 if restored is not None and RESULT not in st.session_state:
     st.session_state.update(restored)
 
