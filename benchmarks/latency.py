@@ -22,6 +22,7 @@ Run row gives both):
 
     python benchmarks/latency.py                 # one user, 3 repetitions of each step
     python benchmarks/latency.py --students 10   # and 10 in lockstep
+    python benchmarks/latency.py --repeat 1 --large 1000000   # and the Validation tab at N = 10⁶
 
 The machine is shared: read the numbers against each other and against the targets of
 issue 15 (Run → final ≤ 0.5 s, Figure 6.1 ≤ 1 s, cold start ≤ 3 s, 20 students p90 ≤ 5 s).
@@ -118,10 +119,42 @@ def _run(page, base: str, reload: bool = False) -> tuple[float, float, float]:
     return drawn, wall, time.perf_counter() - t0
 
 
+VALIDATION = '[class*="st-key-fig_validation"]'
+
+
+def _large(page, base: str, n: int) -> tuple[float, float, float, float]:
+    """Seconds, at N = ``n`` (σ² = 5e-6): the Experiment page by its URL to its charts drawn
+    (the simulation and the decimated time plots); Run → final chart and table; the
+    Validation tab's first opening and its reopening (after β and ε) to its figure drawn."""
+    t0 = time.perf_counter()
+    page.goto(f"{base}/experiment?n={n}&sigma2=5e-6")
+    wait_for_app_idle(page, 300_000, expect_selector=f"{CHART} .main-svg")
+    experiment = time.perf_counter() - t0
+    page.goto(f"{base}/identification?n={n}&sigma2=5e-6")
+    wait_for_app_idle(page, 300_000, expect_selector=".st-key-run button")
+    pause = page.get_by_role("slider", name="pause per iteration (s)")
+    pause.focus()
+    pause.press("Home")
+    page.wait_for_function("el => Number(el.getAttribute('aria-valuenow')) === 0", arg=pause.element_handle())
+    wait_for_app_idle(page, 60_000)
+    run, _ = _click_until_drawn(page, ".st-key-run button", [drawn_charts(1), (TABLE, None, 1)])
+    wait_for_app_idle(page, 300_000)
+    tab = '[role="tab"]:has-text("Validation")'
+    first, _ = _click_until_drawn(page, tab, [(VALIDATION, ".main-svg", 1)])
+    wait_for_app_idle(page, 60_000)
+    page.locator('[role="tab"]:has-text("β and ε")').click()
+    wait_for_app_idle(page, 60_000)
+    again, _ = _click_until_drawn(page, tab, [(VALIDATION, ".main-svg", 1)])
+    wait_for_app_idle(page, 60_000)
+    return experiment, run, first, again
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--students", type=int, default=0)
+    ap.add_argument("--large", type=int, default=0, metavar="N",
+                    help="also time the Experiment page, Run and the Validation tab at this N (e.g. 1000000)")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -185,6 +218,14 @@ def main() -> None:
             rows.append(("  the same, by the driver's clock", run_wall, None))
             rows.append(("Run → the whole result page drawn (driver's clock)", whole, None))
             rows.append(("Run → final chart and table, page loaded by its URL", run_reload, None))
+            if args.large:
+                ctx = browser.new_context(viewport={"width": 1280, "height": 720})
+                exp, run_l, first, again = _large(ctx.new_page(), base, args.large)
+                ctx.close()
+                rows.append((f"N = {args.large}: Experiment page by URL → charts", [exp], None))
+                rows.append((f"N = {args.large}: Run → final chart and table", [run_l], None))
+                rows.append((f"N = {args.large}: Validation tab, first opening", [first], 2.0))
+                rows.append((f"N = {args.large}: Validation tab, reopened", [again], 2.0))
         finally:
             if proc is not None:
                 stop_streamlit(proc)

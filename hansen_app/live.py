@@ -474,6 +474,7 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
                         "to see them for these.", icon=":material/history:")
             elif label == "β and ε":
                 beta_hat, eps = problem.prediction(result.theta)
+                st.caption(f"The plots {figures.time_note(beta_hat.size)}.")
                 display.chart(figures.prediction(np.arange(beta_hat.size), problem.beta, beta_hat, eps),
                               key=f"fig_prediction_{store}")
             else:

@@ -42,11 +42,12 @@ __all__ = ["signals", "alpha_beta", "nonlinearity_plot", "study_boxes", "converg
            "projector", "standalone", "shared_ranges", "validation_figure", "validation_caption",
            "SurfaceScene", "surface_scene", "default_pair", "path_box", "surface_ranges", "gradient_arrows",
            "cost_surface_figure", "surface_caption", "PARAM_STYLE", "PROJECTOR_SCALE", "SHOWN_SAMPLES",
-           "MAX_POINTS", "OTHER_PATHS", "SURFACE_SIGMAS"]
+           "MAX_POINTS", "drawn_samples", "time_note", "OTHER_PATHS", "SURFACE_SIGMAS"]
 
 #: Samples a time plot opens on (single steps are visible; the axis zooms out to the rest).
 SHOWN_SAMPLES = 300
-#: Samples of a time signal a figure holds (a larger N would make the chart megabytes).
+#: Points of a time signal a figure holds, whatever N (a figure of every sample of N = 10⁶
+#: is megabytes the browser needs seconds to draw): :func:`drawn_samples`'s budget.
 MAX_POINTS = 4000
 #: Figure 6.1's line styles: ŵ solid, â dashed, b̂ dotted; colours for the rest.
 PARAM_STYLE = {"a": ("dash", "#1f77b4"), "b": ("dot", "#d62728"), "w": ("solid", "#2ca02c")}
@@ -116,20 +117,75 @@ def standalone(fig: go.Figure) -> go.Figure:
 def signals(t: np.ndarray, r: np.ndarray, u: np.ndarray, y: np.ndarray,
             v: np.ndarray | None = None, max_points: int = MAX_POINTS) -> go.Figure:
     """Reference r, plant input u, output y and (when known) the noise v over time."""
-    sl = slice(0, min(len(t), max_points))
     rows = 3 if v is not None else 2
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.06,
                         subplot_titles=("reference r and plant input u", "output y",
                                         "noise v = H e")[:rows])
-    fig.add_trace(go.Scatter(x=t[sl], y=u[sl], name="u", line=dict(width=1.2, color="#1f77b4")), 1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=r[sl], name="r", line=dict(width=1, color="#c7650a", dash="dot")),
-                  1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=y[sl], name="y", line=dict(width=1.2, color="#d62728")), 2, 1)
+    fig.add_trace(_trace(t, u, max_points, name="u", line=dict(width=1.2, color="#1f77b4")), 1, 1)
+    fig.add_trace(_trace(t, r, max_points, name="r", line=dict(width=1, color="#c7650a", dash="dot")), 1, 1)
+    fig.add_trace(_trace(t, y, max_points, name="y", line=dict(width=1.2, color="#d62728")), 2, 1)
     if v is not None:
-        fig.add_trace(go.Scatter(x=t[sl], y=v[sl], name="v", line=dict(width=1, color="#9467bd")), 3, 1)
+        fig.add_trace(_trace(t, v, max_points, name="v", line=dict(width=1, color="#9467bd")), 3, 1)
     fig.update_xaxes(title_text="sample t", row=rows, col=1)
     _zoom_start(fig, t)
     return _layout(fig, 190 * rows + 90)
+
+
+def drawn_samples(x: np.ndarray, max_points: int = MAX_POINTS, head: int | None = None) -> np.ndarray:
+    """The indices of ``x`` a time plot draws: every sample when there are at most
+    ``max_points``; else min–max decimation, the documented rule of every time figure here:
+
+    * the first ``head`` samples (``max_points // 4``, 1000 by default: the plot opens on
+      the first :data:`SHOWN_SAMPLES`) are all drawn;
+    * the rest is cut into ``(max_points - head) // 2`` columns of equal length (1500, more
+      than a chart has pixel columns) and each column is drawn by its smallest and its
+      largest sample, in their time order.
+
+    So the zoomed-out line covers exactly the band the record covers, every extreme of it is
+    a drawn point with its true value and time (a spike is never averaged away), and a figure
+    holds at most ``max_points`` points per trace. Non-finite samples are never picked as
+    a column's extreme (a column of nothing else is drawn as a gap). Exports are not
+    decimated: they write every sample."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n <= max_points:
+        return np.arange(n)
+    head = max_points // 4 if head is None else int(head)
+    columns = max(1, (max_points - head) // 2)
+    width = -(-(n - head) // columns)  # ceil: the last columns may be short or empty (padded)
+    rest = x[head:]
+    pad = columns * width - rest.size
+    finite = np.isfinite(rest)
+    if finite.all():
+        lo = hi = np.pad(rest, (0, pad), mode="edge").reshape(columns, width)
+    else:
+        lo = np.pad(np.where(finite, rest, np.inf), (0, pad), mode="edge").reshape(columns, width)
+        hi = np.pad(np.where(finite, rest, -np.inf), (0, pad), mode="edge").reshape(columns, width)
+    start = head + width * np.arange(columns)
+    picks = np.concatenate([start + lo.argmin(axis=1), start + hi.argmax(axis=1)])
+    picks = np.minimum(picks, n - 1)  # padding repeats the last sample: it stands for that sample
+    return np.concatenate([np.arange(head), np.unique(picks)])  # unique sorts: time order
+
+
+def _trace(t: np.ndarray, x: np.ndarray, max_points: int, **kwargs) -> go.Scatter:
+    """A line of the time signal ``x`` over ``t``, decimated by :func:`drawn_samples`."""
+    x = np.asarray(x)
+    idx = drawn_samples(x, max_points)
+    return go.Scatter(x=np.asarray(t)[idx], y=x[idx], **kwargs)
+
+
+def time_note(n: int, max_points: int = MAX_POINTS) -> str:
+    """What a time plot of ``n`` samples shows, as a phrase for a caption ("Time plots …"):
+    where it opens, and the decimation rule of :func:`drawn_samples` when it applies."""
+    if n <= SHOWN_SAMPLES:
+        return f"show all {n} samples"
+    if n <= max_points:
+        return f"open on the first {SHOWN_SAMPLES} samples (double-click to see all {n})"
+    head = max_points // 4
+    width = -(-(n - head) // max(1, (max_points - head) // 2))
+    return (f"open on the first {SHOWN_SAMPLES} samples (double-click to see all {n}; after sample {head}, each "
+            f"run of {width} samples is drawn by its smallest and its largest value, so every peak shows; "
+            "exports keep every sample)")
 
 
 def _zoom_start(fig: go.Figure, t: np.ndarray, samples: int = SHOWN_SAMPLES) -> None:
@@ -150,9 +206,8 @@ def alpha_beta(t: np.ndarray, alpha: np.ndarray, beta: np.ndarray, max_points: i
     title = ALPHA_TITLE if alpha_linear is None else ALPHA_TITLE_NONLINEAR
     fig = fitted_map(t, alpha, beta, ("α", "β"), (title, "β = −N_l u + D_l y   (6.9)"), max_points)
     if alpha_linear is not None:
-        sl = slice(0, min(len(t), max_points))
-        fig.add_trace(go.Scatter(x=t[sl], y=np.asarray(alpha_linear)[sl], name="U_lin r1 + V_l r2 (linear C)",
-                                 line=dict(width=1.2, color="#1f77b4", dash="dash")), 1, 1)
+        fig.add_trace(_trace(t, alpha_linear, max_points, name="U_lin r1 + V_l r2 (linear C)",
+                             line=dict(width=1.2, color="#1f77b4", dash="dash")), 1, 1)
     return fig
 
 
@@ -160,10 +215,9 @@ def fitted_map(t: np.ndarray, x: np.ndarray, y: np.ndarray, names: tuple[str, st
                titles: tuple[str, str], max_points: int = MAX_POINTS) -> go.Figure:
     """The input ``x`` and the fitted signal ``y`` of the map an estimator identifies (α and
     β for the Hansen scheme, u and y for the direct method), one panel each."""
-    sl = slice(0, min(len(t), max_points))
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, subplot_titles=titles)
-    fig.add_trace(go.Scatter(x=t[sl], y=x[sl], name=names[0], line=dict(width=1.2, color="#c7650a")), 1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=y[sl], name=names[1], line=dict(width=1.2, color="#8c564b")), 2, 1)
+    fig.add_trace(_trace(t, x, max_points, name=names[0], line=dict(width=1.2, color="#c7650a")), 1, 1)
+    fig.add_trace(_trace(t, y, max_points, name=names[1], line=dict(width=1.2, color="#8c564b")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
     _zoom_start(fig, t)
     return _layout(fig, 420)
@@ -296,13 +350,12 @@ def _decades(values: np.ndarray) -> float:
 def prediction(t: np.ndarray, beta: np.ndarray, beta_hat: np.ndarray, eps: np.ndarray,
                max_points: int = MAX_POINTS) -> go.Figure:
     """β against the model's β(θ) (5.3) and the prediction error ε = L[β − β(θ)] (5.7)."""
-    sl = slice(0, min(len(t), max_points))
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, row_heights=[0.6, 0.4],
                         subplot_titles=("β (measured) and β(θ̂) (model)", "prediction error ε"))
-    fig.add_trace(go.Scatter(x=t[sl], y=beta[sl], name="β", line=dict(width=1.5, color="#8c564b")), 1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=beta_hat[sl], name="β(θ̂)",
-                             line=dict(width=1.2, color="#138d9a", dash="dot")), 1, 1)
-    fig.add_trace(go.Scatter(x=t[sl], y=eps[sl], name="ε", line=dict(width=1, color="#7f7f7f")), 2, 1)
+    fig.add_trace(_trace(t, beta, max_points, name="β", line=dict(width=1.5, color="#8c564b")), 1, 1)
+    fig.add_trace(_trace(t, beta_hat, max_points, name="β(θ̂)", line=dict(width=1.2, color="#138d9a", dash="dot")),
+                  1, 1)
+    fig.add_trace(_trace(t, eps, max_points, name="ε", line=dict(width=1, color="#7f7f7f")), 2, 1)
     fig.update_xaxes(title_text="sample t", row=2, col=1)
     _zoom_start(fig, t)
     return _layout(fig, 470)
@@ -410,7 +463,7 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
     """Four panels of :func:`hansen_core.validate`'s result ``v``: the autocorrelation of ε,
     its cross-correlation with the input's past (both with their 99 % bands), every test of
     the verdict as a z-value against the joint band, and the measured ``y`` against the
-    re-simulated output (its first ``max_points`` samples, opened on :data:`SHOWN_SAMPLES`)."""
+    re-simulated output (opened on :data:`SHOWN_SAMPLES`, decimated by :func:`drawn_samples`)."""
     x = v.input_name
     # two-line titles: on a phone's 390 px two one-line titles side by side ran into each other
     fig = make_subplots(rows=2, cols=2, horizontal_spacing=0.08, vertical_spacing=0.3, subplot_titles=(
@@ -433,15 +486,15 @@ def validation_figure(v: Validation, y: np.ndarray, max_points: int = MAX_POINTS
                         line=dict(color=colors.get(test, "#888"), width=1.2))
     _band(fig, dep.lags, dep.joint_z(), 2, 1, name="joint 99 % band (the verdict)", color="#e45756",
           dash="dot", legend=True)
-    k = min(y.size, max_points)
-    t = np.arange(k)
-    fig.add_scatter(x=t, y=y[:k], row=2, col=2, name="y measured", line=dict(color="#888888", width=1))
-    fig.add_scatter(x=t, y=v.y_sim[:k], row=2, col=2, name="re-simulated", line=dict(color="#c7650a", width=1.5))
+    t = np.arange(y.size, dtype=float)
+    fig.add_trace(_trace(t, y, max_points, name="y measured", line=dict(color="#888888", width=1)), 2, 2)
+    fig.add_trace(_trace(t, v.y_sim, max_points, name="re-simulated", line=dict(color="#c7650a", width=1.5)),
+                  2, 2)
     fig.update_xaxes(title_text="lag τ", row=1, col=1)
     fig.update_xaxes(title_text="lag τ", row=1, col=2)
     fig.update_xaxes(title_text="lag τ", row=2, col=1)
     fig.update_yaxes(title_text="|z|", rangemode="tozero", row=2, col=1)
-    fig.update_xaxes(title_text="t", range=[0, min(SHOWN_SAMPLES, k)], row=2, col=2)
+    fig.update_xaxes(title_text="t", range=[0, min(SHOWN_SAMPLES, y.size)], row=2, col=2)
     fig.update_layout(height=620, margin=dict(l=60, r=20, t=TOP_MARGIN + 20, b=80), hovermode="closest",
                       legend=dict(orientation="h", y=-0.12, yanchor="top", x=0))
     return fig

@@ -192,8 +192,7 @@ def _figures(problem: Any, result: IdentificationResult, truth: Mapping[str, flo
                          fg.convergence(result.to_frame(), result.param_names, truth))]
     data = problem.data
     t = np.arange(data.n, dtype=float)
-    more = f", up to {fg.MAX_POINTS}" if data.n > fg.MAX_POINTS else ""
-    shown = f"the first {fg.SHOWN_SAMPLES} samples (zoom out for more{more})"
+    shown = f"the plots {fg.time_note(data.n)}"
     record = estimator_of(problem)
     input_title = getattr(problem, "input_title", None) or record.input_title  # α of a nonlinear C
     figs.append(ReportFigure(record.signals_key, f"The signals {record.input_name} and {record.target_name}",

@@ -308,3 +308,77 @@ def test_the_contrast_check_finds_a_faint_mark():
     assert ("trace None marker outline", "(theme default)", 1.0) in marks
     shape = [m for m in marks if m[0] == "shape line"][0]
     assert contrast(shape[1], BACKGROUNDS["dark"], shape[2]) < MIN_MARK_CONTRAST
+
+
+# --- min–max decimation of time plots (issue 23, item 5) -----------------------------------
+
+def _covers(x: np.ndarray, idx: np.ndarray, head: int, columns: int) -> bool:
+    """Whether the drawn samples ``idx`` hold every sample of the head and the smallest and
+    largest finite value of every column of the rest: the rule :func:`drawn_samples` states."""
+    x = np.asarray(x, float)
+    drawn = set(idx.tolist())
+    if not set(range(min(head, x.size))) <= drawn:
+        return False
+    if x.size <= head:
+        return True
+    width = -(-(x.size - head) // columns)
+    for start in range(head, x.size, width):
+        col = x[start:start + width]
+        ok = col[np.isfinite(col)]
+        if ok.size and not ({ok.min(), ok.max()} <= set(x[[i for i in idx if start <= i < start + width]])):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("n", [1, 300, 4000, 4001, 5003, 123_457])
+def test_a_time_plot_draws_every_extreme_within_its_budget(n):
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.standard_normal(n))
+    x[rng.integers(n)] += 100.0  # a spike anywhere: never averaged away
+    idx = figures.drawn_samples(x)
+    assert idx.size <= figures.MAX_POINTS and np.all(np.diff(idx) > 0) and idx[0] == 0
+    assert _covers(x, idx, figures.MAX_POINTS // 4, (figures.MAX_POINTS - figures.MAX_POINTS // 4) // 2)
+    assert x[idx].max() == x.max() and x[idx].min() == x.min()
+    if n <= figures.MAX_POINTS:
+        assert idx.tolist() == list(range(n))
+
+
+def test_the_coverage_check_rejects_the_first_samples_only():
+    """The figures drew the first MAX_POINTS samples before: the check finds that it misses."""
+    x = np.zeros(20_000)
+    x[15_000] = 1.0
+    first = np.arange(figures.MAX_POINTS)
+    assert not _covers(x, first, 1000, 1500)
+    assert _covers(x, figures.drawn_samples(x), 1000, 1500)
+
+
+def test_non_finite_samples_are_never_an_extreme():
+    x = np.random.default_rng(1).standard_normal(50_000)
+    x[10_000:10_400] = np.nan
+    x[20_000] = np.inf
+    x[-5:] = np.nan
+    idx = figures.drawn_samples(x)
+    inner = idx[(idx < 10_000) | (idx >= 10_400 + 40)]  # columns with a finite sample
+    assert np.isfinite(x[inner[:-1]]).all()  # the all-NaN last column may stand as a gap
+    assert not np.isinf(x[idx]).any()
+
+
+def test_the_figures_of_a_long_record_span_it_within_the_budget():
+    n = 1_000_000
+    rng = np.random.default_rng(2)
+    t = np.arange(n, dtype=float)
+    sig = rng.standard_normal(n)
+    sig[n - 10] = 40.0
+    for fig in (figures.signals(t, sig, sig, sig, sig), figures.alpha_beta(t, sig, sig, alpha_linear=sig),
+                figures.prediction(t, sig, sig, sig)):
+        for tr in fig.data:
+            assert len(tr.x) <= figures.MAX_POINTS
+            assert tr.x[-1] >= n - 700 and max(tr.y) == 40.0  # the end of the record, its peak
+        assert list(fig.layout.xaxis.range) == [0.0, float(figures.SHOWN_SAMPLES)]
+
+
+def test_the_caption_states_the_rule_only_where_it_applies():
+    assert figures.time_note(200) == "show all 200 samples"
+    assert "double-click to see all 3000" in figures.time_note(3000) and "largest" not in figures.time_note(3000)
+    note = figures.time_note(1_000_000)
+    assert "each run of 666 samples" in note and "exports keep every sample" in note

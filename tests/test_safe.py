@@ -100,6 +100,9 @@ COUNTS = {"n", "n_iter", "nfev", "runs", "starts", "converged", "resamples", "li
 #: exception's text.
 OURS = {
     ("app.py", "page.title"): "the titles of PAGES",
+    ("views/experiment.py", "figures.time_note(…)"): "numbers and a fixed phrase",
+    ("views/your_data.py", "figures.time_note(…)"): "numbers and a fixed phrase",
+    ("hansen_app/live.py", "figures.time_note(…)"): "numbers and a fixed phrase",
     ("hansen_app/sidebar.py", "lines"): "numbers and registry names; the exception goes through message()",
     ("hansen_app/live.py", "walked.note"): "the step mode's notes: numbers and parameter names",
     ("hansen_app/live.py", "result.message"): "optimizer.STATUS_MESSAGES",

@@ -183,7 +183,7 @@ with text_col.expander("The factors (6.5)–(6.7)", expanded=False):
             language=None)
 
 t = np.arange(data.n)
-st.caption("Time plots open on the first 300 samples; drag to pan, double-click to see all N.")
+st.caption(f"Time plots {figures.time_note(data.n)}; drag to zoom in.")
 tabs = st.tabs(["Signals r, u, y, v", "α and β", "Nonlinearity: p against u"])
 with tabs[0]:
     chart(figures.signals(t, data.r, data.u, data.y, data.v if data.settings.sigma2 else None),

@@ -88,6 +88,7 @@ with p1:
     st.dataframe(pd.DataFrame({"r1": data.r1, "r2": data.r2, "u": data.u, "y": data.y}).head(200),
                  height=300, key="upload_preview")
 with p2:
+    st.caption(f"Time plots {figures.time_note(data.n)}.")
     display.chart(figures.signals(np.arange(data.n), data.r1 + data.r2, data.u, data.y),
                     key="fig_upload_signals")
 

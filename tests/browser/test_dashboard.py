@@ -127,3 +127,34 @@ def test_experiment_refuses_a_nominal_model_that_c_does_not_stabilize(page, stre
     page.screenshot(path=str(tmp_path / "experiment_error.png"))
     assert_no_streamlit_exception(page)
     assert page.errors == []
+
+
+def test_a_long_record_is_drawn_whole_by_its_extremes_and_exported_whole(page, streamlit_server, tmp_path):
+    """Issue 23, item 5: at N = 200 000 every time plot holds at most MAX_POINTS points per
+    trace, yet reaches the end of the record (min–max decimation, not the first samples),
+    the caption states the rule, and the CSV export still has every sample."""
+    from hansen_core.figures import MAX_POINTS
+
+    n = 200_000
+    page.goto(f"{streamlit_server}/experiment?n={n}")
+    wait_for_app_idle(page, 120_000, expect_selector=PLOTLY_SELECTOR)
+    assert page.get_by_text("each run of 133 samples is drawn by its smallest and its largest value",
+                            exact=False).count() == 1
+    chart = plotly_chart(page, "output y")
+    chart.wait_for(state="visible")
+    traces = chart.locator(".js-plotly-plot").evaluate(
+        "gd => gd._fullData.map(d => ({points: d._length, last: d.x[d._length - 1]}))")
+    assert len(traces) >= 2, traces
+    for tr in traces:
+        assert tr["points"] <= MAX_POINTS, traces
+        assert tr["last"] >= n - 140, traces  # the last column of the record is drawn
+    # the page opens on the first samples; a double-click zooms out to the whole record
+    box = chart.locator(".nsewdrag").first.bounding_box()
+    page.mouse.dblclick(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.wait_for_function("gd => gd.layout.xaxis.range[1] >= %d" % (n - 140),
+                           arg=chart.locator(".js-plotly-plot").element_handle(), timeout=10_000)
+    _, path = download(page, "Data CSV (t, r1, r2, u, y, alpha, beta)", tmp_path)
+    with open(path) as f:
+        rows = sum(1 for line in f if line[:1].isdigit() or line[:1] == "-")
+    assert rows == n
+    assert_no_streamlit_exception(page)
