@@ -39,10 +39,11 @@ with st.sidebar:
     summary()
     for problem in st.session_state.get(state.URL_PROBLEMS, []):
         st.warning(safe.message(problem))  # it quotes the URL's value (hansen_app.safe)
+    warm_note = st.empty()  # emptied after the page if the page's run loaded the kernel itself
     if warming_up():  # started below, after the first page is drawn
-        st.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
-                   "this page is drawn (a first start after an install compiles it: several "
-                   "seconds). A run started meanwhile loads it itself, or waits while it compiles.")
+        warm_note.caption(":material/hourglass_top: The compiled sample loop loads in the background once "
+                          "this page is drawn (a first start after an install compiles it: several "
+                          "seconds). A run started meanwhile loads it itself, or waits while it compiles.")
     preload_components()  # a result's components, once the page is drawn: a first result only draws
 
 state.sync_url()  # widgets commit in on_change, before this run: also pages that st.stop() early
@@ -55,6 +56,8 @@ finally:
     # kernel to be drawn, was drawn that much later. A page that runs the loop first loads it
     # itself.
     start_warm_up()
+    if not warming_up():  # the page's run loaded it (or the warm-up ended meanwhile): no stale note
+        warm_note.empty()
 state.sync_url()  # values a widget clamped during the run
 if state.group("experiment").n > LARGE_N:  # a large experiment's arrays go back to the system now
     memory.release()

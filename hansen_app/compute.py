@@ -23,6 +23,7 @@ import streamlit as st
 from hansen_core import (CoprimeFactors, Coprimeness, ExperimentData, IdentificationResult, alpha_beta,
                          differential_coprimeness, fit, simulate)
 
+from . import startup
 from .settings import ExperimentSpec, FactorSpec, IdentSpec, checked, spec_key
 
 
@@ -144,4 +145,5 @@ def ensure_compiled(problem, theta0) -> None:
                                 "or two) …", max_entries=64)
 def _compiled(orders: tuple, _problem, _theta0: tuple[float, ...]) -> bool:
     _problem.residual(np.asarray(_theta0, dtype=float))  # without ψ: the same signature
+    startup.mark_loaded()
     return True

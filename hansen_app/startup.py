@@ -39,12 +39,13 @@ import streamlit as st
 
 from hansen_core import warm_up as core_warm_up
 
-__all__ = ["start_warm_up", "warming_up", "WARM_UP_DELAY_S", "preload_components", "PRELOADED_CHUNKS"]
+__all__ = ["start_warm_up", "warming_up", "mark_loaded", "WARM_UP_DELAY_S", "preload_components", "PRELOADED_CHUNKS"]
 
 
 #: The server's one warm-up thread (see :func:`start_warm_up`).
 _warm: dict[str, threading.Thread] = {}
 _warm_lock = threading.Lock()
+_loaded = threading.Event()  # a run loaded the kernel itself (mark_loaded)
 #: Seconds between the end of the first script run and the warm-up. The script's end is not
 #: the page on the screen: the server still sends the page and the browser draws it, 0.3–0.9 s
 #: on a cold server (measured), and the warm-up (numba's import and the kernel's load, 0.7 s
@@ -79,9 +80,18 @@ def start_warm_up(delay: float = WARM_UP_DELAY_S) -> None:
 
 def warming_up() -> bool:
     """Whether the kernel is not loaded yet: the warm-up thread has not been started (the
-    server's first page is drawn before it starts) or is still compiling or loading it."""
+    server's first page is drawn before it starts) or is still compiling or loading it, and
+    no run has loaded it itself (:func:`mark_loaded`)."""
+    if _loaded.is_set():
+        return False
     thread = _warm.get("thread")
     return thread is None or thread.is_alive()
+
+
+def mark_loaded() -> None:
+    """Say that the paper example's kernel is loaded: a run loaded it before the warm-up did
+    (:func:`hansen_app.compute.ensure_compiled`), so the sidebar's note is no longer true."""
+    _loaded.set()
 
 
 #: Where Streamlit's frontend keeps its lazily loaded chunks, in the installed package.

@@ -113,6 +113,27 @@ def test_your_data_export_states_the_file_not_the_experiment_page():
     assert "a" not in exported and "sigma2" not in exported  # the simulated plant did not make these data
 
 
+def test_your_data_has_the_report_the_cost_surface_and_step_mode():
+    """Issue 23, item 6: the Your data page offers what the Identification page offers."""
+    from hansen_app.live import STEPS
+    at = AppTest.from_file(APP, default_timeout=90).run()
+    at.switch_page("views/your_data.py").run()
+    at.file_uploader(key="upload_file").upload("mine.csv", _paper_csv(), "text/csv").run()
+    # step mode: one Gauss–Newton step per click, the surface the steps move on beside them
+    for click in (1, 2):
+        at.button(key="step_next").click().run()
+        assert not at.exception and not at.error
+        assert [r.iteration for r in at.session_state["_upload_result" + STEPS].records] == list(range(click + 1))
+    assert any(c.proto.spec and "step mode" in c.proto.spec for c in at.get("plotly_chart"))
+    at.button(key="step_reset").click().run()
+    at.slider(key="w_pause").set_value(0.0).run()
+    at.button(key="run").click().run()
+    assert not at.exception and not at.error
+    assert "Cost surface" in [t.label for t in at.tabs]
+    report = [b for b in at.get("download_button") if b.proto.label == "Report (HTML)"]
+    assert len(report) == 1 and not report[0].proto.disabled
+
+
 # ---------------------------------------------------------------- studies kept for a reload (item 6)
 
 def _fresh(link: dict[str, str], page: str) -> AppTest:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from streamlit.testing.v1 import AppTest
 
-from hansen_app import kept, live
+from hansen_app import compute, kept, live
 from hansen_app.runs import StoredRun
 from hansen_core import IterationRecord
 
@@ -175,6 +175,7 @@ def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
     release = threading.Event()
     monkeypatch.setattr(startup, "core_warm_up", lambda: release.wait(30))
     monkeypatch.setattr(startup, "_warm", {})
+    monkeypatch.setattr(startup, "_loaded", threading.Event())
     try:
         at = AppTest.from_file(APP, default_timeout=20).run()  # times out if the page waited
         assert not at.exception
@@ -186,6 +187,32 @@ def test_the_first_page_does_not_wait_for_the_kernel_to_compile(monkeypatch):
     at.run()
     assert not startup.warming_up()
     assert not any("in the background" in c.value for c in at.sidebar.caption)
+
+
+def test_the_warm_up_note_goes_with_the_run_that_loaded_the_kernel(monkeypatch):
+    """Issue 23, item 6: a Run before the warm-up has loaded the kernel loads it itself; the
+    sidebar's "loads in the background" note is gone from the page that shows its result."""
+    import threading
+
+    from hansen_app import startup
+
+    release = threading.Event()
+    monkeypatch.setattr(startup, "core_warm_up", lambda: release.wait(30))
+    monkeypatch.setattr(startup, "_warm", {})
+    monkeypatch.setattr(startup, "_loaded", threading.Event())
+    compute._compiled.clear()  # a kernel compiled by an earlier test would not mark it loaded
+    try:
+        at = AppTest.from_file(APP, default_timeout=60).run()
+        at.switch_page("views/identification.py").run()
+        assert any("in the background" in c.value for c in at.sidebar.caption)
+        at.slider(key="w_pause").set_value(0.0).run()
+        at.button(key="run").click().run()
+        assert not at.exception and at.session_state["_ident_result"].result.success
+        assert startup._warm["thread"].is_alive()  # the warm-up has not finished: the run loaded it
+        assert not any("in the background" in c.value for c in at.sidebar.caption)
+    finally:
+        release.set()
+        startup._warm["thread"].join(5)
 
 
 def test_the_warm_up_waits_for_the_first_page_to_be_sent_and_drawn(monkeypatch):

@@ -49,6 +49,11 @@ if not watching:
     st.title("Identification")
     st.caption(CAPTION)
     explain(EXPLAIN)
+# The "Press Run" hint goes above the options: a live run folds the header away, and an
+# element of the last script run stays on the page, faded, until this run draws something
+# at its place. Here the run's first element (its progress) takes the hint's place at once;
+# as the last element of the page it stayed under the live chart for the whole run (issue 23).
+hint = st.empty()
 if prepared is None:
     st.page_link("views/experiment.py", label="Fix the experiment", icon=":material/tune:")
     st.stop()
@@ -106,6 +111,6 @@ def data_download(saved):
 surface_here = steps is None and fitting is not None and prob is not None
 if live.show_result(STORE, settings, current=current, problem=prob, extra_downloads=data_download,
                     after_estimate=cost_surface if surface_here else None) is None and steps is None:
-    st.info("Press **Run** to start from θ[0], or **Next iteration** to take one Gauss–Newton "
-            "step at a time. The experiment is the one on the Experiment page (default: the "
-            "paper's example).")
+    hint.info("Press **Run** to start from θ[0], or **Next iteration** to take one Gauss–Newton "
+              "step at a time. The experiment is the one on the Experiment page (default: the "
+              "paper's example).")

@@ -1,22 +1,38 @@
 """Your data: identify a plant from your own closed-loop measurements."""
 
 import hashlib
+import weakref
 
 import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_app import display, downloads, figures, live, safe, state
+from hansen_app import display, downloads, figures, live, report_view, safe, state, surface_view
 from hansen_app.settings import CONTROLLER_NONLINEARITY_CHOICES, NONLINEARITY_LABEL, spec_key
 from hansen_app.uploads import UPLOAD_LIMIT_MB, size_problem
 from hansen_app.widgets import explain
 from hansen_core import HansenError, read_data_csv
 
 STORE, DATA = "_upload_result", "_upload_data"
+#: The report's "data" table: which file the run fitted.
+DATA_FIELDS = ("data_file", "data_sha256", "columns", "samples")
+
+
+def _recipe(ident, data_ref, factors):
+    """``make_problem`` for the report: the run's problem on the uploaded data, built on click.
+    The button holds the data weakly: a new upload frees the old file's arrays."""
+    def make_problem():
+        data = data_ref()
+        if data is None:
+            raise HansenError("the data of the run were replaced by another upload: run again")
+        return ident.problem(data, factors)
+    return make_problem
+
 
 st.title("Your data")
 st.caption("Upload closed-loop measurements, choose the controller, the nominal model and the "
-           "model structure, and identify — with the same live view as the Identification page.")
+           "model structure, and identify — with the live view, step mode, cost surface and report of the "
+           "Identification page.")
 explain("""
 **The file.** A CSV with a header and one row per sample: columns `r1, r2, u, y` (any order;
 a column `t` and other extra columns are ignored) — or `r, u, y` when both references were the
@@ -98,24 +114,43 @@ except HansenError as exc:
     st.error(safe.message(exc), icon=":material/error:")
     st.stop()
 
-pause, run = live.controls(data.n)
+pause, run = live.controls(data.n, step_store=STORE)
+hint = st.empty()  # the "Press Run" hint's place, taken before a run draws (see views/identification.py)
 live.recover(STORE)
 settings = state.settings()
-controller = (settings.experiment.c_num, settings.experiment.c_den, settings.experiment.c_nl,
-              settings.experiment.c_nl_par)
+experiment = settings.experiment  # of the Experiment page, only the controller ran these data
+controller = (experiment.c_num, experiment.c_den, experiment.c_nl, experiment.c_nl_par)
 data_key = f"{loaded['key'][0]}{loaded['key'][1]}{controller}{spec_key(settings.factors)}"
+current = {"data_key": data_key}
+#: What the run was computed with, for its JSON export and its report: the file, not the
+#: Experiment page's plant (which did not make these data).
+computed_with = {"data_file": loaded["name"], "data_sha256": loaded["key"][0], "columns": loaded["key"][1],
+                 "samples": data.n, "c_num": experiment.c_num, "c_den": experiment.c_den, "c_nl": experiment.c_nl,
+                 "c_nl_par": experiment.c_nl_par, **settings.factors.to_dict()}
 try:  # one problem for the run, the result plots and the export
     prob = settings.ident.problem(data, factors)
 except HansenError as exc:
     prob = None
     st.error(safe.message(exc), icon=":material/error:")
 if run and prob is not None:
-    experiment = settings.experiment  # of the Experiment page, only the controller ran these data
-    live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key,
-             computed_with={"data_file": loaded["name"], "data_sha256": loaded["key"][0],
-                            "columns": loaded["key"][1], "samples": data.n, "c_num": experiment.c_num,
-                            "c_den": experiment.c_den, "c_nl": experiment.c_nl,
-                            "c_nl_par": experiment.c_nl_par, **settings.factors.to_dict()})
+    live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key, computed_with=computed_with)
+# step mode, as on the Identification page: the surface the steps move on beside their status
+surface_at, beside = st.columns([0.62, 0.38], gap="small") if live.stepping(STORE) else (None, None)
+steps = live.steps(STORE, prob, settings.ident, {}, where=beside, data_key=data_key)
+fitting = live.matching_result(STORE, settings, current)
+problem_key = data_key + spec_key(settings.ident)
+
+
+def cost_surface(beside=None):
+    surface_view.section(prob, problem_key, result=fitting, steps=steps.records if steps else (),
+                         fixed=settings.ident.fixed(), beside=beside)
+
+
+if steps is not None:
+    if prob is not None:
+        with surface_at:
+            cost_surface(beside)
+    live.steps_chart(steps)
 
 
 def data_download(saved):
@@ -124,8 +159,16 @@ def data_download(saved):
     st.download_button("Data CSV (with α, β)", downloads.data_csv(data, prob.alpha, prob.beta),
                        file_name="hansen_your_data.csv", mime="text/csv", on_click="ignore",
                        key="dl_upload_data", icon=":material/download:")
+    # the report refits nothing: it needs the problem of the run (this file, these factors)
+    same = saved.matches(current, spec_key(settings.ident))
+    report_view.report_button(_recipe(settings.ident, weakref.ref(data), factors) if same else None,
+                              saved.result, {"data": {k: computed_with[k] for k in DATA_FIELDS},
+                                             "controller and factors": {k: v for k, v in computed_with.items()
+                                                                        if k not in DATA_FIELDS},
+                                             "identification": settings.ident.to_dict()}, key="upload")
 
 
-if live.show_result(STORE, settings, current={"data_key": data_key}, problem=prob,
-                    extra_downloads=data_download) is None:
-    st.info("Press **Run**.")
+surface_here = steps is None and fitting is not None and prob is not None
+if live.show_result(STORE, settings, current=current, problem=prob, extra_downloads=data_download,
+                    after_estimate=cost_surface if surface_here else None) is None and steps is None:
+    hint.info("Press **Run** to fit θ from θ[0], or **Next iteration** to take one Gauss–Newton step at a time.")

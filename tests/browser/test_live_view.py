@@ -83,6 +83,8 @@ def test_the_live_chart_and_stop_are_on_screen_while_the_run_is_live(browser, st
     try:
         _start_live_run(page, streamlit_server, query)
         assert page.locator('[data-testid="stProgress"]').is_visible(), "the run ended before the check"
+        # nothing of the page before Run stays under the live chart, faded (issue 23, item 6)
+        assert page.get_by_text("Press Run to start", exact=False).count() == 0
         low = _off_screen(page, {"live chart": LIVE_CHART, "Stop": ".st-key-stop button",
                                  "progress": '[data-testid="stProgress"]'})
         page.screenshot(path=str(tmp_path / f"live_{size}.png"))

@@ -47,6 +47,13 @@ def test_your_data_shows_the_name_verbatim_and_builds_the_csv_on_click(page, str
     assert list(frame.columns) == ["t", "r1", "r2", "u", "y", "alpha", "beta"]
     np.testing.assert_array_equal(frame["y"], data.y)  # full precision
 
+    # the report of the run states the file it fitted, not the Experiment page's plant
+    suggested, path = download(page, "Report (HTML)", tmp_path)
+    report = path.read_text(encoding="utf-8")
+    assert suggested == "hansen_report.html" and "The report could not be written" not in report
+    assert "data_sha256" in report and "2000" in report and "sigma2" not in report
+    assert report.count("class='plot'") >= 4  # convergence, α/β, validation, cost surface
+
     wait_for_app_idle(page)
     assert message.is_visible(), "the download must not rerun the page away"
     assert_no_streamlit_exception(page)
