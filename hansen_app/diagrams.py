@@ -87,6 +87,11 @@ MIN_WIDTH_REM, MAX_WIDTH_REM = 30.0, 36.0
 
 #: The class of every diagram's container (Streamlit's ``st-key-<key>``), see :func:`show`.
 _KEY_PREFIX = "diagram_"
+#: The container of the "swipe sideways" hint under a diagram, shown on a screen narrower than
+#: :data:`NARROW_REM`: the diagram's minimum width and the page's side padding (2 × 1 rem on
+#: a phone), the widest screen on which the diagram scrolls.
+_HINT_PREFIX = "swipe_hint_"
+NARROW_REM = MIN_WIDTH_REM + 2.0
 
 
 def font_sizes(*dots: str) -> list[float]:
@@ -110,9 +115,11 @@ _CSS = """<style>
 [class*="st-key-%(prefix)s"] { overflow-x: auto; }
 [class*="st-key-%(prefix)s"] > [data-testid="stElementContainer"] { min-width: %(min)grem; max-width: %(max)grem; }
 [class*="st-key-%(prefix)s"] [data-testid="stMarkdownContainer"] { margin-bottom: 0; }
+[class*="st-key-%(hint)s"] { display: none; }
+@media (max-width: %(narrow)grem) { [class*="st-key-%(hint)s"] { display: block; } }
 %(fonts)s
-</style>""" % {"prefix": _KEY_PREFIX, "min": MIN_WIDTH_REM, "max": MAX_WIDTH_REM,
-               "fonts": font_css(CLOSED_LOOP, YOULA)}
+</style>""" % {"prefix": _KEY_PREFIX, "min": MIN_WIDTH_REM, "max": MAX_WIDTH_REM, "hint": _HINT_PREFIX,
+               "narrow": NARROW_REM, "fonts": font_css(CLOSED_LOOP, YOULA)}
 
 
 #: The diagrams by key (the name of the SVG file and of the container): DOT, and the label a
@@ -157,3 +164,5 @@ def show(key: str) -> None:
             st.markdown(svg, unsafe_allow_html=True)
         else:
             st.graphviz_chart(dot, width="stretch")
+    with st.container(key=_HINT_PREFIX + key):  # CSS shows it only where the diagram scrolls
+        st.caption(":material/swipe: The figure is wider than the screen: swipe sideways to see all of it.")

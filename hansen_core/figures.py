@@ -81,6 +81,24 @@ def _layout(fig: go.Figure, height: int, title: str | None = None) -> go.Figure:
     return fig
 
 
+#: Below the plot area: the tick labels and the axis title take this many px (at 12 px text),
+#: a legend row 20 px; :func:`_legend_room` puts a legend under the title, not on it.
+_AXIS_TITLE_PX, _LEGEND_ROW_PX = 62, 20
+
+
+def _legend_room(fig: go.Figure, rows: int, scale: float = 1.0) -> go.Figure:
+    """Put the legend (up to ``rows`` rows on the narrowest screen) under the x axis's title,
+    with a bottom margin that holds it: at ``y = -0.16`` of the plot a legend of more rows
+    than one rose onto the title ("Re z" on a phone and in projector mode, issue 23). The
+    rows are kept in ``layout.meta`` for :func:`projector`, which scales the room."""
+    title, row = _AXIS_TITLE_PX * scale, _LEGEND_ROW_PX * scale
+    margin = fig.layout.margin
+    plot = (fig.layout.height or 450) - (margin.t or 0) - title - rows * row
+    fig.update_layout(margin_b=title + rows * row + 4, meta={"legend_rows": rows},
+                      legend=dict(orientation="h", x=0, yanchor="top", y=-title / max(plot, 1.0)))
+    return fig
+
+
 def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
     """A copy of ``fig`` for a projector: fonts and line widths × ``scale``, markers a
     little larger, the figure taller to hold the larger text."""
@@ -96,6 +114,9 @@ def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
     for shape in out.layout.shapes:
         if shape.line is not None:
             shape.line.width = (shape.line.width or 1) * scale
+    rows = (out.layout.meta or {}).get("legend_rows") if isinstance(out.layout.meta, dict) else None
+    if rows:  # a legend under the axis title: the larger text takes more room
+        _legend_room(out, rows, scale)
     for trace in out.data:
         if getattr(trace, "line", None) is not None:
             trace.line.width = (trace.line.width or 2) * scale
@@ -255,7 +276,7 @@ def nonlinearity_plot(u: np.ndarray, p: np.ndarray, w: float | None, samples: in
     fig.update_yaxes(title_text="nonlinearity output p")
     _layout(fig, 480)
     fig.update_layout(hovermode="closest")
-    return fig
+    return _legend_room(fig, rows=5 if w is not None and k >= 2 else 1)  # five entries: one a row on a phone
 
 
 def convergence(history: pd.DataFrame, param_names: Sequence[str],
@@ -289,9 +310,12 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     if height is not None:
         layout["height"] = height
     decades = _decades(cost)
-    layout["yaxis2"] = {**layout["yaxis2"],
-                        "dtick": max(1, int(np.ceil(decades / (3 if stacked else 6))))
-                        if decades > 1.5 else "D2"}
+    if decades > 1.5:  # a tick every few decades
+        layout["yaxis2"] = {**layout["yaxis2"], "dtick": max(1, int(np.ceil(decades / (3 if stacked else 6))))}
+    else:  # within a decade or so: "D2" wrote a bare "5", or nothing at all (a trap's 3.37e-3 → 3.41e-3)
+        ticks = _cost_ticks(cost)
+        layout["yaxis2"] = {k: v for k, v in layout["yaxis2"].items() if k != "dtick"} | {
+            "tickmode": "array", "tickvals": ticks, "ticktext": [_sci(v) for v in ticks]}
     last = int(it.max()) if it.size else 0
     span = max(iterations or 0, last, 6)
     for axis in ("xaxis", "xaxis2"):
@@ -340,6 +364,23 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
         fig.update_layout(legend_y=-0.24, margin_b=90)
     fig.update_layout(hovermode="x")
     return go.Figure(fig.to_dict()).to_dict()  # as plotly validates a figure: no empty fields
+
+
+def _cost_ticks(cost: np.ndarray) -> list[float]:
+    """Three ticks (one when V_N did not change) from the smallest to the largest V_N drawn:
+    the panel is 80 px high when stacked, where plotly's own ticks ran into each other."""
+    v = cost[np.isfinite(cost) & (cost > 0)]
+    if not v.size:
+        return []
+    lo, hi = float(v.min()), float(v.max())
+    return [lo] if hi <= lo * 1.001 else [float(x) for x in np.geomspace(lo, hi, 3)]
+
+
+def _sci(value: float) -> str:
+    """``3.37e−3``: three significant digits, the axes' e-notation (a real minus sign)."""
+    mantissa, exponent = f"{value:.2e}".split("e")
+    mantissa = mantissa.rstrip("0").rstrip(".")
+    return f"{mantissa}e{int(exponent)}".replace("-", "−")
 
 
 def _decades(values: np.ndarray) -> float:
@@ -439,8 +480,8 @@ def pole_map(open_loop: np.ndarray, closed_loop: np.ndarray, height: int = 400) 
     fig.update_yaxes(title_text="Im z", range=[-reach, reach], zeroline=True, zerolinecolor=_FAINT,
                      scaleanchor="x", scaleratio=1)
     _layout(fig, height)
-    fig.update_layout(hovermode="closest", margin=dict(l=50, r=10, t=20, b=90))
-    return fig
+    fig.update_layout(hovermode="closest", margin=dict(l=50, r=10, t=20))
+    return _legend_room(fig, rows=3)  # one entry per row on a phone
 
 
 # ------------------------------------------------------------------ validation

@@ -382,3 +382,24 @@ def test_the_caption_states_the_rule_only_where_it_applies():
     assert "double-click to see all 3000" in figures.time_note(3000) and "largest" not in figures.time_note(3000)
     note = figures.time_note(1_000_000)
     assert "each run of 666 samples" in note and "exports keep every sample" in note
+
+
+@pytest.mark.parametrize(("cost", "labels"), [
+    ([3.41e-3, 3.38e-3, 3.37e-3, 3.369e-3], ["3.37e−3", "3.39e−3", "3.41e−3"]),  # the trap lesson's
+    ([1e-3, 6e-4, 4e-4, 3.5e-4], ["3.5e−4", "5.92e−4", "1e−3"]),
+    ([2e-5] * 4, ["2e−5"]),
+])
+def test_a_criterion_within_a_decade_gets_its_labelled_ticks(cost, labels):
+    """Issue 23: with V_N over less than 1.5 decades the panel had no tick label ("D2" labels
+    only 1, 2, 5 × 10^k; none fell in 3.37e-3…3.41e-3) or a bare "5"."""
+    history = pd.DataFrame({"iteration": range(len(cost)), "a": 0.1, "cost": cost})
+    for stacked in (False, True):
+        axis = figures.convergence(history, ("a",), {}, stacked=stacked).layout.yaxis2
+        assert axis.dtick is None and list(axis.ticktext) == labels
+        assert min(cost) <= min(axis.tickvals) and max(axis.tickvals) <= max(cost)
+
+
+def test_a_criterion_over_decades_keeps_a_tick_every_few_decades():
+    history = pd.DataFrame({"iteration": range(4), "a": 0.1, "cost": [1e-2, 1e-4, 1e-9, 1e-12]})
+    axis = figures.convergence(history, ("a",), {}, stacked=True).layout.yaxis2
+    assert axis.dtick == 4 and axis.tickvals is None

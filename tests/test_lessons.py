@@ -503,3 +503,14 @@ def test_the_shared_link_of_a_loaded_lesson_opens_on_that_lesson():
     assert fresh.selectbox(key="lesson_pick").value == "servo"
     assert any(s.value.startswith(f"Loaded: {LESSONS['servo'].title}") for s in fresh.success)
     assert fresh.session_state["_settings"] == LESSONS["servo"].apply(Settings())
+
+
+def test_the_lesson_card_begins_with_the_whole_title():
+    """Issue 23, item 6: on a phone the select box cuts 4 of the 9 titles; the card below it
+    says the whole title of the lesson chosen."""
+    at = AppTest.from_file(APP, default_timeout=60).run()
+    for key, chosen in LESSONS.items():
+        at.selectbox(key="lesson_pick").set_value(key).run()
+        assert not at.exception
+        titles = [m.value for m in at.markdown if m.value == f"**{chosen.title}**"]
+        assert titles, f"no title in the card of {key}"

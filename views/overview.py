@@ -65,6 +65,7 @@ if "lesson_pick" not in st.session_state and loaded in LESSONS:
 pick = st.selectbox("lesson", list(LESSONS), format_func=lambda k: LESSONS[k].title, key="lesson_pick")
 lesson = LESSONS[pick]
 with st.container(border=True):
+    st.markdown(f"**{lesson.title}**")  # whole: a phone's select box cuts the longer titles
     st.markdown(lesson.story)
     st.button("Load this lesson", type="primary", key="load_lesson", on_click=_load, args=(pick,),
               icon=":material/school:")

@@ -47,8 +47,13 @@ MEASURE_JS = r"""sel => Array.from(document.querySelectorAll(sel)).map(svg => {
   const drawn = svg.getBoundingClientRect(), shown = frame.getBoundingClientRect();
   const scrolls = ['auto', 'scroll'].includes(getComputedStyle(frame).overflowX);
   const reach = scrolls ? frame.scrollWidth : frame.clientWidth;
+  // a frame that scrolls must say so: the hint after it, on the screen
+  const key = (frame.className.match(/st-key-diagram_(\w+)/) || [])[1];
+  const hint = key ? document.querySelector(`.st-key-swipe_hint_${key}`) : null;
+  const hinted = !!hint && hint.getBoundingClientRect().height > 0 && /swipe sideways/.test(hint.textContent);
   return {
     min: Math.min(...heights), outside, svgWidth: drawn.width, frameWidth: shown.width,
+    scrolls: frame.scrollWidth > frame.clientWidth + 1, hinted,
     unreachable: Math.max(0, drawn.right - shown.left - reach, shown.left - drawn.left),
     // a frame that scrolls sideways clips at its height: the whole height must be shown
     cutOff: Math.max(0, drawn.bottom - shown.bottom, shown.top - drawn.top),
@@ -86,6 +91,10 @@ def test_the_diagrams_text_is_readable_and_nothing_is_out_of_reach(browser, stre
             problems.append(f"Figure {figure}: text outside its box: {d['outside']}")
         if d["unreachable"] > 1:
             problems.append(f"Figure {figure}: {d['unreachable']:.0f} px of the drawing cannot be scrolled to")
+        if d["scrolls"] and not d["hinted"]:
+            problems.append(f"Figure {figure}: cut at the side with no hint to swipe")
+        if not d["scrolls"] and d["hinted"]:
+            problems.append(f"Figure {figure}: a hint to swipe where nothing is cut")
         if d["cutOff"] > 1:
             problems.append(f"Figure {figure}: {d['cutOff']:.0f} px of the drawing's height are cut off")
     if found[0]["pageOverflow"] > 0:
@@ -98,6 +107,15 @@ import streamlit as st
 from hansen_app import diagrams
 st.graphviz_chart(diagrams.CLOSED_LOOP, width="stretch")  # as the Overview drew it before issue 14
 st.graphviz_chart(diagrams.YOULA, width="stretch")
+'''
+#: A diagram that scrolls sideways on a phone, without the hint (as the Overview drew it before
+#: issue 23): the check must find it.
+PLANTED_UNHINTED = '''
+import streamlit as st
+from hansen_app import diagrams
+st.html(diagrams._CSS)
+with st.container(key="diagram_closed_loop"):
+    st.markdown(diagrams.prerendered("closed_loop", diagrams.CLOSED_LOOP), unsafe_allow_html=True)
 '''
 
 
@@ -114,3 +132,16 @@ def test_the_check_finds_the_small_text_of_a_plain_graphviz_chart(browser, plant
     # Streamlit's own CSS draws every label at 0.6 rem in the SVG's units: 7 px on a phone.
     found = _measure(browser, planted_server, "390x844", tmp_path, "planted")
     assert len(found) == 2 and all(d["min"] < MIN_TEXT_PX["390x844"] for d in found), found
+
+
+@pytest.fixture(scope="module")
+def unhinted_server(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("planted_unhinted")
+    app = folder / "planted_unhinted_app.py"
+    app.write_text(textwrap.dedent(PLANTED_UNHINTED))
+    yield from serve(app, folder)
+
+
+def test_the_check_finds_a_diagram_cut_without_a_hint(browser, unhinted_server, tmp_path):
+    (found,) = _measure(browser, unhinted_server, "390x844", tmp_path, "unhinted")
+    assert found["scrolls"] and not found["hinted"], found

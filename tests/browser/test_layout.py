@@ -46,6 +46,9 @@ PAGES = {
                                 "text=The same study with the linear controller C_lin alone"),
     # projector mode (item 5): larger fonts, the inputs folded, and still nothing cut
     "experiment_projector": ("experiment?projector=1", None, PLOTLY_SELECTOR),
+    # the backlash plot (its legend beside the axis titles, issue 23 item 6)
+    "experiment_backlash": ("experiment", None, PLOTLY_SELECTOR, "Nonlinearity: p against u"),
+    "experiment_backlash_projector": ("experiment?projector=1", None, PLOTLY_SELECTOR, "Nonlinearity: p against u"),
     "identification_projector": ("identification?projector=1", None, "text=pause per iteration (s)"),
     "compare_projector": ("compare?cmp_runs=2&projector=1", "Compare", f"{PLOTLY_SELECTOR} >> nth=1"),
     # a run's result, and each of its tabs (issue 23 item 3: every chart's text)
@@ -185,6 +188,14 @@ CHART_TEXT_JS = "(least) => {" + _ROOTS_JS + r"""
       for (let i = 1; i < ticks.length; i++) if (meets(box(ticks[i - 1]), box(ticks[i])))
         found.push(`figure ${n + 1}: tick labels "${ticks[i - 1].textContent}" and "${ticks[i].textContent}" overlap`);
     }
+    const legend = plot.querySelector('.legend .bg');
+    if (legend && box(legend).width > 0) {  // the legend over an axis title or a tick label
+      for (const t of plot.querySelectorAll('.g-xtitle text, .g-x2title text, .g-ytitle text, .g-y2title text, .xtick text, .ytick text')) {
+        const s = t.textContent.trim();
+        if (s && box(t).width > 0 && meets(box(legend), box(t)))
+          found.push(`figure ${n + 1}: the legend covers "${s.slice(0, 40)}"`);
+      }
+    }
     const bar = plot.querySelector('.modebar');
     if (bar && box(bar).width > 0) {
       for (const t of plot.querySelectorAll('.gtitle, .infolayer .annotation-text, .g-ytitle text, .g-y2title text')) {
@@ -301,6 +312,7 @@ def test_the_checks_find_planted_defects(browser, planted_server):
         assert 'tick labels "a long category label" and "another long category label" overlap' in chart_text, \
             chart_text
         assert 'the toolbar covers "a title under plotly\'s toolbar"' in chart_text, chart_text
+        assert 'figure 3: the legend covers' in chart_text, chart_text
     finally:
         context.close()
 
