@@ -119,27 +119,29 @@ with st.container(key="diagram_closed_loop"):
 '''
 
 
+def _planted(tmp_path_factory, name: str, source: str):
+    """The page ``source`` on a server of its own."""
+    folder = tmp_path_factory.mktemp(name)
+    app = folder / f"{name}_app.py"
+    app.write_text(textwrap.dedent(source))
+    yield from serve(app, folder)
+
+
 @pytest.fixture(scope="module")
 def planted_server(tmp_path_factory):
-    """The diagrams drawn by ``st.graphviz_chart`` alone, on a server of their own."""
-    folder = tmp_path_factory.mktemp("planted_diagrams")
-    app = folder / "planted_diagrams_app.py"
-    app.write_text(textwrap.dedent(PLANTED))
-    yield from serve(app, folder)
+    """The diagrams drawn by ``st.graphviz_chart`` alone."""
+    yield from _planted(tmp_path_factory, "planted_diagrams", PLANTED)
+
+
+@pytest.fixture(scope="module")
+def unhinted_server(tmp_path_factory):
+    yield from _planted(tmp_path_factory, "planted_unhinted", PLANTED_UNHINTED)
 
 
 def test_the_check_finds_the_small_text_of_a_plain_graphviz_chart(browser, planted_server, tmp_path):
     # Streamlit's own CSS draws every label at 0.6 rem in the SVG's units: 7 px on a phone.
     found = _measure(browser, planted_server, "390x844", tmp_path, "planted")
     assert len(found) == 2 and all(d["min"] < MIN_TEXT_PX["390x844"] for d in found), found
-
-
-@pytest.fixture(scope="module")
-def unhinted_server(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("planted_unhinted")
-    app = folder / "planted_unhinted_app.py"
-    app.write_text(textwrap.dedent(PLANTED_UNHINTED))
-    yield from serve(app, folder)
 
 
 def test_the_check_finds_a_diagram_cut_without_a_hint(browser, unhinted_server, tmp_path):
