@@ -26,6 +26,8 @@ DOT's sizes.
 
 from __future__ import annotations
 
+import html
+
 import hashlib
 import re
 from functools import lru_cache
@@ -91,6 +93,9 @@ _KEY_PREFIX = "diagram_"
 #: :data:`NARROW_REM`: the diagram's minimum width and the page's side padding (2 × 1 rem on
 #: a phone), the widest screen on which the diagram scrolls.
 _HINT_PREFIX = "swipe_hint_"
+#: The element that scrolls sideways around a drawn-ahead SVG: focusable (``tabindex=0``) and
+#: named, so that a keyboard can scroll it too (axe-core's "scrollable-region-focusable").
+SCROLL_CLASS = "diagram-scroll"
 NARROW_REM = MIN_WIDTH_REM + 2.0
 
 
@@ -112,13 +117,18 @@ def font_css(*dots: str) -> str:
 
 
 _CSS = """<style>
-[class*="st-key-%(prefix)s"] { overflow-x: auto; }
-[class*="st-key-%(prefix)s"] > [data-testid="stElementContainer"] { min-width: %(min)grem; max-width: %(max)grem; }
+.%(scroll)s { overflow-x: auto; max-width: %(max)grem; }
+.%(scroll)s > svg { min-width: %(min)grem; display: block; }
+.%(scroll)s:focus-visible { outline: 2px solid currentColor; outline-offset: 2px; }
+[class*="st-key-%(prefix)s"]:has([data-testid="stGraphVizChart"]) { overflow-x: auto; }
+[class*="st-key-%(prefix)s"] > [data-testid="stElementContainer"]:has([data-testid="stGraphVizChart"]) {
+  min-width: %(min)grem; max-width: %(max)grem; }
 [class*="st-key-%(prefix)s"] [data-testid="stMarkdownContainer"] { margin-bottom: 0; }
 [class*="st-key-%(hint)s"] { display: none; }
 @media (max-width: %(narrow)grem) { [class*="st-key-%(hint)s"] { display: block; } }
 %(fonts)s
 </style>""" % {"prefix": _KEY_PREFIX, "min": MIN_WIDTH_REM, "max": MAX_WIDTH_REM, "hint": _HINT_PREFIX,
+               "scroll": SCROLL_CLASS,
                "narrow": NARROW_REM, "fonts": font_css(CLOSED_LOOP, YOULA)}
 
 
@@ -161,7 +171,9 @@ def show(key: str) -> None:
     svg = prerendered(key, dot)
     with st.container(key=_KEY_PREFIX + key):
         if svg is not None:  # Graphviz's own SVG, as an HTML block that Markdown passes on
-            st.markdown(svg, unsafe_allow_html=True)
+            name = html.escape(FIGURES[key][1], quote=True)
+            st.markdown(f'<div class="{SCROLL_CLASS}" tabindex="0" role="region" aria-label="{name}">{svg}</div>',
+                        unsafe_allow_html=True)
         else:
             st.graphviz_chart(dot, width="stretch")
     with st.container(key=_HINT_PREFIX + key):  # CSS shows it only where the diagram scrolls

@@ -447,13 +447,13 @@ def show_result(store: str, settings: Settings, *, current: Mapping[str, Any], p
                 "JSON export states, are the earlier ones. Run again to update them.",
                 icon=":material/history:")
 
-    def status() -> None:  # in every tab, where it is read with what the tab shows
+    def status(warnings: bool = True) -> None:  # in every tab, where it is read with what the tab shows
         STATUS_BOX.get(result.status, st.warning)(
             f"{result.message} — after {result.n_iter} iteration(s) and {result.nfev} predictor runs; "
             f"V_N = {result.cost:.3e}.",
             icon=":material/check_circle:" if result.success else ":material/warning:")
-        for warning in result.warnings:
-            st.warning(warning, icon=":material/warning:")
+        if warnings:
+            _warnings(result)
 
     fits = same_data and problem is not None and problem.structure.param_names == result.param_names
     labels = [s for s in SECTIONS if s != "Cost surface" or after_estimate is not None]
@@ -499,10 +499,17 @@ BOOTSTRAP_MAX_N = 20_000
 BOOTSTRAP_RESAMPLES = 200
 
 
+def _warnings(result: IdentificationResult) -> None:
+    for warning in result.warnings:
+        st.warning(warning, icon=":material/warning:")
+
+
 def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[str, float],
-                      problem=None, status: Callable[[], None] = lambda: None) -> None:
+                      problem=None, status: Callable[..., None] = lambda warnings=True: None) -> None:
     """The convergence chart (Figure 6.1) beside the run's ``status`` and the estimate table
-    with what its intervals are worth, then the bootstrap on demand and the starts' end points."""
+    with what its intervals are worth, then the result's warnings (under the table: a trap's
+    two long warnings above it pushed the table off a projector's screen), the bootstrap on
+    demand and the starts' end points."""
     # Side by side (stacked on a phone): at 1280×720 the chart and the table are both on the
     # screen after a run, where one under the other the table started below it (issue 23).
     chart, table = st.columns([0.4, 0.6], gap="small")
@@ -510,12 +517,12 @@ def _estimate_section(store: str, result: IdentificationResult, truth: Mapping[s
         display.chart(figures.convergence(result.to_frame(), result.param_names, truth, stacked=True),
                       key=f"fig_convergence_{store}")
     with table:
-        status()
-        st.markdown("**Estimate**")
+        status(warnings=False)  # then the table: its own columns say what it is (no heading: room)
         st.dataframe(estimate_table(result, truth), hide_index=True, key=f"result_table_{store}",
                      column_config={"estimate": st.column_config.NumberColumn(format="%.8f"),
                                     "true": st.column_config.NumberColumn(format="%.4f"),
                                     "error": st.column_config.NumberColumn(format="%.2e")})
+        _warnings(result)  # what the estimate is worth, right under it
         if result.interval_note:
             st.warning(f"Intervals: {result.interval_note}.", icon=":material/info:")
         biased = np.isfinite(np.asarray(result.bias, dtype=float)).any() if np.size(result.bias) else False

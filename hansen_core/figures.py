@@ -86,17 +86,34 @@ def _layout(fig: go.Figure, height: int, title: str | None = None) -> go.Figure:
 _AXIS_TITLE_PX, _LEGEND_ROW_PX = 62, 20
 
 
-def _legend_room(fig: go.Figure, rows: int, scale: float = 1.0) -> go.Figure:
-    """Put the legend (up to ``rows`` rows on the narrowest screen) under the x axis's title,
-    with a bottom margin that holds it: at ``y = -0.16`` of the plot a legend of more rows
-    than one rose onto the title ("Re z" on a phone and in projector mode, issue 23). The
-    rows are kept in ``layout.meta`` for :func:`projector`, which scales the room."""
-    title, row = _AXIS_TITLE_PX * scale, _LEGEND_ROW_PX * scale
-    margin = fig.layout.margin
-    plot = (fig.layout.height or 450) - (margin.t or 0) - title - rows * row
-    fig.update_layout(margin_b=title + rows * row + 4, meta={"legend_rows": rows},
-                      legend=dict(orientation="h", x=0, yanchor="top", y=-title / max(plot, 1.0)))
-    return fig
+def _legend_below(height: float, top: float, rows: int, scale: float = 1.0, axis_px: float = _AXIS_TITLE_PX) -> dict:
+    """The layout that puts the legend (up to ``rows`` rows on the narrowest screen) under
+    the x axis's title of a figure ``height`` px high with a top margin ``top``: a bottom
+    margin that holds it, and its place in paper units. At a fixed ``y = -0.16`` of the plot
+    a legend of more than one row rose onto the title ("Re z", "iteration i" on a phone and
+    in projector mode, issue 23). The rows are kept in ``meta`` for :func:`projector`."""
+    title, row = axis_px * scale, _LEGEND_ROW_PX * scale
+    plot = max(height - top - title - rows * row, 1.0)
+    return {"margin_b": title + rows * row + 4, "meta": {"legend_rows": rows, "axis_px": axis_px},
+            "legend": dict(orientation="h", x=0, yanchor="top", y=-title / plot)}
+
+
+def _legend_room(fig: go.Figure, rows: int, scale: float = 1.0, axis_px: float = _AXIS_TITLE_PX) -> go.Figure:
+    """:func:`_legend_below` applied to ``fig``; ``axis_px``: the room of the x axis's ticks and
+    title (more for tick labels that plotly turns on a phone)."""
+    return fig.update_layout(**_legend_below(fig.layout.height or 450, fig.layout.margin.t or 0, rows, scale,
+                                             axis_px))
+
+
+def _legend_entries(fig: go.Figure) -> int:
+    """How many entries ``fig``'s legend shows (a legend group's once)."""
+    groups, count = set(), 0
+    for trace in fig.data:
+        if trace.showlegend is False or (trace.legendgroup and trace.legendgroup in groups):
+            continue
+        groups.add(trace.legendgroup)
+        count += 1
+    return count
 
 
 def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
@@ -114,9 +131,9 @@ def projector(fig: go.Figure, scale: float = PROJECTOR_SCALE) -> go.Figure:
     for shape in out.layout.shapes:
         if shape.line is not None:
             shape.line.width = (shape.line.width or 1) * scale
-    rows = (out.layout.meta or {}).get("legend_rows") if isinstance(out.layout.meta, dict) else None
-    if rows:  # a legend under the axis title: the larger text takes more room
-        _legend_room(out, rows, scale)
+    meta = out.layout.meta if isinstance(out.layout.meta, dict) else {}
+    if meta.get("legend_rows"):  # a legend under the axis title: the larger text takes more room
+        _legend_room(out, meta["legend_rows"], scale, meta.get("axis_px", _AXIS_TITLE_PX))
     for trace in out.data:
         if getattr(trace, "line", None) is not None:
             trace.line.width = (trace.line.width or 2) * scale
@@ -309,6 +326,9 @@ def convergence(history: pd.DataFrame, param_names: Sequence[str],
     layout = dict(frame["layout"])
     if height is not None:
         layout["height"] = height
+    below = _legend_below(layout["height"], layout["margin"]["t"], rows=1)  # 4 short entries: one row
+    layout |= {"margin": {**layout["margin"], "b": below["margin_b"]}, "meta": below["meta"],
+               "legend": {**layout.get("legend", {}), **below["legend"]}}
     decades = _decades(cost)
     if decades > 1.5:  # a tick every few decades
         layout["yaxis2"] = {**layout["yaxis2"], "dtick": max(1, int(np.ceil(decades / (3 if stacked else 6))))}
@@ -360,8 +380,6 @@ def _convergence_frame(names: tuple[str, ...], truth: tuple[tuple[str, float], .
     fig.update_xaxes(title_text="iteration i", **(second if stacked else {}))
     fig.update_yaxes(title_text="estimate", row=1, col=1)
     _layout(fig, 310 if stacked else 400, title)
-    if stacked:  # the legend clear of the iteration axis's title, below the lower panel
-        fig.update_layout(legend_y=-0.24, margin_b=90)
     fig.update_layout(hovermode="x")
     return go.Figure(fig.to_dict()).to_dict()  # as plotly validates a figure: no empty fields
 
@@ -452,8 +470,8 @@ def study_boxes(runs: pd.DataFrame, truth: Mapping[str, float], param_names: Seq
     for ann in fig.layout.annotations:  # the subplot titles: one size that fits three panels on a phone
         ann.font.size = 14
     _layout(fig, 480, title)
-    fig.update_layout(boxmode="group", hovermode="closest", margin=dict(b=120),
-                      legend=dict(y=-0.3))
+    fig.update_layout(boxmode="group", hovermode="closest")
+    _legend_room(fig, rows=len(seen), axis_px=120)  # one estimator a row, the level labels turned, on a phone
     return fig
 
 
@@ -803,9 +821,12 @@ def cost_surface_figure(s: CostSurface, scene: SurfaceScene, height: int = 560) 
                                       + (f", {others}" if others else ""), font=dict(size=15),
                                  # right above the plot, below the toolbar
                                  y=1, yref="paper", yanchor="bottom", pad=dict(b=8)),
-                      margin=dict(l=60, r=20, t=TOP_MARGIN + 24, b=40),
-                      legend=dict(orientation="h", y=-0.14, yanchor="top", x=0))
-    return fig
+                      margin=dict(l=60, r=20, t=TOP_MARGIN + 24))
+    # the legend (up to seven entries, one a row on a phone) under the axis title, the figure
+    # taller by its rows so that the surface keeps its size
+    rows = _legend_entries(fig)
+    fig.update_layout(height=height + rows * _LEGEND_ROW_PX)
+    return _legend_room(fig, rows)
 
 
 def surface_caption(s: CostSurface, scene: SurfaceScene, *, held_at: str, wanted: int | None = None,

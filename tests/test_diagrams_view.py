@@ -47,12 +47,18 @@ def test_the_overview_draws_both_diagrams_with_their_style_in_width_bounded_cont
     assert not at.exception
     # from the SVGs drawn ahead of time, not laid out in the browser
     assert not at.get("graphviz_chart")
-    svgs = [m.value for m in at.markdown if m.value.startswith("<svg")]
-    assert svgs == [diagrams.prerendered(k, dot) for k, (dot, _) in diagrams.FIGURES.items()]
+    # each in a named region a keyboard can scroll (axe-core: scrollable-region-focusable)
+    drawn = [m.value for m in at.markdown if m.value.startswith(f'<div class="{diagrams.SCROLL_CLASS}"')]
+    assert [d.split(">", 1)[1].removesuffix("</div>") for d in drawn] == [
+        diagrams.prerendered(k, dot) for k, (dot, _) in diagrams.FIGURES.items()]
+    assert all('tabindex="0" role="region"' in d for d in drawn)
+    assert [d.split('aria-label="', 1)[1].split('"', 1)[0] for d in drawn] == [
+        label for _, label in diagrams.FIGURES.values()]
     styles = [h.proto.body for h in at.get("html") if "st-key-diagram_" in h.proto.body]
     assert styles, "no style for the diagrams"
     assert all(diagrams.font_css(diagrams.CLOSED_LOOP, diagrams.YOULA) in s for s in styles)
-    assert f"min-width: {diagrams.MIN_WIDTH_REM:g}rem; max-width: {diagrams.MAX_WIDTH_REM:g}rem" in styles[0]
+    assert f"max-width: {diagrams.MAX_WIDTH_REM:g}rem" in styles[0]
+    assert f"min-width: {diagrams.MIN_WIDTH_REM:g}rem" in styles[0]
     blocks = [b.proto.id for b in at.main if "diagram_" in (getattr(b.proto, "id", "") or "")]
     assert [b.rsplit("-", 1)[-1] for b in blocks] == ["diagram_closed_loop", "diagram_youla"], blocks
 

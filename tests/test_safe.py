@@ -114,6 +114,7 @@ OURS = {
     ("hansen_app/live.py", "boot.noise.describe(…)"): "the noise model: numbers",
     ("hansen_app/display.py", "check.label"): "the checks' labels",
     ("hansen_app/diagrams.py", "svg"): "our prerendered diagrams (unsafe_allow_html)",
+    ("hansen_app/diagrams.py", "name"): "the FIGURES labels, HTML-escaped, as the scroll region's name",
     ("hansen_app/state.py", "refused"): "_commit_number's message: our label and numbers",
     ("hansen_app/widgets.py", "markdown"): "explain(): every caller passes a constant",
     ("hansen_app/live.py", "about[0]"): "the page's own caption (views/identification.py CAPTION), a constant",

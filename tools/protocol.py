@@ -47,14 +47,18 @@ class Session:
         self.ws = connect(f"ws://{host}/_stcore/stream", subprotocols=["streamlit"], max_size=None,
                           open_timeout=60, legacy=True)
 
-    def send(self, *, trigger: str | None = None, pause_zero: bool = False, page: str | None = None) -> None:
+    def send(self, *, trigger: str | None = None, pause_zero: bool = False, page: str | None = None,
+             query: str | None = None) -> None:
         """A rerun as the browser asks for it: the current page (or ``page``), the button
-        ``trigger`` pressed (its fragment only, if it is in one), the pause slider at 0."""
+        ``trigger`` pressed (its fragment only, if it is in one), the pause slider at 0;
+        ``query`` is the URL's query string (a shared link's settings, without the "?")."""
         msg = BackMsg()
         cs = msg.rerun_script
         if page is not None:
             self.page_hash = self.pages[page]
         cs.page_script_hash = self.page_hash
+        if query is not None:
+            cs.query_string = query
         if pause_zero:
             ws = cs.widget_states.widgets.add()
             ws.id = self._widget("pause per iteration (s)")[0]
@@ -97,6 +101,23 @@ class Session:
                 self.status = ForwardMsg.ScriptFinishedStatus.Name(fm.script_finished)
                 if fm.script_finished != ForwardMsg.FINISHED_EARLY_FOR_RERUN:
                     return
+
+    def open(self, path: str = "", query: str = "") -> None:
+        """Connect and load the page at URL ``/path?query`` as a browser opening a link does
+        (the first rerun names the page by its URL path; the app reads the settings of the
+        query on a session's first run); returns once the page is drawn."""
+        self.connect()
+        msg = BackMsg()
+        msg.rerun_script.page_name = path
+        msg.rerun_script.query_string = query
+        self.ws.send(msg.SerializeToString())
+        self.finish()
+
+    def clear_cache(self) -> None:
+        """What the browser's "Clear cache" menu item sends: any client may send it."""
+        msg = BackMsg()
+        msg.clear_cache = True
+        self.ws.send(msg.SerializeToString())
 
     def close(self) -> None:
         if self.ws is not None:

@@ -38,17 +38,23 @@ def _ready(page) -> None:
     page.wait_for_timeout(800)  # the figures and the diagrams lay out after the script run
 
 
-@pytest.mark.parametrize("mode", MODES)
+#: The projector's screen in every mode; a laptop's and a phone's in both themes.
+VIEWS = {**{f"1280x720-{mode}": ((1280, 720), mode) for mode in MODES},
+         **{f"{w}x{h}-{mode}": ((w, h), mode) for w, h in ((1440, 900), (390, 844)) for mode in ("light", "dark")}}
+
+
+@pytest.mark.parametrize("view", VIEWS)
 @pytest.mark.parametrize("path", PAGES, ids=lambda p: p or "overview")
-def test_axe_finds_nothing_serious_on_any_page(browser, streamlit_server, path, mode):
+def test_axe_finds_nothing_serious_on_any_page(browser, streamlit_server, path, view):
+    (width, height), mode = VIEWS[view]
     query, scheme = MODES[mode]
-    page = new_session_page(browser, viewport={"width": 1280, "height": 720}, timeout_ms=60_000,
+    page = new_session_page(browser, viewport={"width": width, "height": height}, timeout_ms=60_000,
                             color_scheme=scheme)
     try:
         page.goto(f"{streamlit_server}/{path}{query}")
         _ready(page)
         problems = _violations(page)
-        assert not problems, f"/{path}{query} ({scheme}):\n" + "\n".join(problems)
+        assert not problems, f"/{path}{query} ({view}):\n" + "\n".join(problems)
     finally:
         page.context.close()
 

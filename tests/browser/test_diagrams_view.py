@@ -43,12 +43,13 @@ MEASURE_JS = r"""sel => Array.from(document.querySelectorAll(sel)).map(svg => {
     }
   }
   // the diagram's container: it may scroll sideways; what lies beyond its reach is lost
-  const frame = svg.closest('[class*="st-key-diagram_"]') || svg.parentElement;
+  const keyed = svg.closest('[class*="st-key-diagram_"]');
+  const frame = svg.closest('.diagram-scroll') || keyed || svg.parentElement;
   const drawn = svg.getBoundingClientRect(), shown = frame.getBoundingClientRect();
   const scrolls = ['auto', 'scroll'].includes(getComputedStyle(frame).overflowX);
   const reach = scrolls ? frame.scrollWidth : frame.clientWidth;
   // a frame that scrolls must say so: the hint after it, on the screen
-  const key = (frame.className.match(/st-key-diagram_(\w+)/) || [])[1];
+  const key = keyed && (keyed.className.match(/st-key-diagram_(\w+)/) || [])[1];
   const hint = key ? document.querySelector(`.st-key-swipe_hint_${key}`) : null;
   const hinted = !!hint && hint.getBoundingClientRect().height > 0 && /swipe sideways/.test(hint.textContent);
   return {
@@ -115,7 +116,8 @@ import streamlit as st
 from hansen_app import diagrams
 st.html(diagrams._CSS)
 with st.container(key="diagram_closed_loop"):
-    st.markdown(diagrams.prerendered("closed_loop", diagrams.CLOSED_LOOP), unsafe_allow_html=True)
+    st.markdown('<div class="diagram-scroll">' + diagrams.prerendered("closed_loop", diagrams.CLOSED_LOOP)
+                + "</div>", unsafe_allow_html=True)
 '''
 
 

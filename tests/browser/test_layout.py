@@ -57,6 +57,11 @@ PAGES = {
     "identification_validation": ("identification", "Run", '[data-testid="stDataFrame"]', "Validation"),
     "identification_surface": ("identification", "Run", '[data-testid="stDataFrame"]', "Cost surface"),
     "identification_result_projector": ("identification?projector=1", "Run", '[data-testid="stDataFrame"]'),
+    # the dark theme (a name ending in "_dark"): the same text, on the other background
+    "experiment_dark": ("experiment", None, PLOTLY_SELECTOR),
+    "identification_result_dark": ("identification", "Run", '[data-testid="stDataFrame"]'),
+    "identification_result_projector_dark": ("identification?projector=1", "Run", '[data-testid="stDataFrame"]'),
+    "monte_carlo_dark": ("monte_carlo?mc_runs=2", "Run study", PLOTLY_SELECTOR),
 }
 MIN_DIAGRAM_TEXT_PX = 12.0
 
@@ -258,7 +263,8 @@ def _open(page, base_url: str, name: str) -> None:
 @pytest.mark.parametrize("name", PAGES)
 def test_nothing_a_reader_needs_is_cut_or_overlaps(browser, streamlit_server, name, size, tmp_path):
     width, height = SIZES[size]
-    context = browser.new_context(viewport={"width": width, "height": height})
+    context = browser.new_context(viewport={"width": width, "height": height},
+                                  color_scheme="dark" if name.endswith("_dark") else "light")
     page = context.new_page()
     page.set_default_timeout(60_000)
     errors: list[str] = []
@@ -268,7 +274,7 @@ def test_nothing_a_reader_needs_is_cut_or_overlaps(browser, streamlit_server, na
         assert_no_streamlit_exception(page)
         problems = (page.evaluate(CLIPPED_JS) + page.evaluate(MISALIGNED_JS) + page.evaluate(OVERLAP_JS)
                     + page.evaluate(CHART_TEXT_JS, MIN_CHART_TEXT_PX))
-        if name.endswith("_projector"):
+        if name.removesuffix("_dark").endswith("_projector"):
             assert page.evaluate("getComputedStyle(document.documentElement).fontSize") == "20px"
             assert page.locator("details summary", has_text="settings").count() == 1  # folded inputs
         if name == "overview" and width >= 1280:

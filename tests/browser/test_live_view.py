@@ -24,8 +24,9 @@ CASES = {**{size: (wh, "", "light") for size, wh in SIZES.items()},
          "1280x720-dark": ((1280, 720), "", "dark"),
          "1280x720-projector": ((1280, 720), "?projector=1", "light"),
          "1280x720-projector-dark": ((1280, 720), "?projector=1", "dark")}
-#: A projector's screen in each mode and theme: what the room sees after a run.
-ROOM = {k: v for k, v in CASES.items() if k.startswith("1280x720")}
+#: A projector's screen in each mode and theme, and a laptop's: what the room sees after a run
+#: and in step mode. (On a phone the columns stack: the chart comes first, the table under it.)
+ROOM = {k: v for k, v in CASES.items() if k.startswith("1280x720") or k == "1440x900"}
 PAUSE = "pause per iteration (s)"
 LIVE_CHART = '[data-testid="stPlotlyChart"]'
 TABLE = '[data-testid="stDataFrame"]'
@@ -137,6 +138,33 @@ def test_after_a_run_the_chart_and_the_estimate_table_are_on_screen(browser, str
 
 
 @pytest.mark.parametrize("size", ["1280x720", "1280x720-projector"])
+def test_a_trap_lessons_warnings_leave_the_estimate_on_screen(browser, streamlit_server, size, tmp_path):
+    """The local-minima lesson's run ends "not identifiable" with two long warnings: they come
+    under the estimate table, which the room must see with the status (issue 23)."""
+    from hansen_app.lessons import LESSONS
+
+    page, query = _room_page(browser, size)
+    try:
+        page.goto(f"{streamlit_server}/{query}")
+        wait_for_app_idle(page, 90_000, expect_selector=".st-key-load_lesson button")
+        page.locator(".st-key-lesson_pick input").click()
+        page.keyboard.type(LESSONS["local-minima"].title[:24])  # the select box filters as one types
+        page.keyboard.press("Enter")
+        wait_for_app_idle(page)
+        page.locator(".st-key-load_lesson button").click()
+        wait_for_app_idle(page, 60_000, expect_selector="text=Every page now uses its settings")
+        _finished_run(page, streamlit_server, "?" + page.url.split("?", 1)[1])
+        assert page.locator('[data-testid="stAlertContentWarning"]').count() >= 2  # the status and a warning
+        low = _off_screen(page, {"final chart": LIVE_CHART, "estimate table": TABLE,
+                                 "status": '[data-testid="stAlert"]'})
+        page.screenshot(path=str(tmp_path / f"trap_{size}.png"))
+        assert not low, f"at {size} these are partly off screen after the trap's run: {low} (in {tmp_path})"
+        assert_no_streamlit_exception(page)
+    finally:
+        page.context.close()
+
+
+@pytest.mark.parametrize("size", ROOM)
 def test_step_mode_shows_next_iteration_and_the_surface_it_moves_on_together(browser, streamlit_server, size,
                                                                               tmp_path):
     page, query = _room_page(browser, size)
