@@ -5,12 +5,13 @@ Run with ``streamlit run app.py --server.address 127.0.0.1``.
 
 import streamlit as st
 
-from hansen_app import memory, safe, state
+from hansen_app import memory, pace, safe, state
 from hansen_app.compute import LARGE_N
 from hansen_app.display import page_style, projector_on, projector_toggle
 from hansen_app.startup import preload_components, start_warm_up, warming_up
 from hansen_app.sidebar import summary
 
+pace.pace()  # a session that floods reruns waits, not the class (hansen_app.pace)
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
 state.init()
 # In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.

@@ -3,7 +3,7 @@
 Starts ``streamlit run app.py`` on 127.0.0.1 (a free port, stopped by its PID) and drives it
 with clients that speak Streamlit's protocol (:mod:`tools.protocol`, no browser: the two
 cores are the server's). Light students each open the Identification page and then, again
-and again, press Run on the paper's example (pause 0) and read the result for 0.5–1.5 s.
+and again, press Run on the paper's example (pause 0) and read the result for 5–15 s.
 A light Run's wait is from the click to its ``script_finished``. The phases, one after the
 other on one server:
 
@@ -47,7 +47,8 @@ from tools.protocol import Session  # noqa: E402
 HEAVY_STUDY = "mc_runs=2000&mc_sigma2=5e-6,5e-5,5e-4&mc_methods=hansen-exact,hansen-paper,direct"
 #: A link to the Identification page with the largest N a student may ask for by URL.
 LARGE = "n=1000000&sigma2=5e-6"
-THINK_S = (0.5, 1.5)
+#: Seconds a light student reads a result before the next Run (a class reads, changes a setting, runs).
+THINK_S = (5.0, 15.0)
 FLOOD_HZ = 2.0
 
 
@@ -96,6 +97,7 @@ class Light(threading.Thread):
         try:
             s.open("identification")
             self.opened.set()
+            self.stop.wait(self.rng.uniform(0.0, THINK_S[1]))  # a class does not press Run in lockstep
             while not self.stop.is_set():
                 phase, t0 = self.phase, time.perf_counter()
                 s.send(trigger="Run", pause_zero=True)
@@ -142,7 +144,11 @@ class Heavy(threading.Thread):
     def press_stop(self) -> float:
         """Press Stop; seconds until the page with the finished realizations is drawn."""
         t0 = time.perf_counter()
-        self.session.send(trigger="Stop")
+        try:
+            self.session.send(trigger="Stop")
+        except Exception as exc:  # the connection is gone
+            self.errors.append(f"Stop: {type(exc).__name__}: {exc}")
+            return float("nan")
         if not self.done.wait(120):
             self.errors.append("no page 120 s after Stop")
         return time.perf_counter() - t0

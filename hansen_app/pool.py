@@ -52,8 +52,10 @@ WATCHDOG_PERIOD_S = 0.25
 #: How much nicer than the server a worker is (``os.nice``): under Linux's scheduler a
 #: process at nice 10 gets about 1/10 of the CPU time of one at nice 0 when both want it.
 WORKER_NICE = 10
-#: Seconds a worker waits for work before it exits.
-IDLE_TIMEOUT_S = 120
+#: Seconds a worker waits for work before it exits: an idle server gives the workers' memory
+#: back soon after a class leaves (issue 24: within 150 s); a next study starts them again
+#: (1–2 s, the kernel from numba's disk cache).
+IDLE_TIMEOUT_S = 30
 
 
 def _exit_when_orphaned(parent: int, period: float) -> None:

@@ -239,9 +239,29 @@ def stopped(stop_key: str) -> StoppedStudies | None:
     return st.session_state.pop(_stopped_key(stop_key), None)
 
 
+class _Abandoned(Exception):
+    """The browser that started the study has gone: nobody will see the study."""
+
+
+def _session_left() -> bool:
+    """Whether this script run's browser has gone (its websocket closed). Streamlit keeps a
+    disconnected session for ``server.disconnectedSessionTTL`` (120 s) in case it comes back,
+    and its script runs on meanwhile: a study left behind kept the shared workers busy."""
+    try:
+        from streamlit import runtime
+        from streamlit.runtime.scriptrunner import get_script_run_ctx
+        ctx = get_script_run_ctx()
+        return bool(runtime.exists() and ctx is not None
+                    and not runtime.get_instance().is_active_session(ctx.session_id))
+    except Exception:  # no runtime (a bare script): nobody can leave
+        return False
+
+
 def _run_one(settings: StudySettings, label: str, bar, state: _Studies) -> StudyResult:
     """One study on the shared pool, its chunks recorded in ``state.current``."""
     def report(done: int, total: int) -> None:
+        if _session_left():
+            raise _Abandoned(label)
         bar.progress(done / total, text=f"{label}: {done} of {total} realizations")
 
     state.current = None  # until this study's chunks are submitted
@@ -293,7 +313,15 @@ def run_studies(studies: Sequence[tuple[str, StudySettings]], stop_key: str) -> 
     except CancelledError:  # a chunk the Stop button cancelled
         if not state.stop.is_set():
             raise
+    except _Abandoned:  # its browser left: the queued chunks go (below), and nothing is drawn
+        pass
     finally:
+        # Whatever ended this run before its studies did (Stop, another rerun, the student
+        # leaving: Streamlit stops the script at its next call, the progress bar's), the
+        # chunks still queued are dropped: they went on in the shared workers for hours
+        # (18,000 identifications of a study nobody would see; benchmarks/classroom.py).
+        if state.current is not None and len(state.done) < len(state.studies):
+            state.current.cancel_pending()
         state.left.set()
         slot.empty()
     st.stop()  # the run the Stop button started shows what was finished

@@ -263,3 +263,40 @@ def test_a_cache_clear_by_any_client_leaves_the_pool_and_a_running_study_alone()
         assert studies.pool() is shared
     finally:
         studies.retire_pool()
+
+
+def test_a_study_its_page_abandons_leaves_no_queued_chunk_in_the_shared_workers(monkeypatch):
+    """Issue 24: a student who leaves (or reruns) mid-study ends the script at its next
+    Streamlit call; the chunks it had queued went on in the shared workers for hours
+    (benchmarks/classroom.py). run_studies drops them as it is left."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from streamlit.testing.v1 import AppTest
+
+    gate = threading.Event()
+    inner = ThreadPoolExecutor(max_workers=1)
+    made = {}
+
+    def fake_run_study(settings, executor, progress=None, chunksize=None):
+        made["futures"] = [executor.submit(gate.wait, 30) for _ in range(8)]
+        raise RuntimeError("the page's script was stopped")  # as StopException at the progress bar
+
+    monkeypatch.setattr(studies, "pool", lambda: inner)
+    monkeypatch.setattr(studies, "run_study", fake_run_study)
+
+    def script():
+        from hansen_app import studies as s
+        from hansen_core import StudySettings
+        try:
+            s.run_studies([("study", StudySettings(sigma2=(5e-6,), runs=8, methods=("hansen-exact",)))], "stop")
+        except RuntimeError:
+            pass
+
+    try:
+        at = AppTest.from_function(script, default_timeout=30).run()
+        assert not at.exception
+        futures = made["futures"]
+        assert sum(f.cancelled() for f in futures) == 7  # all but the one already running
+    finally:
+        gate.set()
+        inner.shutdown(wait=True)

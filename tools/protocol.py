@@ -44,8 +44,10 @@ class Session:
 
     def connect(self) -> None:
         host = urlsplit(self.base).netloc
+        # no keep-alive pings: a browser sends none, and under load a missed pong made the
+        # client, not the server, close the connection (benchmarks/classroom.py)
         self.ws = connect(f"ws://{host}/_stcore/stream", subprotocols=["streamlit"], max_size=None,
-                          open_timeout=60, legacy=True)
+                          open_timeout=60, ping_interval=None, legacy=True)
 
     def send(self, *, trigger: str | None = None, pause_zero: bool = False, page: str | None = None,
              query: str | None = None) -> None:
