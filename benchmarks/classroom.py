@@ -41,6 +41,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from tools.browser import start_streamlit, stop_streamlit  # noqa: E402
+from tools.processes import children  # noqa: E402
 from tools.protocol import Session  # noqa: E402
 
 #: The largest study the Monte Carlo page allows (its K is at most 2000; three estimators).
@@ -53,16 +54,12 @@ FLOOD_HZ = 2.0
 
 
 def _tree(pid: int) -> list[int]:
-    """``pid`` and all its descendants (from /proc: the server and its study workers)."""
+    """``pid`` and all its descendants (the server and its study workers)."""
     out, todo = [], [pid]
     while todo:
         p = todo.pop()
         out.append(p)
-        try:
-            for task in Path(f"/proc/{p}/task").iterdir():
-                todo += [int(c) for c in (task / "children").read_text().split()]
-        except OSError:
-            pass
+        todo += list(children(p))
     return out
 
 
