@@ -257,3 +257,26 @@ def test_an_out_of_range_entry_is_refused_with_its_bounds_not_press_enter(browse
         assert page.get_by_text("Press Enter to apply").count() == 0
     finally:
         page.context.close()
+
+
+@pytest.mark.parametrize("size", CASES)
+def test_a_link_with_invalid_settings_fits_nothing_and_says_why(browser, streamlit_server, size):
+    """Issue 23, item 1, as the room sees it: a link whose controller does not stabilise the
+    loop (C numerator 5) opens Identification with the error and the way to fix it on the
+    screen, and no Run: there is no valid experiment to fit, and none behind the error.
+    (Settings made invalid within a session, with a valid one before: Run is off with the
+    reason, tests/test_app_computed.py.)"""
+    page, query = _room_page(browser, size)
+    try:
+        sep = "&" if query else "?"
+        page.goto(f"{streamlit_server}/identification{query}{sep}c_num=5")
+        fix = page.get_by_role("link", name="Fix the experiment")
+        fix.wait_for(state="visible", timeout=90_000)
+        wait_for_app_idle(page, 60_000)
+        error = page.locator('[data-testid="stAlertContentError"]').first
+        assert "stabil" in error.inner_text(), error.inner_text()
+        assert _share_on_screen(page, '[data-testid="stAlertContentError"]') >= MIN_VISIBLE
+        assert page.locator(".st-key-run button").count() == 0 and page.locator(TABLE).count() == 0
+        assert_no_streamlit_exception(page)
+    finally:
+        page.context.close()
