@@ -188,9 +188,7 @@ def drawn_samples(x: np.ndarray, max_points: int = MAX_POINTS, head: int | None 
     n = x.size
     if n <= max_points:
         return np.arange(n)
-    head = max_points // 4 if head is None else int(head)
-    columns = max(1, (max_points - head) // 2)
-    width = -(-(n - head) // columns)  # ceil: the last columns may be short or empty (padded)
+    head, columns, width = _columns(n, max_points, head)
     rest = x[head:]
     pad = columns * width - rest.size
     finite = np.isfinite(rest)
@@ -203,6 +201,14 @@ def drawn_samples(x: np.ndarray, max_points: int = MAX_POINTS, head: int | None 
     picks = np.concatenate([start + lo.argmin(axis=1), start + hi.argmax(axis=1)])
     picks = np.minimum(picks, n - 1)  # padding repeats the last sample: it stands for that sample
     return np.concatenate([np.arange(head), np.unique(picks)])  # unique sorts: time order
+
+
+def _columns(n: int, max_points: int, head: int | None = None) -> tuple[int, int, int]:
+    """:func:`drawn_samples`'s cut of ``n`` samples: the samples drawn whole, the number of
+    columns and their length (the last columns may be short or empty, padded)."""
+    head = max_points // 4 if head is None else int(head)
+    columns = max(1, (max_points - head) // 2)
+    return head, columns, -(-(n - head) // columns)  # ceil
 
 
 def _trace(t: np.ndarray, x: np.ndarray, max_points: int, **kwargs) -> go.Scatter:
@@ -219,8 +225,7 @@ def time_note(n: int, max_points: int = MAX_POINTS) -> str:
         return f"show all {n} samples"
     if n <= max_points:
         return f"open on the first {SHOWN_SAMPLES} samples (double-click to see all {n})"
-    head = max_points // 4
-    width = -(-(n - head) // max(1, (max_points - head) // 2))
+    head, _, width = _columns(n, max_points)
     return (f"open on the first {SHOWN_SAMPLES} samples (double-click to see all {n}; after sample {head}, each "
             f"run of {width} samples is drawn by its smallest and its largest value, so every peak shows; "
             "exports keep every sample)")
