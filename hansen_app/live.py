@@ -339,6 +339,33 @@ def steps(store: str, problem, ident: IdentSpec, truth: Mapping[str, float], *, 
     return walked
 
 
+def steps_with_surface(store: str, problem, settings: Settings, current: Mapping[str, Any],
+                       truth: Mapping[str, float], problem_key: str, **meta: Any):
+    """Step mode (:func:`steps`) with the cost surface the steps move on beside their status,
+    both under the buttons, then the chart of the steps, as every page with a run draws them.
+
+    Returns ``(steps, surface)``: the steps (None outside step mode) and, when there is a
+    run of these settings to draw it for, the "Cost surface" tab's function for
+    :func:`show_result` (``after_estimate``), else None.
+    """
+    from . import surface_view  # the surface's section: imported where it is drawn
+
+    surface_at, beside = st.columns([0.62, 0.38], gap="small") if stepping(store) else (None, None)
+    walked = steps(store, problem, settings.ident, truth, where=beside, **meta)
+    fitting = matching_result(store, settings, current)
+
+    def cost_surface(beside=None):
+        surface_view.section(problem, problem_key, result=fitting, steps=walked.records if walked else (),
+                             truth=truth, fixed=settings.ident.fixed(), beside=beside)
+
+    if walked is not None:
+        if problem is not None:
+            with surface_at:
+                cost_surface(beside)
+        steps_chart(walked)
+    return walked, cost_surface if walked is None and fitting is not None and problem is not None else None
+
+
 def _step_note(record, before: float) -> str:
     """What one step did, in words: γ, halvings, V_N before and after."""
     change = f"V_N {before:.4g} → {record.cost:.4g}"

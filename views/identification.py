@@ -2,7 +2,7 @@
 
 import streamlit as st
 
-from hansen_app import downloads, live, report_view, safe, state, surface_view
+from hansen_app import downloads, live, report_view, safe, state
 from hansen_app.compute import experiment_key, weakly
 from hansen_app.settings import spec_key
 from hansen_app.widgets import explain, prepared_or_last_good
@@ -76,22 +76,8 @@ if run and prob is not None:
     live.run(STORE, prob, settings.ident, truth, pause, keep=True, exp_key=prepared.key,
              computed_with={**experiment.to_dict(), **factors.to_dict()})
 # step mode: the surface the steps move on beside their status, both under the buttons
-surface_at, beside = st.columns([0.62, 0.38], gap="small") if live.stepping(STORE) else (None, None)
-steps = live.steps(STORE, prob, settings.ident, truth, where=beside, exp_key=prepared.key)
-fitting = live.matching_result(STORE, settings, current)
-problem_key = current["exp_key"] + spec_key(settings.ident)
-
-
-def cost_surface(beside=None):
-    surface_view.section(prob, problem_key, result=fitting, steps=steps.records if steps else (),
-                         truth=truth, fixed=settings.ident.fixed(), beside=beside)
-
-
-if steps is not None:  # the surface beside the step's status, then the chart of the steps
-    if prob is not None:
-        with surface_at:
-            cost_surface(beside)
-    live.steps_chart(steps)
+steps, surface = live.steps_with_surface(STORE, prob, settings, current, truth,
+                                         current["exp_key"] + spec_key(settings.ident), exp_key=prepared.key)
 
 
 def data_download(saved):
@@ -108,9 +94,8 @@ def data_download(saved):
                               report_view.sections(settings), key="ident", truth=saved.truth)
 
 
-surface_here = steps is None and fitting is not None and prob is not None
 if live.show_result(STORE, settings, current=current, problem=prob, extra_downloads=data_download,
-                    after_estimate=cost_surface if surface_here else None) is None and steps is None:
+                    after_estimate=surface) is None and steps is None:
     hint.info("Press **Run** to start from θ[0], or **Next iteration** to take one Gauss–Newton "
               "step at a time. The experiment is the one on the Experiment page (default: the "
               "paper's example).")

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_app import display, downloads, figures, live, report_view, safe, state, surface_view
+from hansen_app import display, downloads, figures, live, report_view, safe, state
 from hansen_app.settings import CONTROLLER_NONLINEARITY_CHOICES, NONLINEARITY_LABEL, spec_key
 from hansen_app.uploads import UPLOAD_LIMIT_MB, size_problem
 from hansen_app.widgets import explain
@@ -135,22 +135,8 @@ except HansenError as exc:
 if run and prob is not None:
     live.run(STORE, prob, settings.ident, {}, pause, data_key=data_key, computed_with=computed_with)
 # step mode, as on the Identification page: the surface the steps move on beside their status
-surface_at, beside = st.columns([0.62, 0.38], gap="small") if live.stepping(STORE) else (None, None)
-steps = live.steps(STORE, prob, settings.ident, {}, where=beside, data_key=data_key)
-fitting = live.matching_result(STORE, settings, current)
-problem_key = data_key + spec_key(settings.ident)
-
-
-def cost_surface(beside=None):
-    surface_view.section(prob, problem_key, result=fitting, steps=steps.records if steps else (),
-                         fixed=settings.ident.fixed(), beside=beside)
-
-
-if steps is not None:
-    if prob is not None:
-        with surface_at:
-            cost_surface(beside)
-    live.steps_chart(steps)
+steps, surface = live.steps_with_surface(STORE, prob, settings, current, {}, data_key + spec_key(settings.ident),
+                                         data_key=data_key)
 
 
 def data_download(saved):
@@ -168,7 +154,6 @@ def data_download(saved):
                                              "identification": settings.ident.to_dict()}, key="upload")
 
 
-surface_here = steps is None and fitting is not None and prob is not None
 if live.show_result(STORE, settings, current=current, problem=prob, extra_downloads=data_download,
-                    after_estimate=cost_surface if surface_here else None) is None and steps is None:
+                    after_estimate=surface) is None and steps is None:
     hint.info("Press **Run** to fit θ from θ[0], or **Next iteration** to take one Gauss–Newton step at a time.")
