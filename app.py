@@ -14,6 +14,8 @@ from hansen_app.sidebar import summary
 pace.pace()  # a session that floods reruns waits, not the class (hansen_app.pace)
 memory.tune()  # large arrays are mmapped, so freeing them gives the memory back (hansen_app.memory)
 state.init()
+if state.group("experiment").n > LARGE_N:  # a run of minutes gives way to the class (hansen_app.pace)
+    pace.lower_priority()
 # In projector mode the sidebar starts closed: its 300 px go to the charts of the back row.
 # An emoji, not a Material icon: Streamlit's frontend fetches a Material favicon from
 # fonts.gstatic.com, and the dashboard must not reach outside the machine.

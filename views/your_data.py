@@ -7,7 +7,8 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from hansen_app import display, downloads, figures, live, report_view, safe, state
+from hansen_app import display, downloads, figures, live, pace, report_view, safe, state
+from hansen_app.compute import LARGE_N
 from hansen_app.settings import CONTROLLER_NONLINEARITY_CHOICES, NONLINEARITY_LABEL, spec_key
 from hansen_app.uploads import UPLOAD_LIMIT_MB, size_problem
 from hansen_app.widgets import explain
@@ -93,6 +94,8 @@ if loaded is None:
     st.stop()
 
 data = loaded["data"]
+if data.n > LARGE_N:  # a long record's run gives way to the class, as a large experiment's (app.py)
+    pace.lower_priority()
 if rejected:
     st.warning(f"{safe.code_span(upload.name)} was not loaded. The page still uses "
                f"{safe.code_span(loaded['name'])} ({data.n} samples): Run fits that file, and the "
