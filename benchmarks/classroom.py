@@ -9,9 +9,10 @@ other on one server:
 
 1. **control**: the light students alone;
 2. **mixed**: the light students, while ``--heavy`` students start the largest Monte Carlo
-   study the page allows (2000 realizations × 3 levels × 3 estimators = 18,000
-   identifications) and ``--large`` students open Identification by a link with N = 10⁶
-   and press Run;
+   study the page runs (300 realizations × 3 levels × 3 estimators = 2700 identifications,
+   about 4.5 min of the server's workers; the fields allow 2000 realizations, which the page
+   refuses and offers as a script: checked first) and ``--large`` students open
+   Identification by a link with N = 10⁶ and press Run;
 3. **flood**: the same, and ``--flood`` clients that each ask for a rerun twice a second,
    one of which also sends Streamlit's "clear cache" (any client may);
 4. **stop**: each heavy student presses Stop; the wait from the click to the page with the
@@ -44,8 +45,12 @@ from tools.browser import start_streamlit, stop_streamlit  # noqa: E402
 from tools.processes import children  # noqa: E402
 from tools.protocol import Session  # noqa: E402
 
-#: The largest study the Monte Carlo page allows (its K is at most 2000; three estimators).
-HEAVY_STUDY = "mc_runs=2000&mc_sigma2=5e-6,5e-5,5e-4&mc_methods=hansen-exact,hansen-paper,direct"
+#: The largest study the Monte Carlo page's fields allow (K = 2000, three levels, three estimators:
+#: 18,000 identifications), which the page refuses to run on the server (about 30 min of its two
+#: workers, hansen_app.studies.STUDY_LIMIT_S) and offers as a script.
+LARGEST_STUDY = "mc_runs=2000&mc_sigma2=5e-6,5e-5,5e-4&mc_methods=hansen-exact,hansen-paper,direct"
+#: The largest study the page runs: K = 300 of the same, about 4.5 min of the two workers.
+HEAVY_STUDY = "mc_runs=300&mc_sigma2=5e-6,5e-5,5e-4&mc_methods=hansen-exact,hansen-paper,direct"
 #: A link to the Identification page with the largest N a student may ask for by URL.
 LARGE = "n=1000000&sigma2=5e-6"
 #: Seconds a light student reads a result before the next Run (a class reads, changes a setting, runs).
@@ -233,6 +238,12 @@ def main() -> None:
         warm = Session(base)
         warm.open("")
         warm.close()
+        probe = Session(base)
+        probe.open("monte_carlo", LARGEST_STUDY)
+        refusal = next((a for a in probe.alerts if "Too long for this server" in a), None)
+        probe.close()
+        notes.append("the largest study the fields allow (18,000 identifications): "
+                     + (f"refused — {refusal[:150]} …" if refusal else "NOT refused"))
         time.sleep(3.0)  # the kernel's warm-up
         start_rss = rss_mb(proc.pid)
         lights = [Light(base, seed) for seed in range(args.light)]

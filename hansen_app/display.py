@@ -175,11 +175,11 @@ def seconds_per_sample() -> float:
     noisy data a converged run is confirmed from several starts, which noise-free data,
     fitted exactly, skip — a noise-free measurement would promise a study far too short."""
     n = 20_000
-    start = time.perf_counter()
+    start = time.thread_time()  # CPU time: what the run costs, not how loaded the server is
     problem = make_problem(simulate(ExperimentSettings(n=n, sigma2=5e-6)), "hansen-exact",
                            factors=coprime_factors())
     gauss_newton(problem, ModelStructure(1, 1, "backlash").default_theta0(), check=False)
-    return (time.perf_counter() - start) / n
+    return (time.thread_time() - start) / n
 
 
 #: Samples × runs from which a run is announced with its estimated duration.
@@ -194,10 +194,11 @@ def run_estimate(n: int, runs: int = 1) -> float | None:
     return n * runs * seconds_per_sample()
 
 
-def study_size(settings, refused=()) -> str:
+def study_size(settings, refused=(), plan=None) -> str:
     """What a Monte Carlo study of ``settings`` runs: "K realizations × L levels × M
-    estimators = T identifications of N samples", and its duration when it is long. The
-    estimators ``refused`` (they cannot identify this plant) are not run, so not counted."""
+    estimators = T identifications of N samples", and how long it takes
+    (``plan``: :func:`hansen_app.studies.plan` of it, measured). The estimators ``refused``
+    (they cannot identify this plant) are not run, so not counted."""
     study = settings.study
     try:
         levels = len(study.levels())
@@ -211,5 +212,4 @@ def study_size(settings, refused=()) -> str:
     text = (f"{study.runs} realizations × {levels} level{'s' * (levels != 1)} × {methods} "
             f"estimator{'s' * (methods != 1)}" + (" × 2 controllers" if twice else "")
             + f" = {total} identifications of N = {n} samples")
-    seconds = run_estimate(n, total)
-    return text + (f": about {seconds:.0f} s on one core." if seconds else ": a few seconds.")
+    return text + (plan.duration() if plan is not None else ".")

@@ -17,9 +17,11 @@ leaving the page) drops the studies as before, and the pool stays usable through
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import threading
+import time
 import weakref
 from concurrent.futures import CancelledError, Executor, Future
 from concurrent.futures.process import BrokenProcessPool
@@ -31,7 +33,7 @@ import pandas as pd
 import streamlit as st
 
 from hansen_core import ESTIMATORS, METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
-from hansen_core.study import study_result
+from hansen_core.study import realization_seconds, study_result, study_script
 
 from .pool import start_pool
 
@@ -53,7 +55,7 @@ CHUNK_REALIZATIONS = 4
 #: when it gives up ends in its worker and is not shown. The whole Stop, click to partial
 #: result in Chromium, measured 2.1 s (Monte Carlo) and 4.3 s (Compare); beyond this wait it
 #: is the page's rerun and the drawing of what was kept.
-STOP_WAIT_S = 0.5
+STOP_WAIT_S = 0.1
 
 
 class StudyInterrupted(HansenError):
@@ -257,20 +259,60 @@ def _session_left() -> bool:
         return False
 
 
+#: Studies running now, server-wide (:func:`_run_one`): each one's progress says how many share
+#: the workers.
+_running = [0]
+_running_lock = threading.Lock()
+
+
+def _workers() -> int:
+    """The shared pool's workers (:func:`hansen_app.pool.start_pool`: one per core)."""
+    return os.cpu_count() or 1
+
+
+def _window() -> int:
+    """Chunks one study keeps handed to the shared pool (``run_study``'s ``window``): one per
+    worker and one more, so that a study alone keeps every worker busy, and studies together
+    take turns in the pool's first-in-first-out queue. Without a window the first of three
+    students' studies queued all of its 1500 chunks and the other two showed no realization for
+    minutes (``benchmarks/classroom.py``)."""
+    return _workers() + 1
+
+
+def _pace_text(done: int, total: int, started: float, now: float) -> str:
+    """"about 3 min left at this pace": from the study's own realizations per second so far
+    (what the workers give it under today's load, shared with the studies running beside it);
+    empty before it has a pace (its first finished chunk, or in its first 5 s)."""
+    seconds = now - started
+    if done <= 0 or done >= total or seconds < 5.0:
+        return ""
+    left = (total - done) * seconds / done
+    return f" · about {left / 60:.0f} min left at this pace" if left >= 90 else f" · about {left:.0f} s left"
+
+
 def _run_one(settings: StudySettings, label: str, bar, state: _Studies) -> StudyResult:
     """One study on the shared pool, its chunks recorded in ``state.current``."""
+    started = time.monotonic()
+
     def report(done: int, total: int) -> None:
         if _session_left():
             raise _Abandoned(label)
-        bar.progress(done / total, text=f"{label}: {done} of {total} realizations")
+        with _running_lock:
+            others = _running[0] - 1
+        shared = f" · {others + 1} studies share the {_workers()} workers" if others > 0 else ""
+        bar.progress(done / total, text=f"{label}: {done} of {total} realizations"
+                     + _pace_text(done, total, started, time.monotonic()) + shared)
 
     state.current = None  # until this study's chunks are submitted
     bar.progress(0.0, text=f"{label}: starting …")
     executor = None
+    with _running_lock:
+        _running[0] += 1
     try:
         executor = pool()
         state.current = _Recording(executor)
-        return run_study(settings, state.current, progress=report, chunksize=_chunksize(settings))
+        return run_study(settings, state.current, progress=report, chunksize=_chunksize(settings),
+                         window=_window())
     except BrokenProcessPool:
         if executor is not None:
             _broken.add(executor)
@@ -278,6 +320,9 @@ def _run_one(settings: StudySettings, label: str, bar, state: _Studies) -> Study
         raise StudyInterrupted(
             f"{label}: the study was interrupted because a worker process died (killed, or out of "
             "memory). Press the button again: re-running starts a new pool of workers.") from None
+    finally:
+        with _running_lock:
+            _running[0] -= 1
 
 
 def run_studies(studies: Sequence[tuple[str, StudySettings]], stop_key: str) -> dict[str, StudyResult]:
@@ -325,6 +370,81 @@ def run_studies(studies: Sequence[tuple[str, StudySettings]], stop_key: str) -> 
         state.left.set()
         slot.empty()
     st.stop()  # the run the Stop button started shows what was finished
+
+
+#: Seconds a study may take on the server's workers (its measured work shared by them); a longer
+#: one is not run here, and the page offers it as a script for the command line or a Dask cluster
+#: (issue 24: the largest study the page allowed, 18,000 identifications, kept two cores busy
+#: for 20 minutes and a class waited).
+STUDY_LIMIT_S = 300.0
+#: Samples × identifications below which a study is "a few seconds" without measuring it.
+MEASURED_FROM = 500_000
+
+
+@st.cache_data(max_entries=64, show_spinner="Timing one realization of this study on this server …")
+def _realization_seconds(key: str, _settings: StudySettings) -> float:
+    return realization_seconds(_settings)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a page's studies will cost, measured before they run (:func:`plan`)."""
+
+    studies: tuple[tuple[str, StudySettings], ...]
+    #: Identifications of N samples, all studies together.
+    identifications: int
+    #: Seconds of one core's work (one realization of each study timed, in CPU time), or None
+    #: for a small plan, which is not timed (below :data:`MEASURED_FROM`).
+    cpu_seconds: float | None
+    workers: int
+
+    @property
+    def seconds(self) -> float | None:
+        """Seconds on the server's workers, if no other study shares them."""
+        return None if self.cpu_seconds is None else self.cpu_seconds / self.workers
+
+    @property
+    def too_long(self) -> bool:
+        return self.seconds is not None and self.seconds > STUDY_LIMIT_S
+
+    def duration(self) -> str:
+        """": about 12 min on this server's 2 workers (measured: 0.8 s of one core per realization)"."""
+        if self.seconds is None:
+            return ": a few seconds."
+        per = self.cpu_seconds / max(1, sum(s.runs * len(s.sigma2) for _, s in self.studies))
+        return (f": about {_minutes(self.seconds)} on this server's {self.workers} worker processes, if no "
+                f"other study shares them (measured here: {per:.2g} s of one core per realization).")
+
+    def refusal(self) -> str:
+        """Why the page does not run it, and where to run it."""
+        return (f"**Too long for this server:** about {_minutes(self.seconds)} of its {self.workers} worker "
+                f"processes, which the class shares; the dashboard runs studies of up to "
+                f"{_minutes(STUDY_LIMIT_S)}. Lower K or the number of levels or estimators, or run this very study "
+                "(the same seeds, the same table) on your own machine or a cluster: download **study.py** and "
+                "run `python study.py` (every core), or `python study.py --scheduler tcp://HOST:8786` (a Dask "
+                "cluster). It prints the summary table; `--out runs.csv` writes one row per run.")
+
+    def script(self) -> str:
+        """The script that runs these studies (:func:`hansen_core.study.study_script`)."""
+        return study_script(self.studies)
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
+
+
+def plan(studies: Sequence[tuple[str, StudySettings]]) -> Plan:
+    """The cost of ``studies`` (label, settings): a large plan (:data:`MEASURED_FROM` samples ×
+    identifications or more) is timed by running one realization of each study, cached by
+    everything but K (:func:`hansen_core.study.realization_seconds`)."""
+    studies = tuple(studies)
+    count = sum(s.runs * len(s.sigma2) * len(s.methods) for _, s in studies)
+    samples = sum(s.runs * len(s.sigma2) * len(s.methods) * s.base.n for _, s in studies)
+    cpu = None
+    if samples >= MEASURED_FROM:
+        cpu = sum(_realization_seconds(repr(dataclasses.replace(s, runs=1)), s) * s.runs * len(s.sigma2)
+                  for _, s in studies)
+    return Plan(studies, count, cpu, _workers())
 
 
 def level_labels(runs: pd.DataFrame) -> list[str]:

@@ -12,7 +12,8 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Sequence
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -274,15 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--model-nonlinearity", choices=NONLINEARITIES, default=None,
                    help="the model's nonlinearity; default the plant's")
     g.add_argument("--iterations", type=_count("--iterations"), default=50, help="most Gauss–Newton steps")
-    g.add_argument("--jobs", type=_count("--jobs"), default=0,
-                   help="worker processes; 0 = all cores (default), 1 = serial in this process")
-    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="run the realizations on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs the "
-                        "package distributed here and hansen_core on its workers); replaces --jobs. "
-                        "The same seeds give the same table as the local pool")
-    g.add_argument("--json", action="store_true",
-                   help='print {"summary": [{"method", "sigma2", "param", "mean", "std", "bias", "rmse"}, ...]}')
-    g.add_argument("--out", metavar="FILE.csv", help="write one row per run (settings, seed, estimates, status)")
+    _run_options(g)
     # In a study --sigma2 takes a list, and --seed is the root of the realizations' SeedSequence.
     for action in stu._actions:
         if action.dest == "seed":
@@ -310,6 +303,13 @@ def _cmd_study(args: argparse.Namespace) -> int:
         raise HansenError(f"the model ({structure.na} pole(s), {structure.nb} numerator coefficient(s)) "
                           f"shares no parameter with the plant ({plant.na}, {plant.nb}): a study compares "
                           "estimates with the truth; give --model-na/--model-nb of the plant's orders")
+    _study_out(settings, args, args.out)
+    return 0
+
+
+def _study_out(settings: StudySettings, args: argparse.Namespace, out: str | None) -> None:
+    """Run the study where ``args`` say (``--jobs``, ``--scheduler``) and write what they ask for
+    (``--json``, ``out``; the summary table otherwise)."""
     jobs = args.jobs
     if jobs < 0:
         raise HansenError(f"`--jobs` must be >= 0, got {jobs}")
@@ -319,18 +319,57 @@ def _cmd_study(args: argparse.Namespace) -> int:
         executor = ThreadPoolExecutor(1) if jobs == 1 else ProcessPoolExecutor(jobs or None)
         with executor:
             result = run_study(settings, executor)
-    if args.out:
-        _write(safe_cells(result.runs).to_csv(index=False, float_format="%.17g"), args.out)
+    if out:
+        _write(safe_cells(result.runs).to_csv(index=False, float_format="%.17g"), out)
     if args.json:
         cols = ["method", "sigma2", "snr_db", "param", "true", "mean", "std", "bias", "rmse", "n",
                 "n_converged"]
         records = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                     for k, v in row.items()} for row in result.summary[cols].to_dict("records")]
-        sys.stdout.write(json.dumps(safe_cells({"controller": base.control_law.to_dict(), "summary": records}),
-                                    default=_json_default) + "\n")
-    elif not args.out:
+        sys.stdout.write(json.dumps(safe_cells({"controller": settings.base.control_law.to_dict(),
+                                                "summary": records}), default=_json_default) + "\n")
+    elif not out:
         sys.stdout.write(result.summary.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
-    return 0
+
+
+def _run_options(g) -> None:
+    """Where a study runs and what it writes: ``study``'s options, and a study script's."""
+    g.add_argument("--jobs", type=_count("--jobs"), default=0,
+                   help="worker processes; 0 = all cores (default), 1 = serial in this process")
+    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the realizations on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs the "
+                        "package distributed here and hansen_core on its workers); replaces --jobs. "
+                        "The same seeds give the same table as the local pool")
+    g.add_argument("--json", action="store_true",
+                   help='print {"summary": [{"method", "sigma2", "param", "mean", "std", "bias", "rmse"}, ...]}')
+    g.add_argument("--out", metavar="FILE.csv", help="write one row per run (settings, seed, estimates, status)")
+
+
+def run_studies_main(studies: Mapping[str, StudySettings], argv: Sequence[str] | None = None) -> int:
+    """The command line of a study script (:func:`hansen_core.study.study_script`): run each of
+    ``studies`` (label → settings) with ``study``'s options for where and what to write; with
+    several studies and ``--out FILE.csv``, each writes ``FILE_<label>.csv``. Exit code 0, or 2
+    with one line on stderr for bad input, as ``python -m hansen_core``."""
+    parser = _Parser(prog="python study.py", description="Run the Monte Carlo studies of this script: "
+                     + ", ".join(studies) + ".")
+    _run_options(parser.add_argument_group("running"))
+    args = parser.parse_args(argv)
+
+    def run() -> int:
+        for label, settings in studies.items():
+            out = args.out
+            if out and len(studies) > 1:
+                path = Path(out)
+                out = str(path.with_name(f"{path.stem}_{_slug(label)}{path.suffix or '.csv'}"))
+            if len(studies) > 1 and not args.json:
+                sys.stdout.write(f"== {label} ==\n")
+            _study_out(settings, args, out)
+        return 0
+    return _guarded(run)
+
+
+def _slug(label: str) -> str:
+    return "-".join("".join(c if c.isalnum() else " " for c in label.lower()).split()) or "study"
 
 
 #: Seconds to wait for a Dask scheduler to answer before the study is refused.
@@ -526,10 +565,17 @@ def _bootstrap_report(boot, truth: dict[str, float] | None) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    commands = {"simulate": _cmd_simulate, "identify": _cmd_identify, "report": _cmd_report,
+                "study": _cmd_study}
+    return _guarded(lambda: commands[args.command](args))
+
+
+def _guarded(run: Callable[[], int]) -> int:
+    """``run()``, with an error said in one line on stderr: exit code 2 for bad input
+    (:class:`HansenError`), 130 for Ctrl-C, 1 for a bug of ours (``HANSEN_DEBUG=1`` shows its
+    traceback); a closed pipe ends quietly."""
     try:
-        commands = {"simulate": _cmd_simulate, "identify": _cmd_identify, "report": _cmd_report,
-                    "study": _cmd_study}
-        return commands[args.command](args)
+        return run()
     except HansenError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 2

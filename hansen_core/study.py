@@ -18,8 +18,9 @@ blurred by different draws. Work is spread over any :class:`concurrent.futures.E
 
 from __future__ import annotations
 
+import itertools
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
@@ -240,7 +241,7 @@ def summarize(runs: pd.DataFrame, truth: dict[str, float]) -> pd.DataFrame:
 
 def run_study(settings: StudySettings, executor: Executor | None = None, *,
               progress: Callable[[int, int], Any] | None = None, chunksize: int | None = None,
-              ) -> StudyResult:
+              window: int | None = None) -> StudyResult:
     """Run a Monte Carlo study (see the module docstring).
 
     Parameters
@@ -254,6 +255,12 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         Called after each finished chunk of realizations.
     chunksize : int, optional
         Realizations per task (default: about 4 tasks per worker).
+    window : int, optional
+        At most this many tasks handed to ``executor`` and not finished at a time; the next
+        is handed over as one finishes. ``None`` (the default): all at once. On an executor
+        that several studies share (the dashboard's pool, first in, first out) a window lets
+        the studies take turns: with all of one study's tasks queued first, a second study
+        waited for the whole of the first before its first realization.
 
     Returns
     -------
@@ -263,6 +270,8 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     """
     if chunksize is not None:
         chunksize = _validate.integer("chunksize", chunksize, lo=1)
+    if window is not None:
+        window = _validate.integer("window", window, lo=1)
     seeds = _run_seeds(settings)
     # Realization by realization across the levels (run k at every level, then run k + 1),
     # so that a study cut short (a Stop in the dashboard) holds about as many runs of each
@@ -276,14 +285,25 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     chunks = [tasks[i:i + size] for i in range(0, len(tasks), size)]
     results: list[list[dict[str, Any]] | None] = [None] * len(chunks)
     futures: dict[Any, int] = {}
+    todo = iter(range(len(chunks)))
+
+    def hand_over(count: int) -> None:
+        for i in itertools.islice(todo, max(count, 0)):
+            futures[executor.submit(_chunk, settings, chunks[i])] = i
+
     try:
-        futures = {executor.submit(_chunk, settings, chunk): i for i, chunk in enumerate(chunks)}
-        done = 0
-        for fut in as_completed(futures):
-            results[futures[fut]] = fut.result()
-            done += len(chunks[futures[fut]])
-            if progress is not None:
-                progress(done, len(tasks))
+        hand_over(window or len(chunks))
+        done, running = 0, set(futures)
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in sorted(finished, key=futures.__getitem__):
+                results[futures[fut]] = fut.result()
+                done += len(chunks[futures[fut]])
+                if progress is not None:
+                    progress(done, len(tasks))
+            before = len(futures)
+            hand_over((window or 0) - len(running))
+            running |= set(list(futures)[before:])
     except BaseException:
         # Interrupted (e.g. a dashboard user left the page) or failed: do not leave the
         # remaining chunks queued on a shared executor.
@@ -330,3 +350,81 @@ def study_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> Stu
     runs = runs.reset_index(drop=True)
     truth = settings.base.true_theta(settings.structure)
     return StudyResult(settings, runs, summarize(runs, truth), truth)
+
+
+# --------------------------------------------------------------------------- cost and scripts
+
+#: Samples of the realization :func:`realization_seconds` times (its cost is scaled to N from it).
+MEASURE_N = 5000
+
+
+def realization_seconds(settings: StudySettings, n_max: int = MEASURE_N) -> float:
+    """Seconds of one core's work for one realization of ``settings`` (simulation and every
+    estimator), measured by running one.
+
+    It is run at the largest noise level (where the estimators iterate most) with
+    N = min(N, ``n_max``) samples and scaled to N in proportion (the sample loops are linear in
+    N), after an untimed realization of 100 samples that loads the compiled sample loops. The
+    clock is this thread's CPU time (:func:`time.thread_time`): what the work costs,
+    whatever else the machine runs meanwhile. A wall-clock measurement on a loaded server gave
+    two estimates of the same study three times apart (895 s and 2670 s, issue 24).
+    """
+    import time  # imported on use (hansen_core._jit)
+    n = min(settings.base.n, n_max)
+    one = replace(settings, base=replace(settings.base, n=n), sigma2=(max(settings.sigma2),), runs=1)
+    seed = _run_seeds(one)[0]
+    # untimed, a few samples: the sample loops this study needs are compiled (or loaded from
+    # numba's cache) by this first call, which took ten times the realization itself
+    _one(replace(one, base=replace(one.base, n=min(n, 100))), 0, 0, seed)
+    start = time.thread_time()
+    _one(one, 0, 0, seed)
+    return (time.thread_time() - start) * settings.base.n / n
+
+
+def study_seconds(settings: StudySettings) -> float:
+    """Seconds of one core's work for the whole study: :func:`realization_seconds` times K times
+    the levels."""
+    return realization_seconds(settings) * settings.runs * len(settings.sigma2)
+
+
+#: What a study script needs to rebuild its settings from their ``repr``.
+_SCRIPT_IMPORTS = ("import numpy as np\n"
+                   "from hansen_core import (CoprimeFactors, ExperimentSettings, ModelStructure, Plant, "
+                   "StudySettings,\n                         TransferFunction)\n")
+
+
+def _rebuilt(text: str) -> Any:
+    names: dict[str, Any] = {}
+    exec(_SCRIPT_IMPORTS, names)  # noqa: S102 - our own fixed imports
+    return eval(text, names)  # noqa: S307 - the repr this module just wrote
+
+
+def study_script(studies: Sequence[tuple[str, StudySettings]]) -> str:
+    """A Python script that runs ``studies`` (label, settings) exactly as given, on the local
+    cores or a Dask cluster (``--scheduler``), with the command line's output
+    (:func:`hansen_core.cli.run_studies_main`).
+
+    The settings are written as their ``repr`` and checked here to read back equal, so the
+    script runs the very study (the same seeds: the same table).
+
+    Raises
+    ------
+    HansenError
+        If a setting has no ``repr`` that reads back equal (none of the dashboard's does).
+    """
+    lines = []
+    for label, settings in studies:
+        text = repr(settings)
+        if _rebuilt(text) != settings:
+            raise HansenError(f"the study {label!r} cannot be written as a script: its settings do not "
+                              "read back from their repr")
+        lines.append(f"    {label!r}: {text},\n")
+    labels = ", ".join(label for label, _ in studies)
+    return (f'"""Monte Carlo studies of the Hansen scheme dashboard: {labels}.\n\n'
+            "Run them on every core of this machine:  python study.py\n"
+            "on a Dask cluster:                      python study.py --scheduler tcp://HOST:8786\n"
+            "one row per run to CSV files:           python study.py --out runs.csv\n"
+            "(python study.py --help lists the options.) Needs hansen_core importable.\n"
+            '"""\n\n' + _SCRIPT_IMPORTS + "\nfrom hansen_core.cli import run_studies_main\n\n"
+            "STUDIES = {\n" + "".join(lines) + "}\n\n"
+            'if __name__ == "__main__":\n    raise SystemExit(run_studies_main(STUDIES))\n')

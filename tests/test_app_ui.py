@@ -180,6 +180,55 @@ def test_monte_carlo_hint_counts_only_the_estimators_it_runs():
     assert "5 realizations × 2 levels × 1 estimator = 10 identifications" in info, info
 
 
+@pytest.fixture
+def scripts(monkeypatch):
+    """The study scripts the pages offer (``Plan.script``'s texts, which the download buttons hold;
+    AppTest does not expose a download's content), each read back as its STUDIES."""
+    from hansen_app import studies
+    from hansen_core.study import _rebuilt
+    made, script = [], studies.Plan.script
+    monkeypatch.setattr(studies.Plan, "script", lambda self: made.append(script(self)) or made[-1])
+
+    def read() -> dict:
+        source = made[-1]
+        start = source.index("STUDIES = {") + len("STUDIES = ")
+        return _rebuilt(source[start:source.index("\n}\n", start) + 2])
+    return read
+
+
+def test_a_study_too_long_for_the_server_is_offered_as_a_script_not_run(scripts):
+    """Issue 24: the largest study the page allows (2000 × 3 levels × 3 estimators) is timed
+    before it runs (one realization, in CPU time) and, beyond STUDY_LIMIT_S on the server's
+    workers, not run: Run is disabled, the page says why and offers the very study as a script."""
+    at = _page("monte_carlo", mc_runs="2000", mc_sigma2="5e-6, 5e-5, 5e-4",
+               mc_methods="hansen-exact,hansen-paper,direct")
+    warning = " ".join(w.value for w in at.warning)
+    assert "Too long for this server" in warning and "python study.py --scheduler tcp://HOST:8786" in warning
+    assert at.button(key="mc_run").disabled
+    info = " ".join(i.value for i in at.info)
+    assert "= 18000 identifications of N = 2000 samples: about" in info and "measured here" in info, info
+    assert any("study.py" in b.proto.label for b in at.get("download_button"))
+    scripted = scripts()
+    assert list(scripted) == ["Monte Carlo"]
+    study = scripted["Monte Carlo"]
+    assert (study.runs, study.sigma2, study.methods) == (2000, (5e-6, 5e-5, 5e-4),
+                                                          ("hansen-exact", "hansen-paper", "direct"))
+    small = _page("monte_carlo", mc_runs="300", mc_sigma2="5e-6", mc_methods="hansen-exact")
+    assert not small.button(key="mc_run").disabled  # 300 identifications: timed, and run
+    assert not any("Too long" in w.value for w in small.warning)
+    assert "about" in " ".join(i.value for i in small.info)
+
+
+def test_a_comparison_too_long_for_the_server_is_offered_as_a_script_not_run(monkeypatch, scripts):
+    from hansen_app import studies
+    monkeypatch.setattr(studies, "STUDY_LIMIT_S", 1.0)  # the default comparison then is too long
+    at = _page("compare", cmp_runs="100")
+    assert any("Too long for this server" in w.value for w in at.warning)
+    at.button(key="cmp_run").click().run()
+    assert not at.exception and not at.get("plotly_chart")  # nothing was run
+    assert set(scripts()) == {"white noise", "coloured noise"}
+
+
 def test_monte_carlo_explains_why_the_direct_method_wins_with_white_noise():
     at = _page("monte_carlo", mc_runs="2", mc_sigma2="5e-5")
     at.button(key="mc_run").click().run()

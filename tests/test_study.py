@@ -15,6 +15,7 @@ import json
 import subprocess
 import sys
 import threading
+import time
 from concurrent.futures import CancelledError, ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -259,6 +260,53 @@ def test_parallel_study_equals_serial_study(serial_reference, executor):
     pd.testing.assert_frame_equal(result.summary, serial_reference.summary, check_exact=True)
     if isinstance(executor, _ReverseCompletionExecutor):
         assert executor.completed == list(range(N_TASKS))[::-1]
+
+
+@pytest.mark.parametrize("window", [1, 3])
+def test_a_windowed_study_equals_the_serial_one_and_keeps_its_window(serial_reference, window):
+    """``window``: at most that many tasks handed over and not finished, on a process pool."""
+    outstanding, most = [], [0]
+
+    class Counting(ProcessPoolExecutor):
+        def submit(self, fn, /, *args, **kwargs):
+            future = super().submit(fn, *args, **kwargs)
+            outstanding.append(future)
+            most[0] = max(most[0], sum(not f.done() for f in outstanding))
+            return future
+
+    with Counting(2) as pool:
+        result = run_study(EXECUTOR_STUDY, pool, chunksize=1, window=window)
+    pd.testing.assert_frame_equal(result.runs, serial_reference.runs, check_exact=True)
+    assert len(outstanding) == N_TASKS and most[0] == window
+
+
+def test_studies_that_share_an_executor_take_turns_within_their_windows():
+    """Two studies on one first-in-first-out worker: with a window the second one's first
+    realization comes after a few of the first's; without one, after all of them."""
+    settings = StudySettings(sigma2=(5e-6,), runs=6, methods=("direct",), base=ExperimentSettings(n=300))
+
+    def order(window):
+        finished: list[str] = []
+        with ThreadPoolExecutor(1) as shared:
+            shared.submit(time.sleep, 0.5)  # the worker is busy while both studies hand over
+            threads = [threading.Thread(target=run_study, args=(settings, shared),
+                                        kwargs={"chunksize": 1, "window": window,
+                                                "progress": lambda d, t, tag=tag: finished.append(tag)})
+                       for tag in "AB"]
+            for t in threads:
+                t.start()
+                time.sleep(0.05)  # A hands its tasks over first
+            for t in threads:
+                t.join(120)
+        return finished
+
+    assert order(None).index("B") == 6  # B waited for every realization of A
+    assert order(1)[:4] == ["A", "B", "A", "B"]  # one each, in turn
+
+
+def test_an_invalid_window_is_refused():
+    with pytest.raises(HansenError, match="`window`"):
+        _serial(StudySettings(runs=2), window=0)
 
 
 # --------------------------------------------------------------------------- seeds and rows
@@ -655,3 +703,77 @@ def test_a_study_cut_short_holds_runs_of_every_level_and_orders_them_as_a_whole_
         study_result(settings, [])
     with pytest.raises(HansenError, match="rows must be from this study.*sigma2 = 0.1"):
         study_result(settings, [{**rows[0], "sigma2": 0.1}])
+
+
+# --------------------------------------------------------------------------- cost and scripts
+
+
+def test_a_realizations_cost_is_this_threads_cpu_time_scaled_to_n(monkeypatch):
+    """realization_seconds runs one realization at N = min(N, MEASURE_N) and scales by N; its
+    clock is time.thread_time (a sleep, which costs no CPU, adds nothing)."""
+    import hansen_core.study as study
+    seen = {}
+
+    def one(settings, level, run, seed):
+        seen.setdefault("first n", settings.base.n)  # the untimed call that loads the sample loops
+        seen["n"], seen["sigma2"], seen["runs"] = settings.base.n, settings.sigma2, settings.runs
+        time.sleep(0.2)  # wall time, no CPU
+
+    monkeypatch.setattr(study, "_one", one)
+    big = StudySettings(base=ExperimentSettings(n=40_000), sigma2=(5e-6, 5e-4), runs=7)
+    cost = study.realization_seconds(big)
+    assert seen == {"first n": 100, "n": study.MEASURE_N, "sigma2": (5e-4,), "runs": 1}
+    assert cost < 0.2 * 40_000 / study.MEASURE_N / 4  # the sleep is not counted
+    seen.clear()
+    real = study.realization_seconds(StudySettings(base=ExperimentSettings(n=60), runs=3))
+    assert seen["first n"] == seen["n"] == 60 and real >= 0.0
+
+
+def test_study_seconds_scale_with_k_and_the_levels(monkeypatch):
+    import hansen_core.study as study
+    monkeypatch.setattr(study, "realization_seconds", lambda settings: 0.5)
+    assert study.study_seconds(StudySettings(sigma2=(5e-6, 5e-5, 5e-4), runs=10)) == 15.0
+
+
+SCRIPT_STUDIES = {
+    "Monte Carlo": StudySettings(base=ExperimentSettings(n=300, controller_nonlinearity=("saturation", 0.05),
+                                                         noise=TF((1.0, 0.0), (1.0, -0.5))),
+                                 sigma2=(5e-6, 5e-5), runs=2, methods=("hansen-exact", "direct"), seed=3,
+                                 factors=None),
+    "linear C": StudySettings(base=ExperimentSettings(n=300), sigma2=(5e-6,), runs=2, methods=("hansen-paper",),
+                              theta0=(0.15, 0.45, 0.05), iterations=20, fixed=("w",)),
+}
+
+
+def test_a_study_script_runs_the_very_studies_and_writes_their_rows(tmp_path):
+    """The script the dashboard offers for a study too long for its server: run as a program,
+    it writes the same rows as run_study on the same settings, one file per study."""
+    from hansen_core.study import study_script
+    script = tmp_path / "study.py"
+    script.write_text(study_script(list(SCRIPT_STUDIES.items())))
+    proc = subprocess.run([sys.executable, str(script), "--jobs", "1", "--out", str(tmp_path / "runs.csv")],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**__import__("os").environ, "PYTHONPATH": str(REPO_ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    for label, settings in SCRIPT_STUDIES.items():
+        slug = "-".join(label.lower().split())
+        got = pd.read_csv(tmp_path / f"runs_{slug}.csv")
+        want = run_study(settings, ThreadPoolExecutor(1)).runs
+        assert len(got) == len(want)
+        for name in settings.structure.param_names:
+            np.testing.assert_allclose(got[name].to_numpy(), want[name].to_numpy(), rtol=1e-12)
+    bad = subprocess.run([sys.executable, str(script), "--jobs", "-3"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=60, env={**__import__("os").environ, "PYTHONPATH": str(REPO_ROOT)})
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--jobs" in bad.stderr
+
+
+def test_a_setting_that_does_not_read_back_is_refused_not_scripted():
+    from hansen_core.study import study_script
+
+    class Odd(TF):
+        def __repr__(self):
+            return "TransferFunction(num=(2.0,), den=(1.0,), name='L')"  # not what it is
+
+    settings = StudySettings(runs=2, data_filter=Odd((1.0,), (1.0,), "L"))
+    with pytest.raises(HansenError, match="cannot be written as a script"):
+        study_script([("odd", settings)])

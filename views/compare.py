@@ -6,8 +6,8 @@ import streamlit as st
 from hansen_app import figures, safe, state
 from hansen_app.checks import refusal_note, study_settings_note, without_refused
 from hansen_app.studies import (BIASED_SE, UNBIASED_SE, bias_table, compare_notes, consistency_table, largest_bias,
-                                level_labels, method_table, run_studies, stopped)
-from hansen_app.display import ROW_PX, chart, inputs, run_estimate
+                                level_labels, method_table, plan, run_studies, stopped)
+from hansen_app.display import ROW_PX, chart, inputs
 from hansen_app.figures import shared_ranges
 from hansen_app.settings import COMPARE_PLANT_LABEL, COMPARE_PLANTS
 from hansen_app.checks import refusals
@@ -80,11 +80,6 @@ else:
     st.caption(f"The loop: {COMPARE_PLANT_LABEL[settings.compare.plant]}, identified with a model of its own family "
                "from its default θ[0]; N, the seed and the reference are the Experiment page's.")
     ignored = None
-identifications = 2 * len(methods) * settings.compare.runs
-seconds = run_estimate(settings.experiment.n, identifications)
-if seconds:
-    st.warning(f"N = {settings.experiment.n}: the comparison identifies {identifications} data "
-               f"sets, about {seconds:.0f} s on one core.", icon=":material/schedule:")
 if ignored:
     st.warning(ignored, icon=":material/warning:")
 if not methods:
@@ -101,6 +96,28 @@ else:
 if refused:
     st.info(refusal_note(refused, methods), icon=":material/info:")
 
+
+def _studies() -> list:
+    """The comparison's two studies (label, settings), without the estimators refused."""
+    studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
+                                              settings.ident)
+    runnable = [(label, without_refused(studies[key], refused)) for key, label in NOISES]
+    return [(label, study) for label, study in runnable if study is not None]
+
+
+try:
+    planned = plan(_studies())  # timed before it runs: too long for the class server, it is not run
+except HansenError:
+    planned = None  # invalid settings: said when Compare is pressed
+if planned is not None and planned.too_long:
+    st.warning(planned.refusal(), icon=":material/schedule:")
+    st.download_button("study.py (this comparison as a script)", planned.script(), file_name="study.py",
+                       mime="text/x-python", key="cmp_script", icon=":material/terminal:")
+    go = False
+elif planned is not None and planned.seconds is not None:
+    st.caption(f"{planned.identifications} identifications of N = {settings.experiment.n} samples"
+               + planned.duration())
+
 restored = state.restore("cmp_result")  # a reload or a shared link of a comparison
 if restored is not None and RESULT not in st.session_state:
     st.session_state[RESULT] = restored
@@ -113,13 +130,11 @@ if ended is not None:
     state.keep("cmp_result", st.session_state[RESULT])  # for a reload or the page's link
 if go:
     try:
-        studies = settings.compare.study_settings(settings.experiment.settings(), settings.coprime_factors(),
-                                                  settings.ident)
-        runnable = [(label, without_refused(studies[key], refused)) for key, label in NOISES]
-        if all(study is None for _, study in runnable):
+        runnable = _studies()
+        if not runnable:
             raise HansenError("none of the chosen methods can identify this plant")
         results = run_studies(runnable, "cmp_stop")
-        st.session_state[RESULT] = {key: results[label] for key, label in NOISES} | {
+        st.session_state[RESULT] = {key: results.get(label) for key, label in NOISES} | {
             "rho": settings.compare.rho, "plant": settings.compare.plant, "notes": {}}
         state.keep("cmp_result", st.session_state[RESULT])
     except HansenError as exc:

@@ -4,8 +4,8 @@ import streamlit as st
 
 from hansen_app import figures, safe, state
 from hansen_app.checks import refusal_note, study_settings_note, without_refused
-from hansen_app.studies import (SUMMARY_FORMAT, controller_comparison, level_labels, noise_twice_note, run_studies,
-                                stopped, summary_table)
+from hansen_app.studies import (SUMMARY_FORMAT, controller_comparison, level_labels, noise_twice_note, plan,
+                                run_studies, stopped, summary_table)
 from hansen_app.display import ROW_PX, chart, inputs, study_size
 from hansen_app.widgets import explain, refusals_of
 from hansen_core import METHOD_LABELS, METHODS, HansenError
@@ -61,15 +61,35 @@ with inputs("Study settings"):
                      "page, and with C_lin alone — the bias the noise adds by entering α (4.3)")
 settings = state.settings()
 uses, ignored = study_settings_note(settings.ident)
+refused = refusals_of(settings, settings.study.methods)
+
+
+def _studies() -> list:
+    """The page's studies (label, settings): the study, and its twin with the linear C when asked for."""
+    base, factors = settings.experiment.settings(), settings.coprime_factors()
+    study = without_refused(settings.study.study_settings(base, factors, settings.ident), refused)
+    twin = settings.study.linear_twin(base, factors, settings.ident)
+    twin = without_refused(twin, refused) if twin is not None else None
+    return [] if study is None else [(LABEL, study)] + ([(LABEL_LINEAR, twin)] if twin is not None else [])
+
+
+try:
+    planned = plan(_studies())  # timed before it runs: too long for the class server, it is not run
+except HansenError:
+    planned = None  # invalid settings: said when Run is pressed
 with c3:
     st.markdown("&nbsp;")
-    go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:")
+    go = st.button("Run study", type="primary", key="mc_run", icon=":material/play_arrow:",
+                   disabled=planned is not None and planned.too_long)
 st.caption(uses)
 if ignored:
     st.warning(ignored, icon=":material/warning:")
-refused = refusals_of(settings, settings.study.methods)
 if refused:
     st.info(refusal_note(refused, settings.study.methods), icon=":material/info:")
+if planned is not None and planned.too_long:
+    st.warning(planned.refusal(), icon=":material/schedule:")
+    st.download_button("study.py (this study as a script)", planned.script(), file_name="study.py",
+                       mime="text/x-python", key="mc_script", icon=":material/terminal:")
 
 def _keep() -> None:
     """Keep the study shown for a reload or the page's link (:func:`hansen_app.state.keep`)."""
@@ -89,13 +109,9 @@ if ended is not None:
     _keep()
 if go:
     try:
-        base, factors = settings.experiment.settings(), settings.coprime_factors()
-        study = without_refused(settings.study.study_settings(base, factors, settings.ident), refused)
-        twin = settings.study.linear_twin(base, factors, settings.ident)
-        twin = without_refused(twin, refused) if twin is not None else None
-        if study is not None:
-            done = run_studies([(LABEL, study)] + ([(LABEL_LINEAR, twin)] if twin is not None else []),
-                               "mc_stop")
+        studies = _studies()
+        if studies:
+            done = run_studies(studies, "mc_stop")
             st.session_state[RESULT] = done[LABEL]
             st.session_state[RESULT_LINEAR] = done.get(LABEL_LINEAR)
             st.session_state.pop(STOPPED_NOTE, None)
@@ -108,7 +124,8 @@ note = st.session_state.get(STOPPED_NOTE)
 if note:
     st.warning(note, icon=":material/stop_circle:")
 if result is None:
-    st.info(f"Choose the levels and press **Run study**. {study_size(settings, refused)}", icon=":material/info:")
+    st.info(f"Choose the levels and press **Run study**. {study_size(settings, refused, planned)}",
+            icon=":material/info:")
     st.stop()
 
 runs_df = result.runs.assign(level=level_labels(result.runs))

@@ -21,11 +21,12 @@ from helpers import (DATAFRAME_SELECTOR, PLOTLY_SELECTOR, PROGRESS_SELECTOR, ass
 from tools.browser import REPO_ROOT, start_streamlit, stop_streamlit
 from tools.processes import LOKY_WORKER, alive, children
 
-#: Realizations per level of the long study: 3 levels × 2 estimators × 400, long enough for the
+#: Realizations per level of the long study: 3 levels × 2 estimators × 300, long enough for the
 #: other session to do its work meanwhile (600 until the sample loop carried a controller's
 #: nonlinearity, issue 22, which made a residual with ψ about 1.4 times slower and the study
-#: outlast the 180 s the test gives it to finish).
-LONG_K = 400
+#: outlast the 180 s the test gives it to finish; 400 until the page refused studies longer
+#: than hansen_app.studies.STUDY_LIMIT_S on the server's workers, issue 24: 300 is about 3 min).
+LONG_K = 300
 #: The long study must end within this (it took 180 s and more on a shared, loaded machine).
 STUDY_END_MS = 600_000
 #: The other session's work must be drawn within this while the study runs (the bug: never).
@@ -110,3 +111,64 @@ def test_after_kill_9_of_the_server_its_workers_exit_and_a_server_restarts_on_th
         assert_no_streamlit_exception(fresh)
     finally:
         stop_streamlit(again)
+
+
+def test_a_cache_clear_and_a_rerun_flood_leave_another_sessions_study_and_run_working(server, other_session,
+                                                                                     tmp_path):
+    """Issue 24, item 4: while a student's study runs in Chromium, one protocol client floods
+    reruns (5 a second) and sends Streamlit's "clear cache", which any client may; a third
+    student presses Run meanwhile. The study goes on to its table, the Run converges, and no
+    page shows a traceback (a cleared cache shut the shared pool down under the study, with
+    loky's ShutdownExecutorError on the runner's page)."""
+    import threading
+
+    from tools.protocol import Session
+
+    _, url, _ = server
+    runner = other_session()
+    _start_study(runner, url, 100)
+    runner.wait_for_function(
+        """() => Array.from(document.querySelectorAll('[data-testid="stProgress"]'))
+                 .some(e => / [1-9]\\d* of \\d+ realizations/.test(e.innerText))""", timeout=60_000)
+
+    flood, stop, sent = Session(url), threading.Event(), [0]
+    flood.open("")
+
+    def drain():
+        try:
+            while True:
+                flood.ws.recv()
+        except Exception:  # closed at the end
+            pass
+
+    def send():
+        while not stop.wait(0.2):
+            flood.send()
+            sent[0] += 1
+            if sent[0] == 5:
+                flood.clear_cache()
+    threads = [threading.Thread(target=drain, daemon=True), threading.Thread(target=send, daemon=True)]
+    for t in threads:
+        t.start()
+    light = Session(url)
+    try:
+        light.open("identification")
+        for _ in range(2):  # during the flood, and after the cache was cleared
+            light.send(trigger="Run", pause_zero=True)
+            light.finish()
+            assert light.status == "FINISHED_SUCCESSFULLY", light.status
+            assert "exception" not in light.elements, light.alerts
+            assert any("converged" in a for a in light.alerts), light.alerts
+    finally:
+        stop.set()
+        threads[1].join(10)
+        flood.close()
+        light.close()
+    assert sent[0] >= 5  # the cache was cleared while the study ran
+    assert runner.locator(PROGRESS_SELECTOR).count() == 1, "the study ended before the flood did"
+
+    wait_for_app_idle(runner, STUDY_END_MS, expect_selector=DATAFRAME_SELECTOR)
+    runner.screenshot(path=str(tmp_path / "study_after_flood.png"))
+    assert runner.locator(PLOTLY_SELECTOR).count() == 1
+    assert_no_streamlit_exception(runner)
+    assert runner.errors == []

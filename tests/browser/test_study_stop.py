@@ -19,9 +19,10 @@ from helpers import (ALERT_CONTENT, DATAFRAME_SELECTOR, PROGRESS_SELECTOR, asser
                      dataframe_rows, download, fill_number, go_to_page, main_button, open_app,
                      wait_for_app_idle)
 
-#: Realizations per level of the study that is stopped: 3 levels × 2 estimators × 600 take
-#: a minute or more on two cores, so it cannot end by itself before the Stop.
-LONG_K = 600
+#: Realizations per level of the study that is stopped: 3 levels × 2 estimators × 500 take
+#: a minute or more on two cores, so it cannot end by itself before the Stop (and about 4 min of
+#: the two workers, under the 5 min beyond which the page does not run a study, issue 24).
+LONG_K = 500
 LEVELS = 3  # the page's default σ² levels
 #: From the click on Stop to the partial result on the page (the bug: no way to stop at all;
 #: then 14.6 s with chunks that ran to their end; 2.1 s and 4.3 s measured with a 0.5 s wait).
