@@ -7,8 +7,8 @@ makes the browser ask for a rerun. With Streamlit's fast reruns (the default) th
 then asks the running script to stop, which it does at its next Streamlit call, and at
 once starts a new run in another thread, whose first act is the button's callback. So
 the callback does the stopping (:class:`_Studies`): it cancels the chunks still queued,
-waits for the stopped run to leave :func:`run_studies` (at most a chunk of
-:data:`CHUNK_REALIZATIONS` realizations later, :data:`STOP_WAIT_S` at the most), and
+waits for the stopped run to leave :func:`run_studies` (at its next progress report: a
+chunk finished, or :data:`POLL_S` later; :data:`STOP_WAIT_S` at the most), and
 keeps what was finished: the studies done, whole, and the realizations of the one under
 way. The new run's :func:`stopped` hands them to the page with a note that counts them
 ("stopped after k of K realizations"). A rerun for any other reason (another widget,
@@ -37,7 +37,8 @@ from hansen_core.study import realization_seconds, study_result, study_script
 
 from .pool import start_pool
 
-__all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "pool", "retire_pool",
+__all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "POLL_S", "pool",
+           "retire_pool",
            "run_studies",
            "stopped", "partial_result", "stop_note", "level_labels", "summary_table", "SUMMARY_FORMAT",
            "bias_table", "largest_bias"]
@@ -56,6 +57,11 @@ CHUNK_REALIZATIONS = 4
 #: result in Chromium, measured 2.1 s (Monte Carlo) and 4.3 s (Compare); beyond this wait it
 #: is the page's rerun and the drawing of what was kept.
 STOP_WAIT_S = 0.1
+#: Seconds between a running study's progress reports while none of its chunks finishes
+#: (``run_study``'s ``poll``): its script notices a user who left, or a rerun, only at such a
+#: call. Waiting for a chunk instead, on a pool shared with two other studies under load, a
+#: stopped run held its thread for minutes (``benchmarks/classroom.py``).
+POLL_S = 0.25
 
 
 class StudyInterrupted(HansenError):
@@ -312,7 +318,7 @@ def _run_one(settings: StudySettings, label: str, bar, state: _Studies) -> Study
         executor = pool()
         state.current = _Recording(executor)
         return run_study(settings, state.current, progress=report, chunksize=_chunksize(settings),
-                         window=_window())
+                         window=_window(), poll=POLL_S)
     except BrokenProcessPool:
         if executor is not None:
             _broken.add(executor)

@@ -241,7 +241,7 @@ def summarize(runs: pd.DataFrame, truth: dict[str, float]) -> pd.DataFrame:
 
 def run_study(settings: StudySettings, executor: Executor | None = None, *,
               progress: Callable[[int, int], Any] | None = None, chunksize: int | None = None,
-              window: int | None = None) -> StudyResult:
+              window: int | None = None, poll: float | None = None) -> StudyResult:
     """Run a Monte Carlo study (see the module docstring).
 
     Parameters
@@ -252,7 +252,7 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         down here. Pass e.g. ``ThreadPoolExecutor(1)`` for serial runs in-process, or a
         Dask ``Client(...).get_executor()`` for a cluster.
     progress : callable(done, total), optional
-        Called after each finished chunk of realizations.
+        Called after each finished chunk of realizations (and every ``poll`` seconds).
     chunksize : int, optional
         Realizations per task (default: about 4 tasks per worker).
     window : int, optional
@@ -261,6 +261,12 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         that several studies share (the dashboard's pool, first in, first out) a window lets
         the studies take turns: with all of one study's tasks queued first, a second study
         waited for the whole of the first before its first realization.
+    poll : float, optional
+        Also call ``progress`` (with the same count) every ``poll`` seconds while no chunk
+        finishes. ``None`` (the default): only after a chunk. A Streamlit script notices a
+        Stop, or a user who left, only when it next calls Streamlit: without a poll it waited
+        for one of its chunks, which on a shared pool took up to minutes
+        (``benchmarks/classroom.py``).
 
     Returns
     -------
@@ -272,6 +278,8 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         chunksize = _validate.integer("chunksize", chunksize, lo=1)
     if window is not None:
         window = _validate.integer("window", window, lo=1)
+    if poll is not None:
+        poll = _validate.real("poll", poll, lo=0.0, lo_open=True)
     seeds = _run_seeds(settings)
     # Realization by realization across the levels (run k at every level, then run k + 1),
     # so that a study cut short (a Stop in the dashboard) holds about as many runs of each
@@ -295,7 +303,9 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
         hand_over(window or len(chunks))
         done, running = 0, set(futures)
         while running:
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            finished, running = wait(running, timeout=poll, return_when=FIRST_COMPLETED)
+            if not finished and progress is not None:
+                progress(done, len(tasks))  # a poll: nothing finished for ``poll`` seconds
             for fut in sorted(finished, key=futures.__getitem__):
                 results[futures[fut]] = fut.result()
                 done += len(chunks[futures[fut]])

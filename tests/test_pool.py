@@ -277,7 +277,7 @@ def test_a_study_its_page_abandons_leaves_no_queued_chunk_in_the_shared_workers(
     inner = ThreadPoolExecutor(max_workers=1)
     made = {}
 
-    def fake_run_study(settings, executor, progress=None, chunksize=None, window=None):
+    def fake_run_study(settings, executor, progress=None, chunksize=None, window=None, poll=None):
         made["futures"] = [executor.submit(gate.wait, 30) for _ in range(8)]
         raise RuntimeError("the page's script was stopped")  # as StopException at the progress bar
 

@@ -309,6 +309,46 @@ def test_an_invalid_window_is_refused():
         _serial(StudySettings(runs=2), window=0)
 
 
+def test_a_poll_reports_while_the_shared_pool_is_busy_and_a_stop_then_leaves_at_once():
+    """``poll``: progress comes every ``poll`` seconds while another study holds the worker (a
+    dashboard's script notices a Stop only at its next progress report), and an exception
+    raised from it (Streamlit's rerun for the Stop) leaves the study's tasks cancelled."""
+    settings = StudySettings(sigma2=(5e-6,), runs=4, methods=("direct",), base=ExperimentSettings(n=300))
+
+    class Stop(Exception):
+        pass
+
+    reports: list[int] = []
+
+    def progress(done, total):
+        reports.append(done)
+        if len(reports) == 3:
+            raise Stop
+
+    with ThreadPoolExecutor(1) as shared:
+        busy = shared.submit(time.sleep, 3.0)  # another student's chunk holds the one worker
+        t0 = time.monotonic()
+        with pytest.raises(Stop):
+            run_study(settings, shared, progress=progress, chunksize=1, window=2, poll=0.05)
+        left = time.monotonic() - t0
+        assert not busy.done()  # it left while the worker was still busy
+    assert reports == [0, 0, 0] and left < 2.0
+    # without a poll the first report waits for the worker
+    reports.clear()
+    with ThreadPoolExecutor(1) as shared:
+        shared.submit(time.sleep, 0.5)
+        t0 = time.monotonic()
+        run_study(settings, shared, progress=lambda d, t: reports.append(round(time.monotonic() - t0, 1)),
+                  chunksize=1)
+    assert len(reports) == 4 and reports[0] >= 0.5
+
+
+@pytest.mark.parametrize("poll", [0, -1.0, float("nan"), "soon"])
+def test_an_invalid_poll_is_refused(poll):
+    with pytest.raises(HansenError, match="`poll`"):
+        _serial(StudySettings(runs=2), poll=poll)
+
+
 # --------------------------------------------------------------------------- seeds and rows
 
 
