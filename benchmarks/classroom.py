@@ -118,7 +118,7 @@ class Light(threading.Thread):
 
 
 class Heavy(threading.Thread):
-    """A student who starts the largest study the Monte Carlo page allows, and later Stops it."""
+    """A student who starts the largest study the Monte Carlo page runs, and later Stops it."""
 
     def __init__(self, base: str) -> None:
         super().__init__(daemon=True)
@@ -311,7 +311,8 @@ def main() -> None:
     finally:
         stop_streamlit(proc)
 
-    print(f"{args.light} light students, {args.heavy} heavy (the largest study), {args.large} with N = 10⁶, "
+    print(f"{args.light} light students, {args.heavy} heavy (the largest study the page runs), "
+          f"{args.large} with N = 10⁶, "
           f"{args.flood} flooding; {args.phase:g} s per phase. Seconds from the click to script_finished.")
     print(f"{'step':<24} {'p50':>6} {'p90':>6} {'max':>6} {'runs':>5} {'p90/control':>12}  target met")
     for name, p50, p90, top, n, ratio in rows:

@@ -30,6 +30,19 @@ was the CPU, which the scheduler now gives to the class first. Streamlit runs a 
 reruns in a thread of its own that ends when it has no rerun left (``ScriptRunner``), so the
 lower priority stays with that student's runs of the moment; an unprivileged process cannot
 raise it back, and does not need to.
+
+:func:`turn` is the class's queue for the interpreter. A bucket keeps one client's runs to
+one per :data:`PACE_S`, but ten such clients together still asked for more than the server's
+one interpreter lock gives: every run started at once and shared the lock, so a light
+student's Run took as long as ten flood runs beside it (its p90 3× the control in
+``benchmarks/classroom.py``). At most :data:`SLOTS` served runs hold a turn at a time; the
+others wait (asleep), and the next turn goes to the waiting session that has used the server
+least lately (its runs' count, halved every :data:`USE_HALF_LIFE_S` seconds), first come
+first served among equals: a student who runs now and then goes before a client that runs
+without end, which gets what is left. More runs at once would not finish sooner: they would
+share the same lock. A turn ends with its run, or after :data:`HOLD_S` seconds whatever the
+run does (a study that waits for the workers, a large experiment, live iterations with a
+pause), and nobody waits more than :data:`MAX_WAIT_S`: the queue can slow a run, never stop it.
 """
 
 from __future__ import annotations
@@ -40,7 +53,8 @@ import time
 
 import streamlit as st
 
-__all__ = ["pace", "lower_priority", "served", "BURST", "PACE_S", "LARGE_NICE"]
+__all__ = ["pace", "turn", "lower_priority", "served", "Turns", "BURST", "PACE_S", "LARGE_NICE",
+           "SLOTS", "HOLD_S", "USE_HALF_LIFE_S", "MAX_WAIT_S"]
 
 #: Runs a session may start at once (the bucket's size).
 BURST = 8
@@ -49,7 +63,17 @@ PACE_S = 2.0
 #: The nice value of a large experiment's script thread (:func:`lower_priority`): that of the
 #: study workers (``hansen_app.pool.WORKER_NICE``).
 LARGE_NICE = 10
+#: Served runs that hold a turn at once (:func:`turn`).
+SLOTS = 2
+#: Seconds a run holds its turn at most: then the next one starts beside it.
+HOLD_S = 1.0
+#: Seconds in which a session's recent use (its count of runs) halves: how long a flood of
+#: runs puts its client behind the others.
+USE_HALF_LIFE_S = 20.0
+#: Seconds a run waits for its turn at most.
+MAX_WAIT_S = 15.0
 _KEY = "_run_starts"
+_USE_KEY = "_run_use"
 _sleep = time.sleep  # tests replace it
 
 
@@ -92,3 +116,81 @@ def lower_priority(nice: int = LARGE_NICE) -> int | None:
         return os.getpriority(os.PRIO_PROCESS, tid)
     except OSError:
         return None
+
+
+class Turns:
+    """Turns at a shared resource: at most ``slots`` held at once, the next to the waiter with
+    the least ``use`` (then the first come); a turn ends at :meth:`leave`, or ``hold`` seconds
+    after it began; a waiter goes in after ``max_wait`` seconds whatever the queue."""
+
+    def __init__(self, slots: int = SLOTS, hold: float = HOLD_S, max_wait: float = MAX_WAIT_S,
+                 clock=time.monotonic) -> None:
+        self.slots, self.hold, self.max_wait, self._clock = slots, hold, max_wait, clock
+        self._cond = threading.Condition()
+        self._held: dict[int, float] = {}  # ticket → when its turn began
+        self._waiting: dict[int, tuple[float, int]] = {}  # ticket → (use, ticket): the queue's order
+        self._next = 0
+
+    def _live(self, now: float) -> int:
+        for ticket in [k for k, began in self._held.items() if now - began >= self.hold]:
+            del self._held[ticket]  # a turn held longer than ``hold``: over
+        return len(self._held)
+
+    def enter(self, use: float = 0.0) -> tuple[int, float]:
+        """Wait for a turn; returns its ticket (for :meth:`leave`) and the seconds waited."""
+        with self._cond:
+            ticket, self._next = self._next, self._next + 1
+            start = self._clock()
+            self._waiting[ticket] = (use, ticket)
+            try:
+                while True:
+                    now = self._clock()
+                    free = self.slots - self._live(now)
+                    ahead = sorted(self._waiting.values())[:max(free, 0)]
+                    if (use, ticket) in ahead or now - start >= self.max_wait:
+                        self._held[ticket] = now
+                        return ticket, now - start
+                    ends = [began + self.hold for began in self._held.values()]
+                    self._cond.wait(max(0.0, min(ends + [start + self.max_wait]) - now) + 1e-3)
+            finally:
+                del self._waiting[ticket]
+                self._cond.notify_all()  # the queue changed: the next may be the first now
+
+    def leave(self, ticket: int) -> None:
+        """End the turn ``ticket`` (again, or after it ran out: nothing)."""
+        with self._cond:
+            self._held.pop(ticket, None)
+            self._cond.notify_all()
+
+    def busy(self) -> tuple[int, int]:
+        """(turns held, runs waiting) now."""
+        with self._cond:
+            return self._live(self._clock()), len(self._waiting)
+
+
+#: The server's turns: one queue for every served session's script runs.
+_turns = Turns()
+
+
+class _Turn:
+    def __init__(self, ticket: int | None, waited: float) -> None:
+        self.ticket, self.waited = ticket, waited
+
+    def leave(self) -> None:
+        if self.ticket is not None:
+            _turns.leave(self.ticket)
+            self.ticket = None
+
+
+def turn(now=time.monotonic) -> _Turn:
+    """Wait for this script run's turn at the server (:class:`Turns`: :data:`SLOTS`, by the
+    session's recent use); call ``.leave()`` on the result when the run ends. A session of the
+    test harness takes no turn."""
+    if not served():
+        return _Turn(None, 0.0)
+    t = now()
+    use, last = st.session_state.get(_USE_KEY, (0.0, t))
+    use *= 0.5 ** ((t - last) / USE_HALF_LIFE_S)
+    ticket, waited = _turns.enter(use)
+    st.session_state[_USE_KEY] = (use + 1.0, t)
+    return _Turn(ticket, waited)

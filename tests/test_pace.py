@@ -83,3 +83,118 @@ def test_a_test_harness_run_keeps_its_priority():
     thread, here = _nice_in_a_thread(lambda: None)
     assert pace.lower_priority() is None
     assert _nice_in_a_thread(pace.lower_priority)[0] == thread
+
+
+# ---- the class's queue for the interpreter (pace.Turns, pace.turn) ----
+
+def _enter_in_thread(turns, use, order, name, release=None):
+    """A run in a thread of its own: it takes a turn, notes it, and leaves (once ``release`` is set)."""
+    import threading
+
+    def body():
+        ticket, _ = turns.enter(use)
+        order.append(name)
+        if release is not None:
+            release.wait(5)
+        turns.leave(ticket)
+    t = threading.Thread(target=body, daemon=True)
+    t.start()
+    return t
+
+
+def _until(cond, seconds=5.0):
+    import time
+    end = time.monotonic() + seconds
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.005)
+    return cond()
+
+
+def test_turns_hold_at_most_their_slots_and_the_least_used_waiter_goes_first():
+    import threading
+    turns = pace.Turns(slots=2, hold=60.0, max_wait=60.0)
+    a, _ = turns.enter(0.0)
+    b, _ = turns.enter(0.0)
+    order: list[str] = []
+    reading = threading.Event()
+    flood = _enter_in_thread(turns, 9.0, order, "flood")  # a client that ran all the time
+    assert _until(lambda: turns.busy() == (2, 1))
+    student = _enter_in_thread(turns, 1.0, order, "student", reading)  # came later, ran little
+    assert _until(lambda: turns.busy() == (2, 2))
+    assert order == []  # both slots held: nobody else runs
+    turns.leave(a)
+    assert _until(lambda: order == ["student"])  # not first come: least used
+    assert turns.busy() == (2, 1)  # the student and b hold the turns; the flood waits
+    turns.leave(b)
+    assert _until(lambda: order == ["student", "flood"])
+    reading.set()
+    student.join(5)
+    flood.join(5)
+    assert order == ["student", "flood"] and turns.busy() == (0, 0)
+    turns.leave(b)  # leaving twice: nothing
+
+
+def test_equal_use_is_first_come_first_served():
+    turns = pace.Turns(slots=1, hold=60.0, max_wait=60.0)
+    held, _ = turns.enter(0.0)
+    order: list[str] = []
+    threads = []
+    for i in range(4):
+        threads.append(_enter_in_thread(turns, 2.0, order, f"s{i}"))
+        assert _until(lambda n=i + 1: turns.busy()[1] == n)
+    turns.leave(held)
+    for t in threads:
+        t.join(5)
+    assert order == ["s0", "s1", "s2", "s3"]
+
+
+def test_a_turn_ends_after_hold_seconds_and_nobody_waits_past_max_wait():
+    import time
+    turns = pace.Turns(slots=1, hold=0.3, max_wait=60.0)
+    turns.enter(0.0)  # a run of minutes that never leaves (a study, a large experiment)
+    t0 = time.monotonic()
+    _, waited = turns.enter(0.0)
+    assert 0.25 <= time.monotonic() - t0 < 3.0 and waited >= 0.25
+    stuck = pace.Turns(slots=1, hold=60.0, max_wait=0.3)
+    stuck.enter(0.0)
+    t0 = time.monotonic()
+    stuck.enter(0.0)
+    assert 0.25 <= time.monotonic() - t0 < 3.0
+
+
+def test_a_sessions_use_counts_its_runs_and_fades(served, monkeypatch):
+    clock, _ = served
+    uses = []
+    fresh = pace.Turns(slots=1)
+    monkeypatch.setattr(pace, "_turns", fresh)
+    real_enter = fresh.enter
+    monkeypatch.setattr(fresh, "enter", lambda use: (uses.append(use), real_enter(use))[1])
+    st.session_state.pop(pace._USE_KEY, None)
+    for _ in range(3):
+        t = pace.turn(now=lambda: clock["t"])
+        t.leave()
+        t.leave()  # twice: nothing
+    clock["t"] += pace.USE_HALF_LIFE_S
+    pace.turn(now=lambda: clock["t"]).leave()
+    assert uses == [0.0, 1.0, 2.0, pytest.approx(1.5)]
+    assert fresh.busy() == (0, 0)
+    st.session_state.pop(pace._USE_KEY, None)
+
+
+def test_a_test_harness_session_takes_no_turn(monkeypatch):
+    monkeypatch.setattr(pace._turns, "enter", lambda use: pytest.fail("AppTest's runs take no turn"))
+    t = pace.turn()
+    assert t.ticket is None
+    t.leave()
+
+
+def test_the_router_takes_a_turn_for_the_whole_run_and_gives_it_back():
+    import ast
+    from pathlib import Path
+    tree = ast.parse((Path(__file__).resolve().parent.parent / "app.py").read_text())
+    calls = [ast.unparse(n) for n in tree.body]
+    taken = next(i for i, c in enumerate(calls) if c == "turn = pace.turn()")
+    assert calls[taken - 1] == "pace.pace()"
+    rest = tree.body[taken + 1:]
+    assert len(rest) == 1 and isinstance(rest[0], ast.Try)  # everything after it, inside one try
+    assert [ast.unparse(n) for n in rest[0].finalbody] == ["turn.leave()"]
