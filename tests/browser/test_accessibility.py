@@ -33,8 +33,17 @@ def _violations(page) -> list[str]:
             for v in found if v["impact"] in SERIOUS]
 
 
+#: True once the dashboard's page CSS (hansen_app.display.PAGE_CSS: captions at opacity 0.72)
+#: holds for every caption on the page.
+_STYLED_JS = """() => Array.from(document.querySelectorAll('[data-testid="stCaptionContainer"]'))
+    .every(c => Math.abs(parseFloat(getComputedStyle(c).opacity) - 0.72) < 0.01)"""
+
+
 def _ready(page) -> None:
     wait_for_app_idle(page, 90_000, expect_selector='[data-testid="stSidebarNavLink"] >> nth=0')
+    # A cold server under load showed Streamlit's captions at opacity 0.6 for a moment after
+    # the run (3.9 : 1): axe must judge the page as drawn, and the page must get there.
+    page.wait_for_function(_STYLED_JS, timeout=30_000)
     page.wait_for_timeout(800)  # the figures and the diagrams lay out after the script run
 
 

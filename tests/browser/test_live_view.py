@@ -13,6 +13,7 @@ whose element ends below the fold (``test_the_measure_sees_a_chart_cut_at_the_fo
 from __future__ import annotations
 
 import pytest
+from playwright.sync_api import expect
 
 from helpers import (assert_no_streamlit_exception, new_session_page, page_errors, set_slider_to_max, set_slider_to_min,
                      wait_for_app_idle)
@@ -213,7 +214,7 @@ def test_a_finished_run_survives_a_reload(browser, streamlit_server):
         wait_for_app_idle(page, 90_000, expect_selector=".st-key-run button")
         set_slider_to_min(page, PAUSE)
         no_run_yet = page.get_by_text("to start from θ[0], or")  # the "Press Run …" hint, rendered
-        assert no_run_yet.count() == 1
+        expect(no_run_yet).to_have_count(1, timeout=30_000)  # after the slider's rerun (under load: later)
         page.locator(".st-key-run button").click()
         page.wait_for_url("**result=*", timeout=60_000)  # the run is kept and the URL points to it
         wait_for_app_idle(page, 60_000, expect_selector='[data-testid="stAlertContentSuccess"]')
