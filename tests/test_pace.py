@@ -168,7 +168,7 @@ def test_a_sessions_use_counts_its_runs_and_fades(served, monkeypatch):
     fresh = pace.Turns(slots=1)
     monkeypatch.setattr(pace, "_turns", fresh)
     real_enter = fresh.enter
-    monkeypatch.setattr(fresh, "enter", lambda use: (uses.append(use), real_enter(use))[1])
+    monkeypatch.setattr(fresh, "enter", lambda use, gone: (uses.append(use), real_enter(use, gone))[1])
     st.session_state.pop(pace._USE_KEY, None)
     for _ in range(3):
         t = pace.turn(now=lambda: clock["t"])
@@ -182,7 +182,7 @@ def test_a_sessions_use_counts_its_runs_and_fades(served, monkeypatch):
 
 
 def test_a_test_harness_session_takes_no_turn(monkeypatch):
-    monkeypatch.setattr(pace._turns, "enter", lambda use: pytest.fail("AppTest's runs take no turn"))
+    monkeypatch.setattr(pace._turns, "enter", lambda use, gone: pytest.fail("AppTest's runs take no turn"))
     t = pace.turn()
     assert t.ticket is None
     t.leave()
@@ -198,3 +198,81 @@ def test_the_router_takes_a_turn_for_the_whole_run_and_gives_it_back():
     rest = tree.body[taken + 1:]
     assert len(rest) == 1 and isinstance(rest[0], ast.Try)  # everything after it, inside one try
     assert [ast.unparse(n) for n in rest[0].finalbody] == ["turn.leave()"]
+
+
+# ---- a run Streamlit no longer wants (a flood's superseded reruns) waits for nothing ----
+
+def test_superseded_reads_streamlits_own_stop_request(monkeypatch):
+    """Against Streamlit's real request object: a run asked to stop (fastReruns: another run
+    of the session started) is superseded; a run asked to rerun, or left alone, is not. If a
+    Streamlit upgrade moves the state, this fails rather than the pace waiting for ghosts."""
+    import types
+
+    from streamlit.runtime import scriptrunner
+    from streamlit.runtime.scriptrunner_utils.script_requests import RerunData, ScriptRequests
+    requests = ScriptRequests()
+    monkeypatch.setattr(scriptrunner, "get_script_run_ctx",
+                        lambda suppress_warning=False: types.SimpleNamespace(script_requests=requests))
+    assert not pace.superseded()
+    requests.request_rerun(RerunData())
+    assert not pace.superseded()
+    requests.request_stop()
+    assert pace.superseded()
+    monkeypatch.setattr(scriptrunner, "get_script_run_ctx", lambda suppress_warning=False: None)
+    assert not pace.superseded()  # no run context (a bare script): wanted
+
+
+def test_a_superseded_run_stops_waiting_for_its_pace_and_takes_nothing(served):
+    clock, slept = served
+    for _ in range(pace.BURST):
+        pace.pace(now=lambda: clock["t"])
+    tokens = st.session_state[pace._KEY]
+    calls = []
+
+    def gone():
+        calls.append(clock["t"])
+        return len(calls) > 3  # asked to stop while it waited
+    waited = pace.pace(now=lambda: clock["t"], gone=gone)
+    assert waited == pytest.approx(3 * pace.LOOK_S) and len(slept) == 3
+    assert st.session_state[pace._KEY] == tokens  # the session's next run does not pay for it
+
+
+def test_a_superseded_run_leaves_the_queue_and_its_session_is_not_charged(served, monkeypatch):
+    import threading
+    clock, _ = served
+    fresh = pace.Turns(slots=1, hold=60.0, max_wait=60.0)
+    monkeypatch.setattr(pace, "_turns", fresh)
+    held, _ = fresh.enter(0.0)
+    stop = threading.Event()
+    out = {}
+    st.session_state.pop(pace._USE_KEY, None)
+    ctx = __import__("streamlit.runtime.scriptrunner", fromlist=["x"]).get_script_run_ctx(suppress_warning=True)
+
+    def body():
+        from streamlit.runtime.scriptrunner import add_script_run_ctx
+        add_script_run_ctx(threading.current_thread(), ctx)
+        out["turn"] = pace.turn(now=lambda: clock["t"], gone=stop.is_set)
+    t = threading.Thread(target=body, daemon=True)
+    t.start()
+    assert _until(lambda: fresh.busy() == (1, 1))
+    stop.set()  # the session asked for another run meanwhile
+    t.join(5)
+    assert out["turn"].ticket is None and fresh.busy() == (1, 0)
+    assert pace._USE_KEY not in st.session_state
+    fresh.leave(held)
+
+
+def test_the_server_does_not_collect_all_garbage_after_every_run():
+    """``runner.postScriptGC = false``: Streamlit's full collection after each run took 0.15 s
+    of the interpreter, two thirds of a light Run's wait (0.35 → 0.12 s p50 without it,
+    ``benchmarks/classroom.py``). The option is Streamlit's own: a renamed one fails here."""
+    import tomllib
+    from pathlib import Path
+
+    from streamlit import config
+    root = Path(__file__).resolve().parent.parent
+    server = tomllib.loads((root / ".streamlit" / "config.toml").read_text())
+    assert server["runner"]["postScriptGC"] is False
+    assert "runner.postScriptGC" in config._config_options_template
+    # large experiments still collect and trim after their runs
+    assert "memory.release()" in (root / "app.py").read_text()
