@@ -54,7 +54,7 @@ import time
 import streamlit as st
 
 __all__ = ["pace", "turn", "lower_priority", "served", "Turns", "BURST", "PACE_S", "LARGE_NICE",
-           "SLOTS", "HOLD_S", "USE_HALF_LIFE_S", "MAX_WAIT_S"]
+           "SLOTS", "HOLD_S", "USE_HALF_LIFE_S", "MAX_WAIT_S", "LOOK_S", "superseded"]
 
 #: Runs a session may start at once (the bucket's size).
 BURST = 8
@@ -86,17 +86,44 @@ def served() -> bool:
         return False
 
 
-def pace(now=time.monotonic) -> float:
+#: Seconds between two looks, while a run waits, at whether it is still wanted.
+LOOK_S = 0.1
+
+
+def superseded() -> bool:
+    """Whether Streamlit has asked this script run to stop: the session asked for another
+    run meanwhile (with ``runner.fastReruns``, the default, that one starts at once in a
+    thread of its own), or it ended. A run waiting here would otherwise wait on, take its
+    session's turn and run up to its next Streamlit call: a client that floods reruns left
+    hundreds of such runs waiting (``benchmarks/classroom.py``). Streamlit has no public
+    call for this; its request state is read where it keeps it, and a run whose state cannot
+    be read counts as wanted."""
+    try:
+        from streamlit.runtime.scriptrunner import get_script_run_ctx
+        from streamlit.runtime.scriptrunner_utils.script_requests import ScriptRequestType
+        ctx = get_script_run_ctx(suppress_warning=True)
+        requests = getattr(ctx, "script_requests", None)
+        return getattr(requests, "_state", None) == ScriptRequestType.STOP
+    except Exception:  # another Streamlit: no way to tell, so it is wanted
+        return False
+
+
+def pace(now=time.monotonic, gone=superseded) -> float:
     """Take one run from this session's bucket, waiting until one is earned if it is empty
-    (:data:`BURST`, :data:`PACE_S`); returns the wait (s)."""
+    (:data:`BURST`, :data:`PACE_S`); returns the wait (s). A run that ``gone()`` says is no
+    longer wanted stops waiting, takes nothing and returns (its next Streamlit call ends it)."""
     if not served():
         return 0.0
     t = now()
     tokens, last = st.session_state.get(_KEY, (float(BURST), t))
     tokens = min(float(BURST), tokens + (t - last) / PACE_S)
     wait = (1.0 - tokens) * PACE_S if tokens < 1.0 else 0.0
+    end = t + wait
+    while now() < end:
+        if gone():
+            return now() - t
+        _sleep(min(LOOK_S, end - now()))
     if wait:
-        _sleep(wait)
         tokens = 1.0
     st.session_state[_KEY] = (tokens - 1.0, now())
     return wait
@@ -136,8 +163,10 @@ class Turns:
             del self._held[ticket]  # a turn held longer than ``hold``: over
         return len(self._held)
 
-    def enter(self, use: float = 0.0) -> tuple[int, float]:
-        """Wait for a turn; returns its ticket (for :meth:`leave`) and the seconds waited."""
+    def enter(self, use: float = 0.0, gone=lambda: False) -> tuple[int | None, float]:
+        """Wait for a turn; returns its ticket (for :meth:`leave`) and the seconds waited, or
+        no ticket if ``gone()`` (asked every :data:`LOOK_S` seconds) says the run is no longer
+        wanted."""
         with self._cond:
             ticket, self._next = self._next, self._next + 1
             start = self._clock()
@@ -150,14 +179,17 @@ class Turns:
                     if (use, ticket) in ahead or now - start >= self.max_wait:
                         self._held[ticket] = now
                         return ticket, now - start
+                    if gone():
+                        return None, now - start
                     ends = [began + self.hold for began in self._held.values()]
-                    self._cond.wait(max(0.0, min(ends + [start + self.max_wait]) - now) + 1e-3)
+                    until = min([*ends, start + self.max_wait, now + LOOK_S])
+                    self._cond.wait(max(0.0, until - now) + 1e-3)
             finally:
                 del self._waiting[ticket]
                 self._cond.notify_all()  # the queue changed: the next may be the first now
 
-    def leave(self, ticket: int) -> None:
-        """End the turn ``ticket`` (again, or after it ran out: nothing)."""
+    def leave(self, ticket: int | None) -> None:
+        """End the turn ``ticket`` (again, after it ran out, or None: nothing)."""
         with self._cond:
             self._held.pop(ticket, None)
             self._cond.notify_all()
@@ -182,15 +214,17 @@ class _Turn:
             self.ticket = None
 
 
-def turn(now=time.monotonic) -> _Turn:
+def turn(now=time.monotonic, gone=superseded) -> _Turn:
     """Wait for this script run's turn at the server (:class:`Turns`: :data:`SLOTS`, by the
     session's recent use); call ``.leave()`` on the result when the run ends. A session of the
-    test harness takes no turn."""
+    test harness takes no turn, nor does a run that ``gone()`` says is no longer wanted (its
+    next Streamlit call ends it); neither counts as use."""
     if not served():
         return _Turn(None, 0.0)
     t = now()
     use, last = st.session_state.get(_USE_KEY, (0.0, t))
     use *= 0.5 ** ((t - last) / USE_HALF_LIFE_S)
-    ticket, waited = _turns.enter(use)
-    st.session_state[_USE_KEY] = (use + 1.0, t)
+    ticket, waited = _turns.enter(use, gone)
+    if ticket is not None:
+        st.session_state[_USE_KEY] = (use + 1.0, t)
     return _Turn(ticket, waited)
