@@ -125,6 +125,7 @@ class Heavy(threading.Thread):
         self.base = base
         self.session = Session(base)
         self.started = threading.Event()
+        self.stopped = threading.Event()
         self.done = threading.Event()
         self.errors: list[str] = []
         self.alerts: list[str] = []
@@ -137,6 +138,8 @@ class Heavy(threading.Thread):
             self.started.set()
             s.finish()  # the study's run, then (after Stop) the run that shows what was kept
             self.alerts = list(s.alerts)
+            if not self.stopped.is_set():
+                self.errors.append(f"the study's run ended before Stop ({s.status}; {s.alerts[:2]})")
         except Exception as exc:
             self.errors.append(f"{type(exc).__name__}: {exc}")
         finally:
@@ -146,6 +149,7 @@ class Heavy(threading.Thread):
     def press_stop(self) -> float:
         """Press Stop; seconds until the page with the finished realizations is drawn."""
         t0 = time.perf_counter()
+        self.stopped.set()
         try:
             self.session.send(trigger="Stop")
         except Exception as exc:  # the connection is gone
