@@ -131,7 +131,7 @@ def test_a_cache_clear_and_a_rerun_flood_leave_another_sessions_study_and_run_wo
         """() => Array.from(document.querySelectorAll('[data-testid="stProgress"]'))
                  .some(e => / [1-9]\\d* of \\d+ realizations/.test(e.innerText))""", timeout=60_000)
 
-    flood, stop, sent = Session(url), threading.Event(), [0]
+    flood, stop, sent, cleared = Session(url), threading.Event(), [0], threading.Event()
     flood.open("")
 
     def drain():
@@ -147,13 +147,16 @@ def test_a_cache_clear_and_a_rerun_flood_leave_another_sessions_study_and_run_wo
             sent[0] += 1
             if sent[0] == 5:
                 flood.clear_cache()
+                cleared.set()
     threads = [threading.Thread(target=drain, daemon=True), threading.Thread(target=send, daemon=True)]
     for t in threads:
         t.start()
     light = Session(url)
     try:
         light.open("identification")
-        for _ in range(2):  # during the flood, and after the cache was cleared
+        for i in range(2):  # during the flood, and after the cache was cleared
+            if i == 1:
+                assert cleared.wait(30), "the flood did not get to its cache clear"
             light.send(trigger="Run", pause_zero=True)
             light.finish()
             assert light.status == "FINISHED_SUCCESSFULLY", light.status
