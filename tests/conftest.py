@@ -108,3 +108,20 @@ def clear_streamlit_caches():
     clear()
     yield
     clear()
+
+
+def _wait_until(predicate: Callable[[], bool], timeout: float = 5.0) -> float:
+    """Seconds until ``predicate()`` held; fails the test after ``timeout``."""
+    import time
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout:
+            pytest.fail(f"not within {timeout} s")
+        time.sleep(0.005)
+    return time.monotonic() - start
+
+
+@pytest.fixture
+def wait_until():
+    """:func:`_wait_until`: poll a condition that another thread or process makes true."""
+    return _wait_until

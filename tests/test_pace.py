@@ -102,15 +102,7 @@ def _enter_in_thread(turns, use, order, name, release=None):
     return t
 
 
-def _until(cond, seconds=5.0):
-    import time
-    end = time.monotonic() + seconds
-    while not cond() and time.monotonic() < end:
-        time.sleep(0.005)
-    return cond()
-
-
-def test_turns_hold_at_most_their_slots_and_the_least_used_waiter_goes_first():
+def test_turns_hold_at_most_their_slots_and_the_least_used_waiter_goes_first(wait_until):
     import threading
     turns = pace.Turns(slots=2, hold=60.0, max_wait=60.0)
     a, _ = turns.enter(0.0)
@@ -118,15 +110,15 @@ def test_turns_hold_at_most_their_slots_and_the_least_used_waiter_goes_first():
     order: list[str] = []
     reading = threading.Event()
     flood = _enter_in_thread(turns, 9.0, order, "flood")  # a client that ran all the time
-    assert _until(lambda: turns.busy() == (2, 1))
+    wait_until(lambda: turns.busy() == (2, 1))
     student = _enter_in_thread(turns, 1.0, order, "student", reading)  # came later, ran little
-    assert _until(lambda: turns.busy() == (2, 2))
+    wait_until(lambda: turns.busy() == (2, 2))
     assert order == []  # both slots held: nobody else runs
     turns.leave(a)
-    assert _until(lambda: order == ["student"])  # not first come: least used
+    wait_until(lambda: order == ["student"])  # not first come: least used
     assert turns.busy() == (2, 1)  # the student and b hold the turns; the flood waits
     turns.leave(b)
-    assert _until(lambda: order == ["student", "flood"])
+    wait_until(lambda: order == ["student", "flood"])
     reading.set()
     student.join(5)
     flood.join(5)
@@ -134,14 +126,14 @@ def test_turns_hold_at_most_their_slots_and_the_least_used_waiter_goes_first():
     turns.leave(b)  # leaving twice: nothing
 
 
-def test_equal_use_is_first_come_first_served():
+def test_equal_use_is_first_come_first_served(wait_until):
     turns = pace.Turns(slots=1, hold=60.0, max_wait=60.0)
     held, _ = turns.enter(0.0)
     order: list[str] = []
     threads = []
     for i in range(4):
         threads.append(_enter_in_thread(turns, 2.0, order, f"s{i}"))
-        assert _until(lambda n=i + 1: turns.busy()[1] == n)
+        wait_until(lambda n=i + 1: turns.busy()[1] == n)
     turns.leave(held)
     for t in threads:
         t.join(5)
@@ -237,7 +229,7 @@ def test_a_superseded_run_stops_waiting_for_its_pace_and_takes_nothing(served):
     assert st.session_state[pace._KEY] == tokens  # the session's next run does not pay for it
 
 
-def test_a_superseded_run_leaves_the_queue_and_its_session_is_not_charged(served, monkeypatch):
+def test_a_superseded_run_leaves_the_queue_and_its_session_is_not_charged(served, monkeypatch, wait_until):
     import threading
     clock, _ = served
     fresh = pace.Turns(slots=1, hold=60.0, max_wait=60.0)
@@ -254,7 +246,7 @@ def test_a_superseded_run_leaves_the_queue_and_its_session_is_not_charged(served
         out["turn"] = pace.turn(now=lambda: clock["t"], gone=stop.is_set)
     t = threading.Thread(target=body, daemon=True)
     t.start()
-    assert _until(lambda: fresh.busy() == (1, 1))
+    wait_until(lambda: fresh.busy() == (1, 1))
     stop.set()  # the session asked for another run meanwhile
     t.join(5)
     assert out["turn"].ticket is None and fresh.busy() == (1, 0)

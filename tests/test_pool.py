@@ -40,16 +40,6 @@ def _workers(pid: int) -> list[int]:
     return sorted(p for p, cmd in children(pid).items() if LOKY_WORKER in cmd)
 
 
-def _wait_until(predicate, timeout: float) -> float:
-    """Seconds until ``predicate()`` held; fails the test after ``timeout``."""
-    start = time.monotonic()
-    while not predicate():
-        if time.monotonic() - start > timeout:
-            pytest.fail(f"not within {timeout} s")
-        time.sleep(0.05)
-    return time.monotonic() - start
-
-
 def _sockets(pid: int) -> set[str]:
     """The ``socket:[inode]`` entries among the open file descriptors of ``pid``."""
     links = set()
@@ -66,32 +56,32 @@ def _sockets(pid: int) -> set[str]:
 HAS_STREAMLIT = "'streamlit' in __import__('sys').modules"
 
 
-def _start_pool() -> tuple[object, list[int]]:
+def _start_pool(wait_until) -> tuple[object, list[int]]:
     """A started two-worker pool and the PIDs of its workers (this process may have other
     pools, e.g. the dashboard's shared one from another test)."""
     before = set(_workers(os.getpid()))
     ex = start_pool(2)
-    _wait_until(lambda: len(set(_workers(os.getpid())) - before) == 2, 30)
+    wait_until(lambda: len(set(_workers(os.getpid())) - before) == 2, 30)
     return ex, sorted(set(_workers(os.getpid())) - before)
 
 
 @pytest.fixture
-def pool():
-    ex, pids = _start_pool()
+def pool(wait_until):
+    ex, pids = _start_pool(wait_until)
     try:
         yield ex, pids
     finally:
         ex.shutdown(wait=True, kill_workers=True)
 
 
-def test_a_worker_holds_no_socket_of_the_parent_and_imports_no_streamlit():
+def test_a_worker_holds_no_socket_of_the_parent_and_imports_no_streamlit(wait_until):
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as server:
         server.bind(("127.0.0.1", 0))
         server.listen()
         listening = os.readlink(f"/proc/self/fd/{server.fileno()}")
         assert listening.startswith("socket:") and listening in _sockets(os.getpid())
         # a pool started while the parent listens, as the server does
-        fresh, workers = _start_pool()
+        fresh, workers = _start_pool(wait_until)
         try:
             held = {pid: _sockets(pid) for pid in workers}
             imported = [fresh.submit(eval, HAS_STREAMLIT).result(timeout=60) for _ in range(4)]
@@ -132,11 +122,11 @@ def test_a_worker_killed_mid_study_ends_the_study_promptly(pool):
     assert outcome["at"] - killed < PROMPT_S
 
 
-def test_workers_exit_on_sigterm(pool):
+def test_workers_exit_on_sigterm(pool, wait_until):
     _, workers = pool
     for pid in workers:
         os.kill(pid, signal.SIGTERM)
-    _wait_until(lambda: not any(alive(pid) for pid in workers), PROMPT_S)
+    wait_until(lambda: not any(alive(pid) for pid in workers), PROMPT_S)
 
 
 PARENT = textwrap.dedent("""
@@ -149,16 +139,16 @@ PARENT = textwrap.dedent("""
 """)
 
 
-def test_workers_die_within_seconds_when_their_parent_is_killed_with_sigkill():
+def test_workers_die_within_seconds_when_their_parent_is_killed_with_sigkill(wait_until):
     parent = subprocess.Popen([sys.executable, "-c", PARENT.format(root=str(REPO_ROOT))],
                               stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert parent.stdout.readline().strip() == "ready"
-        _wait_until(lambda: len(_workers(parent.pid)) == 2, 30)
+        wait_until(lambda: len(_workers(parent.pid)) == 2, 30)
         family = children(parent.pid)  # the workers and the resource trackers
         parent.kill()
         parent.wait(10)
-        took = _wait_until(lambda: not any(alive(p) for p in family), PROMPT_S)
+        took = wait_until(lambda: not any(alive(p) for p in family), PROMPT_S)
         assert took < 2 + 4 * WATCHDOG_PERIOD_S, took
     finally:
         if parent.poll() is None:
@@ -172,7 +162,7 @@ def test_workers_die_within_seconds_when_their_parent_is_killed_with_sigkill():
 
 
 @pytest.fixture
-def app_with_pools(monkeypatch):
+def app_with_pools(monkeypatch, wait_until):
     """The app under AppTest, its shared pool a fresh one whose first instance has lost a
     worker (killed right after its start); later instances are healthy."""
     st.cache_data.clear()
@@ -184,7 +174,7 @@ def app_with_pools(monkeypatch):
         if not started:
             victim = ex.submit(os.getpid).result()
             os.kill(victim, signal.SIGKILL)
-            _wait_until(lambda: not alive(victim), PROMPT_S)
+            wait_until(lambda: not alive(victim), PROMPT_S)
         started.append(ex)
         return ex
 
@@ -225,12 +215,12 @@ def test_workers_run_at_a_lower_priority_than_the_server(pool):
     assert {executor.submit(os.nice, 0).result(timeout=60) for _ in range(4)} == {mine + WORKER_NICE}
 
 
-def test_idle_workers_exit_and_the_next_task_starts_them_again():
+def test_idle_workers_exit_and_the_next_task_starts_them_again(wait_until):
     before = set(_workers(os.getpid()))
     ex = start_pool(2, idle_timeout=1.0)
     try:
-        _wait_until(lambda: len(set(_workers(os.getpid())) - before) == 2, 30)
-        _wait_until(lambda: not set(_workers(os.getpid())) - before, 30)  # idle: gone
+        wait_until(lambda: len(set(_workers(os.getpid())) - before) == 2, 30)
+        wait_until(lambda: not set(_workers(os.getpid())) - before, 30)  # idle: gone
         assert ex.submit(int, "7").result(timeout=60) == 7
     finally:
         ex.shutdown(wait=True, kill_workers=True)
