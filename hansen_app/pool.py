@@ -45,7 +45,7 @@ from loky.backend import get_context
 
 from hansen_core import warm_up
 
-__all__ = ["start_pool", "init_worker", "WATCHDOG_PERIOD_S", "WORKER_NICE", "IDLE_TIMEOUT_S"]
+__all__ = ["start_pool", "default_workers", "init_worker", "WATCHDOG_PERIOD_S", "WORKER_NICE", "IDLE_TIMEOUT_S"]
 
 #: Seconds between two checks of a worker that its parent (the server) is still alive.
 WATCHDOG_PERIOD_S = 0.25
@@ -86,6 +86,11 @@ def init_worker(parent: int, period: float = WATCHDOG_PERIOD_S, nice: int = WORK
     warm_up()  # numba's compiled kernel, from its on-disk cache
 
 
+def default_workers() -> int:
+    """Workers of a pool started without ``max_workers``: one per core."""
+    return os.cpu_count() or 1
+
+
 def start_pool(max_workers: int | None = None, idle_timeout: float = IDLE_TIMEOUT_S) -> Executor:
     """A started pool of ``max_workers`` workers (default: one per core), each of which
     exits after ``idle_timeout`` seconds without work (loky starts it again for the next).
@@ -93,7 +98,7 @@ def start_pool(max_workers: int | None = None, idle_timeout: float = IDLE_TIMEOU
     Its workers are launched here and the first one has run :func:`init_worker` when
     this returns, so a first study does not wait for the interpreter start-up.
     """
-    ex = ProcessPoolExecutor(max_workers=max_workers or os.cpu_count() or 1, context=get_context("loky"),
+    ex = ProcessPoolExecutor(max_workers=max_workers or default_workers(), context=get_context("loky"),
                              initializer=init_worker, initargs=(os.getpid(),), timeout=idle_timeout)
     ex.submit(int).result()
     return ex

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import threading
 import time
 import weakref
@@ -35,7 +34,7 @@ import streamlit as st
 from hansen_core import ESTIMATORS, METHOD_LABELS, HansenError, StudyResult, StudySettings, run_study
 from hansen_core.study import realization_seconds, study_result, study_script
 
-from .pool import start_pool
+from .pool import default_workers, start_pool
 
 __all__ = ["StudyInterrupted", "StoppedStudies", "CHUNK_REALIZATIONS", "STOP_WAIT_S", "POLL_S", "pool",
            "retire_pool",
@@ -138,7 +137,7 @@ def _chunksize(settings: StudySettings) -> int:
     """:data:`CHUNK_REALIZATIONS`, or fewer so that each core gets about four tasks (the
     library's rule for its default)."""
     total = settings.runs * len(settings.sigma2)
-    return max(1, min(CHUNK_REALIZATIONS, total // (4 * (os.cpu_count() or 1))))
+    return max(1, min(CHUNK_REALIZATIONS, total // (4 * _workers())))
 
 
 def partial_result(settings: StudySettings, rows: Sequence[dict[str, Any]]) -> StudyResult | None:
@@ -272,8 +271,8 @@ _running_lock = threading.Lock()
 
 
 def _workers() -> int:
-    """The shared pool's workers (:func:`hansen_app.pool.start_pool`: one per core)."""
-    return os.cpu_count() or 1
+    """The shared pool's workers (:func:`hansen_app.pool.start_pool`'s default)."""
+    return default_workers()
 
 
 def _window() -> int:
