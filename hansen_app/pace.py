@@ -205,8 +205,8 @@ _turns = Turns()
 
 
 class _Turn:
-    def __init__(self, ticket: int | None, waited: float) -> None:
-        self.ticket, self.waited = ticket, waited
+    def __init__(self, ticket: int | None) -> None:
+        self.ticket = ticket
 
     def leave(self) -> None:
         if self.ticket is not None:
@@ -220,11 +220,11 @@ def turn(now=time.monotonic, gone=superseded) -> _Turn:
     test harness takes no turn, nor does a run that ``gone()`` says is no longer wanted (its
     next Streamlit call ends it); neither counts as use."""
     if not served():
-        return _Turn(None, 0.0)
+        return _Turn(None)
     t = now()
     use, last = st.session_state.get(_USE_KEY, (0.0, t))
     use *= 0.5 ** ((t - last) / USE_HALF_LIFE_S)
-    ticket, waited = _turns.enter(use, gone)
+    ticket, _ = _turns.enter(use, gone)
     if ticket is not None:
         st.session_state[_USE_KEY] = (use + 1.0, t)
-    return _Turn(ticket, waited)
+    return _Turn(ticket)

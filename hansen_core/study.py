@@ -295,13 +295,15 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
     futures: dict[Any, int] = {}
     todo = iter(range(len(chunks)))
 
-    def hand_over(count: int) -> None:
-        for i in itertools.islice(todo, max(count, 0)):
-            futures[executor.submit(_chunk, settings, chunks[i])] = i
+    def hand_over(count: int) -> set:
+        """Submit the next ``count`` chunks; their futures."""
+        submitted = {executor.submit(_chunk, settings, chunks[i]): i
+                     for i in itertools.islice(todo, max(count, 0))}
+        futures.update(submitted)
+        return set(submitted)
 
     try:
-        hand_over(window or len(chunks))
-        done, running = 0, set(futures)
+        done, running = 0, hand_over(window or len(chunks))
         while running:
             finished, running = wait(running, timeout=poll, return_when=FIRST_COMPLETED)
             if not finished and progress is not None:
@@ -311,9 +313,7 @@ def run_study(settings: StudySettings, executor: Executor | None = None, *,
                 done += len(chunks[futures[fut]])
                 if progress is not None:
                     progress(done, len(tasks))
-            before = len(futures)
-            hand_over((window or 0) - len(running))
-            running |= set(list(futures)[before:])
+            running |= hand_over((window or 0) - len(running))
     except BaseException:
         # Interrupted (e.g. a dashboard user left the page) or failed: do not leave the
         # remaining chunks queued on a shared executor.
